@@ -78,6 +78,9 @@ pub struct LiveArgs {
     /// Run the control loop at this SCHED_FIFO priority (Linux, needs the permission).
     #[arg(long, value_name = "1-99")]
     rt_priority: Option<i32>,
+    /// Run the control loop only on this CPU (Linux).
+    #[arg(long, value_name = "N")]
+    cpu: Option<usize>,
     /// Write a per-tick CSV log here (t, lateness, compute, tool, estimate, phase).
     #[arg(long, value_name = "FILE")]
     log: Option<PathBuf>,
@@ -151,6 +154,7 @@ pub fn run(a: LiveArgs) -> Result<ExitCode> {
     };
     cfg.stats_every = a.stats.then_some(1.0);
     cfg.rt_priority = a.rt_priority;
+    cfg.cpu = a.cpu;
     cfg.record = a.log.is_some();
 
     // Ctrl-C: the first stops the robot (bounded deceleration), a second exits at once.

@@ -7,6 +7,7 @@ mod paper;
 mod robot;
 mod rsi;
 mod rsi_sim;
+mod rt_check;
 mod run;
 mod tune;
 
@@ -48,6 +49,8 @@ enum Command {
     Rsi(rsi::RsiArgs),
     /// Simulated KUKA robot controller running RSI, for tests and demos (docs/rsi.md).
     RsiSim(rsi_sim::RsiSimArgs),
+    /// Can this host keep the RSI cycle? Wake-up latency and stalls at real-time priority.
+    RtCheck(rt_check::RtCheckArgs),
 }
 
 /// Which robot, and how to cut its chain: shared by every subcommand that takes a robot.
@@ -154,6 +157,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Tune(a) => tune::run(a),
         Command::Rsi(a) => rsi::run(a),
         Command::RsiSim(a) => rsi_sim::run(a),
+        Command::RtCheck(a) => rt_check::run(a),
     }
 }
 
@@ -195,4 +199,4 @@ pub fn interrupts() -> Result<&'static std::sync::atomic::AtomicU32> {
     Ok(&COUNT)
 }
 
-pub use pursuit_sim::live::realtime;
+pub use pursuit_sim::rt::{pin_to_cpu, realtime};

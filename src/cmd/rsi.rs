@@ -17,7 +17,7 @@ use pursuit_core::{ChainSpec, Model};
 use pursuit_sim::rsi_server::{LatencyHistogram, RsiServer, ServerOptions};
 use pursuit_sim::scenario::{Mode, Scenario};
 
-use super::{interrupts, parse_axis_values, realtime, write_json};
+use super::{interrupts, parse_axis_values, pin_to_cpu, realtime, write_json};
 
 /// Tag-name dialect of the reply (must match the robot's ETHERNET configuration).
 #[derive(Clone, Copy, ValueEnum)]
@@ -70,6 +70,9 @@ pub struct RsiArgs {
     /// failure is a warning.
     #[arg(long, value_name = "N")]
     rt_priority: Option<i32>,
+    /// Run the cycle only on this CPU (Linux); see `pursuit rt-check` for choosing one.
+    #[arg(long, value_name = "N")]
+    cpu: Option<usize>,
 }
 
 pub fn run(a: RsiArgs) -> Result<ExitCode> {
@@ -127,6 +130,9 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
         .with_context(|| format!("--listen {}: cannot bind", a.listen))?;
     let local = socket.local_addr()?;
     let interrupts = interrupts()?;
+    if let Some(cpu) = a.cpu {
+        pin_to_cpu(cpu).map_err(|e| anyhow::anyhow!(e))?;
+    }
     if let Some(p) = a.rt_priority {
         if !(1..=99).contains(&p) {
             bail!("--rt-priority: must be in 1..=99, got {p}");

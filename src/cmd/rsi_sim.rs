@@ -25,7 +25,7 @@ use pursuit_sim::rsi_server::LatencyHistogram;
 use serde_json::json;
 
 use super::rsi::{fmt_deg, TagsKey};
-use super::{interrupts, parse_axis_values, parse_values, realtime, write_json};
+use super::{interrupts, parse_axis_values, parse_values, pin_to_cpu, realtime, write_json};
 
 #[derive(Clone, Copy, ValueEnum)]
 enum LateKey {
@@ -91,6 +91,9 @@ pub struct RsiSimArgs {
     /// failure is a warning.
     #[arg(long, value_name = "N")]
     rt_priority: Option<i32>,
+    /// Run the cycle only on this CPU (Linux); see `pursuit rt-check` for choosing one.
+    #[arg(long, value_name = "N")]
+    cpu: Option<usize>,
 }
 
 pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
@@ -192,6 +195,9 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
         None => None,
     };
     let interrupts = interrupts()?;
+    if let Some(cpu) = a.cpu {
+        pin_to_cpu(cpu).map_err(|e| anyhow::anyhow!(e))?;
+    }
     if let Some(p) = a.rt_priority {
         if !(1..=99).contains(&p) {
             bail!("--rt-priority: must be in 1..=99, got {p}");

@@ -270,6 +270,97 @@ mod server {
         );
     }
 
+    /// A measured-target scenario (camera stream, Kalman estimator) served over RSI in-process
+    /// against its offline simulation: the same measurements, the same estimate, the same |e|.
+    #[test]
+    fn measured_target_over_rsi_equals_the_offline_simulation() {
+        let _cpu = crate::common::heavy();
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("examples/scenarios/rsi_kr30_camera.toml");
+        let scenario = Scenario::from_file(&path).unwrap();
+        assert!(scenario.measured.is_some());
+        let opts = ServerOptions {
+            window_deg: [120.0; 6],
+            ..ServerOptions::default()
+        };
+        let mut server = RsiServer::new(&scenario, &opts).unwrap();
+        let mut sim = robot(start_deg(&scenario), 120.0);
+        let trace = run(&mut server, &mut sim, 2500, |_, _| {});
+        let timed: Vec<(f64, [f64; 6])> = trace
+            .iter()
+            .enumerate()
+            .map(|(k, a)| (k as f64 * 0.004, *a))
+            .collect();
+        let live = tool_errors(&scenario, &timed);
+        let (off, summary) = offline_errors(&scenario);
+        let (rms_live, rms_off, max_diff, n) = compare(&live, &off, 1.0);
+        let st = server.stats();
+        println!(
+            "rsi camera in-process vs offline, t >= 1 s ({n} ticks): rms |e| {rms_live:.6e} vs \
+             {rms_off:.6e} m, max difference {max_diff:.3e} m; measurements {:?} vs {}",
+            st.measurements_used, summary.measurements_used
+        );
+        assert!(n > 2000);
+        assert!(max_diff < 1e-4, "{max_diff}");
+        // The estimator took every measurement the offline run took (up to the last cycle).
+        let used = st.measurements_used.unwrap();
+        assert!(
+            used + 1 >= summary.measurements_used && used <= summary.measurements_used,
+            "{used}"
+        );
+        assert_eq!(st.measurements_rejected, Some(0));
+        assert_eq!(st.stop_cause, None, "{st:?}");
+        // Through the 0.5 s camera dropout the estimate carried the pursuit: still mm-level.
+        assert!(st.error_max_after_settle_m.unwrap() < 0.01, "{st:?}");
+    }
+
+    /// A conveyor scenario (belt encoder + one camera trigger) over RSI: the tracked |e| equals
+    /// the offline simulation's.
+    #[test]
+    fn conveyor_over_rsi_equals_the_offline_simulation() {
+        let _cpu = crate::common::heavy();
+        let scenario = scenario_with(|t| {
+            t.replace(
+                "position = [\"0.25*sin(0.5*t) + 1.25\", \"-0.3*t + 1.5\", \"0.3\"]",
+                "position = [\"1.25\", \"-0.5\", \"0.3\"]\n\n[conveyor]\ndirection = [0.0, \
+                 1.0, 0.0]\nspeed = { mean = 0.25, amplitude = 0.05, frequency = 0.5 }\n\
+                 encoder_resolution = 1e-5\nencoder_rate = 1000.0\nencoder_latency = 0.002\n\
+                 trigger_time = 0.2\ncamera_latency = 0.05\nnoise_pos = 0.001\nseed = 7",
+            )
+            .replace("duration = 10.0", "duration = 6.0")
+        });
+        assert!(scenario.measured.as_ref().unwrap().conveyor.is_some());
+        let opts = ServerOptions {
+            window_deg: [120.0; 6],
+            ..ServerOptions::default()
+        };
+        let mut server = RsiServer::new(&scenario, &opts).unwrap();
+        let mut sim = robot(start_deg(&scenario), 120.0);
+        run(&mut server, &mut sim, 1500, |_, _| {});
+        let st = server.stats();
+        let (off, summary) = offline_errors(&scenario);
+        let last = st.last_t_s + 1e-9;
+        let tail: Vec<f64> = off
+            .iter()
+            .filter(|(t, _)| *t <= last)
+            .map(|x| x.1)
+            .collect();
+        let rms_off = (tail.iter().map(|e| e * e).sum::<f64>() / tail.len() as f64).sqrt();
+        println!(
+            "rsi conveyor in-process vs offline: rms |e| {:.6e} vs {rms_off:.6e} m over {} vs {} \
+             cycles; final {:.6e} vs {:.6e} m",
+            st.error_rms_m,
+            st.tracked_cycles,
+            tail.len(),
+            st.error_final_m,
+            summary.final_error_m
+        );
+        assert_eq!(st.tracked_cycles as usize, tail.len());
+        assert!((st.error_rms_m - rms_off).abs() < 1e-5, "{st:?}");
+        assert!(st.error_final_m < 0.005, "{st:?}");
+        assert!(st.measurements_used.unwrap() > 1000, "{st:?}");
+    }
+
     #[test]
     fn server_cycle_allocates_nothing() {
         let scenario = scenario_with(|t| t);
@@ -769,8 +860,74 @@ mod live {
         );
         assert_bad_input(&["rsi-sim", "--connect", "nowhere"], "--connect nowhere");
         assert_bad_input(
+            &["rsi-sim", "--connect", "127.0.0.1:1", "--cpu", "4096"],
+            "--cpu 4096: no such CPU",
+        );
+        assert_bad_input(
+            &[base.as_slice(), &["--scenario", sc, "--cpu", "4096"]].concat(),
+            "--cpu 4096: no such CPU",
+        );
+        assert_bad_input(
             &["rsi-sim", "--connect", "127.0.0.1:1", "--T=-1"],
             "--T/--zeta",
+        );
+    }
+}
+
+/// `pursuit rt-check`: the host check runs, reports its figures as JSON, and refuses bad input.
+mod rt_check {
+    use crate::cli::{assert_bad_input, pursuit};
+
+    #[test]
+    fn short_check_writes_its_figures() {
+        let _cpu = crate::common::realtime();
+        let json =
+            std::env::temp_dir().join(format!("pursuit-rtcheck-{}.json", std::process::id()));
+        let out = pursuit(&[
+            "rt-check",
+            "--duration",
+            "0.4",
+            "--cpu",
+            "0",
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(stdout.contains("wake-up latency (50 wake-ups)"), "{stdout}");
+        assert!(stdout.contains("verdict: "), "{stdout}");
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        std::fs::remove_file(&json).ok();
+        assert_eq!(v["cycle_ms"].as_f64(), Some(4.0));
+        assert_eq!(v["wake"]["samples"].as_u64(), Some(50));
+        assert_eq!(v["cpu"].as_u64(), Some(0));
+        let spun = v["spin_seconds"].as_f64().unwrap();
+        assert!((0.2..0.3).contains(&spun), "{spun}");
+        for k in ["p50_us", "p99_us", "p999_us", "max_us"] {
+            assert!(v["wake"][k].as_f64().unwrap() >= 0.0, "{k}");
+        }
+        let suitable = v["suitable"].as_bool().unwrap();
+        let over =
+            v["wake"]["over_cycle"].as_u64().unwrap() + v["stall"]["over_cycle"].as_u64().unwrap();
+        assert_eq!(suitable, over == 0);
+    }
+
+    #[test]
+    fn bad_arguments_are_one_line_errors() {
+        assert_bad_input(
+            &["rt-check", "--cycle-ms", "0"],
+            "--cycle-ms: must be positive",
+        );
+        assert_bad_input(&["rt-check", "--duration=-1"], "--duration: must be in");
+        assert_bad_input(&["rt-check", "--cpu", "9999"], "--cpu 9999: no such CPU");
+        assert_bad_input(
+            &["rt-check", "--rt-priority", "0"],
+            "--rt-priority: must be in 1..=99",
         );
     }
 }

@@ -13,6 +13,7 @@ pub mod paper;
 pub mod plot;
 pub mod plot_locus;
 pub mod rsi_server;
+pub mod rt;
 pub mod scenario;
 pub mod sim;
 pub mod target_law;

@@ -109,6 +109,8 @@ pub struct LiveConfig {
     pub stop_timeout: f64,
     /// SCHED_FIFO priority for the control loop thread (Linux; ignored if not permitted).
     pub rt_priority: Option<i32>,
+    /// Run the control loop only on this CPU (Linux `sched_setaffinity`); an error if refused.
+    pub cpu: Option<usize>,
 }
 
 impl LiveConfig {
@@ -153,6 +155,7 @@ impl LiveConfig {
             record: false,
             stop_timeout: 5.0,
             rt_priority: None,
+            cpu: None,
         }
     }
 
@@ -505,34 +508,7 @@ fn set_rt_priority(priority: i32) -> bool {
     realtime(priority).is_ok()
 }
 
-/// Give the calling thread real-time priority (`SCHED_FIFO` at `priority`, 1..=99) and lock
-/// the process's memory (no page faults in the cycle). Not fatal: returns why it failed (e.g.
-/// no `CAP_SYS_NICE`), for a warning.
-pub fn realtime(priority: i32) -> std::result::Result<(), String> {
-    if !(1..=99).contains(&priority) {
-        return Err(format!("--rt-priority {priority}: must be in 1..=99"));
-    }
-    #[cfg(target_os = "linux")]
-    {
-        let param = libc::sched_param {
-            sched_priority: priority,
-        };
-        // SAFETY: plain system calls on the calling thread/process with a valid argument.
-        let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-        if r != 0 {
-            return Err(format!("SCHED_FIFO: {}", std::io::Error::last_os_error()));
-        }
-        // SAFETY: as above.
-        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-            return Err(format!("mlockall: {}", std::io::Error::last_os_error()));
-        }
-        Ok(())
-    }
-    #[cfg(not(target_os = "linux"))]
-    {
-        Err("real-time priority is only supported on Linux".into())
-    }
-}
+pub use crate::rt::realtime;
 
 impl Live {
     /// Validate `cfg` and bind the measurement socket at `listen` (port 0: any free port).
@@ -587,6 +563,9 @@ impl Live {
             commands_dropped: AtomicU64::new(0),
             done: AtomicBool::new(false),
         });
+        if let Some(cpu) = cfg.cpu {
+            crate::rt::pin_to_cpu(cpu).map_err(LiveError::Config)?;
+        }
         let rt_applied = cfg.rt_priority.is_some_and(set_rt_priority);
 
         // Set-up: everything the loop needs, allocated now.

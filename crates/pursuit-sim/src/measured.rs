@@ -443,6 +443,23 @@ impl<'m> MeasuredRun<'m> {
         })
     }
 
+    /// Start over from the controller state `cs` (e.g. the robot's actual pose at the first
+    /// RSI datagram): a fresh tracking state (estimator, loss state machine), the stream and
+    /// the conveyor kept.
+    pub fn restart(&mut self, cs: &ControllerState) -> Result<(), String> {
+        let belt = self.state.belt.clone();
+        self.state = self.tracker.init(cs).map_err(|e| e.to_string())?;
+        if let Some(b) = belt {
+            self.tracker.use_belt(&mut self.state, b);
+        }
+        Ok(())
+    }
+
+    /// Whether the tracker has come to rest because the target was lost.
+    pub fn lost(&self) -> bool {
+        matches!(self.state.phase(), Phase::Stopped(StopReason::TargetLost))
+    }
+
     /// Conveyor mode: the source of the encoder and trigger events (made by
     /// [`ConveyorSetup::source`]; `truth` of [`MeasuredRun::tick`] should be its `truth`).
     pub fn set_conveyor(&mut self, source: ConveyorSource) {

@@ -30,6 +30,8 @@ use pursuit_core::rsi::{
 use pursuit_core::{forward_kinematics, Data, Model, MAX_DOF};
 use serde::Serialize;
 
+use crate::measured::MeasuredRun;
+use crate::measurement::ConveyorSource;
 use crate::scenario::{Hold, Mode, Scenario, TargetSource, Velocity};
 use crate::target_law::TargetLaw;
 
@@ -291,6 +293,10 @@ pub struct ServerStats {
     pub error_rms_m: f64,
     /// Largest |e| `[m]`.
     pub error_max_m: f64,
+    /// Measured-target scenarios: measurements the estimator took.
+    pub measurements_used: Option<u64>,
+    /// Measured-target scenarios: measurements it rejected (outliers, out of order).
+    pub measurements_rejected: Option<u64>,
     /// |e| at the last tracked cycle `[m]`.
     pub error_final_m: f64,
     /// Time after which |e| stayed below the settling threshold `[s]`.
@@ -305,6 +311,11 @@ pub struct ServerStats {
 pub struct RsiServer<'s> {
     model: &'s Model,
     law: &'s TargetLaw,
+    /// Measured-target scenarios: the simulated measurement stream (or conveyor) and the
+    /// estimator; the controller sees only the estimate.
+    measured: Option<MeasuredRun<'s>>,
+    /// Conveyor scenarios: the part on the belt (the truth instead of the law).
+    conveyor: Option<ConveyorSource>,
     ctrl: PursuitController<'s>,
     state: ControllerState,
     session: RsiSession,
@@ -394,9 +405,34 @@ impl<'s> RsiServer<'s> {
         }
         let ctrl = PursuitController::new(model, scenario.controller);
         let state = ctrl.init(&scenario.q0, &scenario.qd0);
+        // Measured-target mode, as in the offline simulation (everything allocated now; the
+        // tracking state starts over at the first datagram, from the robot's pose).
+        let conveyor = match scenario.measured.as_ref().and_then(|m| m.conveyor.as_ref()) {
+            Some(c) => {
+                let at = law.sample(c.params.trigger_time);
+                Some(
+                    c.source(at.position, at.orientation)
+                        .map_err(|e| ServerError::Scenario(format!("[conveyor]: {e}")))?,
+                )
+            }
+            None => None,
+        };
+        let measured = match &scenario.measured {
+            Some(setup) => {
+                let mut m = MeasuredRun::new(setup, ctrl, &state)
+                    .map_err(|e| ServerError::Scenario(format!("measured target: {e}")))?;
+                if let Some(c) = &conveyor {
+                    m.set_conveyor(c.clone());
+                }
+                Some(m)
+            }
+            None => None,
+        };
         Ok(RsiServer {
             model,
             law,
+            measured,
+            conveyor,
             ctrl,
             state,
             session,
@@ -473,6 +509,14 @@ impl<'s> RsiServer<'s> {
             self.ipoc0 = ipoc;
             self.prev_q = q;
             self.state = self.ctrl.init(&q, &[0.0; 6]);
+            if let Some(m) = self.measured.as_mut() {
+                if m.restart(&self.state).is_err() {
+                    // Cannot happen for a validated setup; never pursue without an estimator.
+                    self.phase = Phase::Holding;
+                    self.stop_cause = Some(StopCause::ControllerFault);
+                    return;
+                }
+            }
             self.phase = Phase::Tracking;
             self.period
         } else {
@@ -501,7 +545,7 @@ impl<'s> RsiServer<'s> {
             self.begin_stop(StopCause::Requested, t);
         }
         if self.phase == Phase::Tracking && t <= self.duration + 1e-9 {
-            let target = self.law.sample(t);
+            let target = self.truth(t);
             if target.is_finite() && forward_kinematics(self.model, &mut self.obs, &q).is_ok() {
                 let e = (target.position - self.obs.world_from_tool().translation.vector).norm();
                 self.tracking.record(t, e);
@@ -509,6 +553,40 @@ impl<'s> RsiServer<'s> {
         }
         match self.phase {
             Phase::Waiting | Phase::Holding => {}
+            Phase::Tracking if self.measured.is_some() => {
+                let t_cmd = t + self.delay as f64 * self.period;
+                if t_cmd > self.duration + 1e-9 {
+                    self.begin_stop(StopCause::TargetEnded, t);
+                } else {
+                    // The estimator's own loss handling (extrapolate, then a smooth stop) runs
+                    // inside the tracker; the measurements are those arrived by the time the
+                    // command takes effect (the offline simulation's tick time).
+                    let (law, conveyor) = (self.law, &self.conveyor);
+                    let truth = |t: f64| match conveyor {
+                        Some(c) => c.truth(t),
+                        None => law.sample(t),
+                    };
+                    let before = self.state.program;
+                    let (fault, lost) = match self.measured.as_mut() {
+                        Some(m) => {
+                            let out = m.tick(&mut self.state, t_cmd, &q, &qd[..6], dt, &truth);
+                            let lost = m.lost().then(|| m.report().target_lost_at.unwrap_or(t_cmd));
+                            (matches!(out.status, TickStatus::Fault(_)), lost)
+                        }
+                        None => (false, None),
+                    };
+                    if fault {
+                        self.controller_faults += 1;
+                        self.state.program = before;
+                        self.begin_stop(StopCause::ControllerFault, t);
+                    } else if let Some(lost_at) = lost {
+                        self.stop_cause.get_or_insert(StopCause::TargetLost);
+                        self.stop_at.get_or_insert(lost_at);
+                        self.phase = Phase::Holding;
+                        self.stopped_at = Some(t);
+                    }
+                }
+            }
             Phase::Tracking => {
                 let t_cmd = t + self.delay as f64 * self.period;
                 let target = self.law.sample(t_cmd);
@@ -540,6 +618,14 @@ impl<'s> RsiServer<'s> {
             self.ramp(&decel, dt, t);
         }
         self.command(t);
+    }
+
+    /// The true target at `t`: the law, or the part on the belt.
+    fn truth(&self, t: f64) -> pursuit_core::target::TargetState {
+        match &self.conveyor {
+            Some(c) => c.truth(t),
+            None => self.law.sample(t),
+        }
     }
 
     fn begin_stop(&mut self, cause: StopCause, t: f64) {
@@ -665,6 +751,8 @@ impl<'s> RsiServer<'s> {
                 0.0
             },
             error_max_m: tr.max,
+            measurements_used: self.measured.as_ref().map(|m| m.report().counters.accepted),
+            measurements_rejected: self.measured.as_ref().map(|m| m.report().counters.rejected),
             error_final_m: if tr.n > 0 { tr.last } else { 0.0 },
             settle_time_s,
             error_max_after_settle_m: settle_time_s.map(|_| tr.max_after),
