@@ -21,11 +21,20 @@ use pursuit_sim::scenario::{Scenario, TargetSource};
 use pursuit_sim::target_law::TargetLaw;
 
 #[derive(Clone, Copy, ValueEnum)]
-enum ClockArg {
+pub enum ClockArg {
     /// `t` is UNIX time (s) of the pose (clocks synchronised).
     Unix,
     /// Ignore `t`: the pose is taken to be true at its arrival.
     Arrival,
+}
+
+impl ClockArg {
+    pub fn mode(self) -> ClockMode {
+        match self {
+            ClockArg::Unix => ClockMode::Unix,
+            ClockArg::Arrival => ClockMode::Arrival,
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -319,9 +328,10 @@ pub fn run_send(a: LiveSendArgs) -> Result<ExitCode> {
     }
     let r = send(&cfg, &stop)?;
     eprintln!(
-        "live-send: {} lines ({} malformed) to {to}",
+        "live-send: {} lines ({} malformed) to {to}; time zero of the law at UNIX {:.6} s",
         r.sent + r.garbage,
-        r.garbage
+        r.garbage,
+        r.epoch_unix_s
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -14,6 +14,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use pursuit_core::rsi::TagNames;
 use pursuit_core::{ChainSpec, Model};
+use pursuit_sim::live::{unix_now, MeasurementReceiver};
 use pursuit_sim::rsi_server::{LatencyHistogram, RsiServer, ServerOptions};
 use pursuit_sim::scenario::{Mode, Scenario};
 
@@ -48,6 +49,13 @@ pub struct RsiArgs {
     /// Scenario: target law, controller (discrete, period = RSI cycle, hold = "position").
     #[arg(long)]
     scenario: PathBuf,
+    /// Take the target from measurements received here instead of the scenario's law: JSON
+    /// lines over UDP as for `pursuit live` (a camera, `pursuit live-send`).
+    #[arg(long, value_name = "ADDR:PORT")]
+    measurements: Option<String>,
+    /// Clock of the measurements' `t` (with --measurements).
+    #[arg(long, value_enum, default_value = "unix", requires = "measurements")]
+    clock: super::live::ClockArg,
     /// Write the run's statistics here (JSON).
     #[arg(long, value_name = "FILE")]
     stats_json: Option<PathBuf>,
@@ -124,11 +132,21 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
         window_deg: window,
         stop_decel: a.stop_decel.to_radians(),
     };
-    let mut server =
-        RsiServer::new(&scenario, &opts).with_context(|| format!("{}", a.scenario.display()))?;
+    let mut server = match a.measurements {
+        Some(_) => RsiServer::with_live_measurements(&scenario, &opts),
+        None => RsiServer::new(&scenario, &opts),
+    }
+    .with_context(|| format!("{}", a.scenario.display()))?;
     let socket = UdpSocket::bind(&a.listen)
         .with_context(|| format!("--listen {}: cannot bind", a.listen))?;
     let local = socket.local_addr()?;
+    let meas_socket = match &a.measurements {
+        Some(addr) => Some(
+            UdpSocket::bind(addr).with_context(|| format!("--measurements {addr}: cannot bind"))?,
+        ),
+        None => None,
+    };
+    let meas_local = meas_socket.as_ref().map(|s| s.local_addr()).transpose()?;
     let interrupts = interrupts()?;
     if let Some(cpu) = a.cpu {
         pin_to_cpu(cpu).map_err(|e| anyhow::anyhow!(e))?;
@@ -144,12 +162,27 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
     // Poll often enough to see Ctrl-C and the idle timeout; a datagram wakes us at once.
     let poll = Duration::from_secs_f64(a.idle_timeout.min(0.05));
     socket.set_read_timeout(Some(poll))?;
+    let target_from = match meas_local {
+        Some(m) => format!("measurements on udp {m} (JSON lines)"),
+        None => format!("scenario {}", a.scenario.display()),
+    };
     eprintln!(
-        "pursuit rsi: listening on udp {local} for {} ({}), scenario {}",
-        robot.name,
-        a.robot,
-        a.scenario.display()
+        "pursuit rsi: listening on udp {local} for {} ({}), target from {target_from}",
+        robot.name, a.robot,
     );
+    // Time zero of the server's clock: measurements are stamped on it as they arrive.
+    let epoch = Instant::now();
+    let receiver = match meas_socket {
+        Some(s) => Some(MeasurementReceiver::spawn(
+            s,
+            epoch,
+            unix_now(),
+            a.clock.mode(),
+            0.05,
+            1024,
+        )?),
+        None => None,
+    };
 
     let stamped = stamp::enable(&socket);
     let mut from_arrival = LatencyHistogram::new(50_000, (period_s(&scenario) * 1e9) as u64);
@@ -178,8 +211,14 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
             Ok((n, from, waited_ns)) => {
                 let t_rx = Instant::now();
                 last_rx = Some(t_rx);
+                if let Some(r) = &receiver {
+                    while let Some(m) = r.try_recv() {
+                        server.on_measurement(&m);
+                    }
+                }
+                let now = t_rx.duration_since(epoch).as_secs_f64();
                 let sent = server
-                    .on_datagram(&buf[..n])
+                    .on_datagram_at(&buf[..n], now)
                     .map(|reply| socket.send_to(reply, from));
                 match sent {
                     Some(Ok(_)) => {
@@ -227,6 +266,7 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
         }
     };
 
+    let rx_counters = receiver.map(MeasurementReceiver::stop);
     let stats = server.stats();
     eprintln!(
         "pursuit rsi: {exit}: {} cycles, {} late replies, {} malformed; reply latency p50 {:.0} \
@@ -248,6 +288,18 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
             stats
                 .settle_time_s
                 .map_or("never".into(), |s| format!("at {s:.3} s"))
+        );
+    }
+    if let Some(used) = stats.measurements_used {
+        let lines = rx_counters.map_or(String::new(), |c| {
+            format!(
+                "; {} lines received, {} malformed, {} dropped (queue full)",
+                c.lines, c.malformed, c.queue_overflow
+            )
+        });
+        eprintln!(
+            "pursuit rsi: measurements used {used}, rejected {}{lines}",
+            stats.measurements_rejected.unwrap_or(0)
         );
     }
     if stamped {
@@ -277,6 +329,11 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
                     from_arrival.max_us().into(),
                 );
                 m.insert("late_from_arrival".into(), from_arrival.late().into());
+            }
+            if let Some(c) = &rx_counters {
+                m.insert("measurement_lines".into(), c.lines.into());
+                m.insert("malformed_measurement_lines".into(), c.malformed.into());
+                m.insert("measurement_queue_overflow".into(), c.queue_overflow.into());
             }
             m.insert("exit_reason".into(), exit.into());
             m.insert("send_errors".into(), send_errors.into());

@@ -189,7 +189,7 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
         Some(p) => {
             let f = File::create(p).with_context(|| format!("--trace {}", p.display()))?;
             let mut w = BufWriter::with_capacity(1 << 16, f);
-            writeln!(w, "t,a1,a2,a3,a4,a5,a6")?;
+            writeln!(w, "t,a1,a2,a3,a4,a5,a6,unix")?;
             Some(w)
         }
         None => None,
@@ -266,9 +266,12 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
         if let Some(w) = trace.as_mut() {
             let d = sim.actual_deg();
             let t = (sim.ipoc() - cfg.ipoc_start) as f64 * 1e-3;
+            let unix = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0.0, |d| d.as_secs_f64());
             writeln!(
                 w,
-                "{t:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}",
+                "{t:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{unix:.6}",
                 d[0], d[1], d[2], d[3], d[4], d[5]
             )?;
         }

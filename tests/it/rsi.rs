@@ -390,6 +390,55 @@ mod server {
         assert_eq!(server.stats().malformed, 1000);
     }
 
+    /// The measured-target servers allocate nothing per cycle either: the scenario's camera
+    /// stream with its estimator, and live measurements handed in between datagrams.
+    #[test]
+    fn measured_server_cycles_allocate_nothing() {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("examples/scenarios/rsi_kr30_camera.toml");
+        let scenario = Scenario::from_file(&path).unwrap();
+        let TargetSource::Law(law) = &scenario.target;
+        for live in [false, true] {
+            let opts = ServerOptions::default();
+            let mut server = if live {
+                RsiServer::with_live_measurements(&scenario, &opts).unwrap()
+            } else {
+                RsiServer::new(&scenario, &opts).unwrap()
+            };
+            let mut sim = robot(start_deg(&scenario), 90.0);
+            let mut rob = DatagramBuf::<2048>::new();
+            let mut cycle = |k: u64, server: &mut RsiServer, sim: &mut RobotControllerSim| {
+                let t = k as f64 * 0.004;
+                if k.is_multiple_of(8) {
+                    let p = law.sample(t - 0.05);
+                    server.on_measurement(&pursuit_core::estimator::Measurement {
+                        t_measured: t - 0.05,
+                        t_arrival: t,
+                        position: p.position,
+                        orientation: None,
+                    });
+                }
+                let bytes = rob.fill(|b| sim.write_datagram(b)).unwrap();
+                if let Some(reply) = server.on_datagram_at(bytes, t) {
+                    sim.on_reply(reply);
+                }
+                sim.end_cycle();
+            };
+            for k in 0..50 {
+                cycle(k, &mut server, &mut sim);
+            }
+            let count = allocations_in(|| {
+                for k in 50..1050 {
+                    cycle(k, &mut server, &mut sim);
+                }
+            });
+            assert_eq!(count, 0, "live {live}: {count} allocations");
+            let st = server.stats();
+            assert!(st.measurements_used.unwrap() > 100, "live {live}: {st:?}");
+            assert_eq!(st.stop_cause, None, "live {live}: {st:?}");
+        }
+    }
+
     #[test]
     fn target_loss_ramps_the_robot_to_rest_within_its_limits() {
         // The law turns NaN at t = 1.5 s (sqrt of a negative number).
@@ -675,6 +724,135 @@ mod live {
         let off_max = summary.max_error_after_settle_m.unwrap();
         assert!((f(&s, "error_max_after_settle_m") - off_max).abs() < 1e-3);
         assert!((f(&s, "error_final_m") - summary.final_error_m).abs() < 1e-3);
+    }
+
+    /// A camera's measurements over UDP (`pursuit live-send`, the scenario's 30 Hz / 50 ms /
+    /// 1 mm model) drive the robot through `pursuit rsi --measurements`: after the start the
+    /// tool tracks the true law as closely as the offline simulation of the same camera does.
+    #[test]
+    fn rsi_with_live_camera_measurements_tracks_like_the_offline_simulation() {
+        let _cpu = crate::common::realtime();
+        let dir = temp_dir("camera");
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("examples/scenarios/rsi_kr30_camera.toml");
+        let scenario = Scenario::from_file(&path).unwrap();
+        let (srv_json, trace) = (dir.join("server.json"), dir.join("trace.csv"));
+        let mut server = Command::new(bin())
+            .args([
+                "rsi",
+                "--listen",
+                "127.0.0.1:0",
+                "--measurements",
+                "127.0.0.1:0",
+            ])
+            .args(["--robot", "kr30-3", "--scenario", path.to_str().unwrap()])
+            .args(["--window-deg", "120", "--rt-priority", "10"])
+            .args(["--stats-json", srv_json.to_str().unwrap()])
+            .stdin(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("runs pursuit rsi");
+        let mut err = BufReader::new(server.stderr.take().unwrap());
+        let mut first = String::new();
+        err.read_line(&mut first).unwrap();
+        let addr_after = |key: &str| -> String {
+            first
+                .split(key)
+                .nth(1)
+                .and_then(|r| r.split_whitespace().next())
+                .unwrap_or_else(|| panic!("no {key:?} in {first:?}"))
+                .to_string()
+        };
+        let (rsi_addr, meas_addr) = (
+            addr_after("listening on udp "),
+            addr_after("measurements on udp "),
+        );
+        let server_err = std::thread::spawn(move || {
+            let mut s = first;
+            let _ = err.read_to_string(&mut s);
+            s
+        });
+        let sender = Command::new(bin())
+            .args([
+                "live-send",
+                "--to",
+                &meas_addr,
+                "--scenario",
+                path.to_str().unwrap(),
+            ])
+            .args(["--duration", "7"])
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("runs pursuit live-send");
+        let sim = Command::new(bin())
+            .args(["rsi-sim", "--connect", &rsi_addr, &start_arg(&scenario)])
+            .args(["--T", "0.018", "--zeta", "0.55", "--cycle-ms", "4"])
+            .args([
+                "--window-deg",
+                "120",
+                "--duration",
+                "6",
+                "--rt-priority",
+                "10",
+            ])
+            .args(["--trace", trace.to_str().unwrap()])
+            .output()
+            .expect("runs pursuit rsi-sim");
+        let sent = sender.wait_with_output().unwrap();
+        let sent_err = String::from_utf8_lossy(&sent.stderr).to_string();
+        let status = wait(&mut server, "pursuit rsi", Duration::from_secs(10));
+        let server_err = server_err.join().unwrap();
+        println!(
+            "{}{server_err}{sent_err}",
+            String::from_utf8_lossy(&sim.stderr)
+        );
+        assert!(sim.status.success() && sent.status.success() && status.success());
+        let s = json(&srv_json);
+        assert_eq!(s["malformed_measurement_lines"].as_u64(), Some(0), "{s}");
+        assert_eq!(s["measurement_queue_overflow"].as_u64(), Some(0), "{s}");
+        assert!(s["measurements_used"].as_u64().unwrap() > 150, "{s}");
+        assert_eq!(s["stop_cause"], Value::Null, "{s}");
+
+        // The law's time zero is the sender's; the trace's last column is the UNIX time of
+        // each robot cycle.
+        let epoch: f64 = sent_err
+            .split("time zero of the law at UNIX ")
+            .nth(1)
+            .and_then(|r| r.split_whitespace().next())
+            .and_then(|x| x.parse().ok())
+            .unwrap_or_else(|| panic!("no epoch in {sent_err:?}"));
+        let rows: Vec<(f64, [f64; 6])> = std::fs::read_to_string(&trace)
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+                let mut a = [0.0; 6];
+                a.copy_from_slice(&v[1..7]);
+                (v[7] - epoch, a)
+            })
+            .collect();
+        let live = tool_errors(&scenario, &rows);
+        let (off, _) = offline_errors(&scenario);
+        let rms = |v: &[(f64, f64)], from: f64, to: f64| {
+            let w: Vec<f64> = v
+                .iter()
+                .filter(|(t, _)| *t >= from && *t < to)
+                .map(|x| x.1)
+                .collect();
+            (
+                (w.iter().map(|e| e * e).sum::<f64>() / w.len() as f64).sqrt(),
+                w.len(),
+            )
+        };
+        let end = rows.last().unwrap().0;
+        let ((rms_live, n), (rms_off, _)) = (rms(&live, 2.0, end), rms(&off, 2.0, end));
+        println!(
+            "rsi with live camera measurements, 2 s to {end:.2} s ({n} cycles): rms |e| \
+             {rms_live:.6e} m vs {rms_off:.6e} m offline"
+        );
+        assert!(n > 800, "{n}");
+        assert!((rms_live - rms_off).abs() < 1e-3, "{rms_live} vs {rms_off}");
     }
 
     #[test]

@@ -390,11 +390,113 @@ pub struct Live {
 }
 
 struct Shared {
+    commands_dropped: AtomicU64,
+}
+
+/// Counters of the receiver thread.
+#[derive(Default)]
+struct RxShared {
     lines: AtomicU64,
     malformed: AtomicU64,
     overflow: AtomicU64,
-    commands_dropped: AtomicU64,
     done: AtomicBool,
+}
+
+/// Measurement lines received over UDP on a thread of their own, handed to the control loop
+/// through a bounded queue (allocated at start-up: taking a measurement allocates nothing).
+/// Each is stamped with its arrival on the loop's clock (seconds since `epoch`); its `t` maps
+/// to that clock as the [`ClockMode`] says. Malformed lines are counted and logged to stderr
+/// (the first 20, then every 100th), never fatal.
+pub struct MeasurementReceiver {
+    rx: Receiver<Measurement>,
+    shared: Arc<RxShared>,
+    thread: Option<thread::JoinHandle<()>>,
+}
+
+/// What the receiver counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct ReceiverCounters {
+    /// Lines received.
+    pub lines: u64,
+    /// Lines that were not a valid measurement.
+    pub malformed: u64,
+    /// Measurements dropped because the queue was full.
+    pub queue_overflow: u64,
+}
+
+impl MeasurementReceiver {
+    /// Start receiving on `socket` (its read timeout bounds how long [`stop`](Self::stop)
+    /// waits; one is set if it has none). `epoch`/`epoch_unix`: the loop's time zero on the
+    /// monotonic and the UNIX clock. `future_tolerance` `[s]`: a `t` further in the future of
+    /// the arrival is malformed (clocks not synchronised). `capacity`: queue length.
+    pub fn spawn(
+        socket: UdpSocket,
+        epoch: Instant,
+        epoch_unix: f64,
+        clock: ClockMode,
+        future_tolerance: f64,
+        capacity: usize,
+    ) -> std::io::Result<MeasurementReceiver> {
+        if socket.read_timeout()?.is_none() {
+            socket.set_read_timeout(Some(Duration::from_millis(50)))?;
+        }
+        let (tx, rx) = sync_channel::<Measurement>(capacity.max(1));
+        let shared = Arc::new(RxShared::default());
+        let thread = {
+            let shared = Arc::clone(&shared);
+            thread::Builder::new()
+                .name("measurements-rx".into())
+                .spawn(move || {
+                    receive(
+                        socket,
+                        tx,
+                        &shared,
+                        epoch,
+                        epoch_unix,
+                        clock,
+                        future_tolerance,
+                    )
+                })?
+        };
+        Ok(MeasurementReceiver {
+            rx,
+            shared,
+            thread: Some(thread),
+        })
+    }
+
+    /// The next queued measurement, if any (allocation-free).
+    pub fn try_recv(&self) -> Option<Measurement> {
+        self.rx.try_recv().ok()
+    }
+
+    /// The counters so far.
+    pub fn counters(&self) -> ReceiverCounters {
+        ReceiverCounters {
+            lines: self.shared.lines.load(Ordering::Relaxed),
+            malformed: self.shared.malformed.load(Ordering::Relaxed),
+            queue_overflow: self.shared.overflow.load(Ordering::Relaxed),
+        }
+    }
+
+    /// Stop the thread and wait for it; returns the final counters.
+    pub fn stop(mut self) -> ReceiverCounters {
+        self.shutdown();
+        self.counters()
+    }
+
+    fn shutdown(&mut self) {
+        self.shared.done.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for MeasurementReceiver {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
 }
 
 enum OutMsg {
@@ -497,7 +599,8 @@ impl RobotSim {
     }
 }
 
-fn unix_now() -> f64 {
+/// UNIX time now `[s]`.
+pub fn unix_now() -> f64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64())
@@ -557,11 +660,7 @@ impl Live {
         let n = cfg.model.nq();
         let h = cfg.period;
         let shared = Arc::new(Shared {
-            lines: AtomicU64::new(0),
-            malformed: AtomicU64::new(0),
-            overflow: AtomicU64::new(0),
             commands_dropped: AtomicU64::new(0),
-            done: AtomicBool::new(false),
         });
         if let Some(cpu) = cfg.cpu {
             crate::rt::pin_to_cpu(cpu).map_err(LiveError::Config)?;
@@ -603,20 +702,18 @@ impl Live {
             ..TimingStats::default()
         };
 
-        let (meas_tx, meas_rx) = sync_channel::<Measurement>(1024);
         let (out_tx, out_rx) = sync_channel::<OutMsg>(4096);
         let epoch = Instant::now();
         let epoch_unix = unix_now();
 
-        let receiver = {
-            let shared = Arc::clone(&shared);
-            let socket = socket.try_clone()?;
-            let clock = cfg.clock;
-            let tol = cfg.future_tolerance;
-            thread::Builder::new()
-                .name("live-rx".into())
-                .spawn(move || receive(socket, meas_tx, &shared, epoch, epoch_unix, clock, tol))?
-        };
+        let receiver = MeasurementReceiver::spawn(
+            socket.try_clone()?,
+            epoch,
+            epoch_unix,
+            cfg.clock,
+            cfg.future_tolerance,
+            1024,
+        )?;
         let writer = {
             let shared = Arc::clone(&shared);
             let out = cfg.out.clone();
@@ -654,7 +751,7 @@ impl Live {
                 stop_requested = true;
                 tracker.request_stop(&mut ts, &cs);
             }
-            while let Ok(m) = meas_rx.try_recv() {
+            while let Some(m) = receiver.try_recv() {
                 tracker.measurement(&mut ts, &m);
                 if measurements.len() < measurements.capacity() {
                     measurements.push((k, m));
@@ -732,9 +829,8 @@ impl Live {
             }
             k += 1;
         }
-        shared.done.store(true, Ordering::Relaxed);
         drop(out_tx);
-        let _ = receiver.join();
+        let rx_counters = receiver.stop();
         let _ = writer.join();
 
         timing.period_jitter = jitter_h.dist();
@@ -747,9 +843,9 @@ impl Live {
         Ok(LiveReport {
             timing,
             epoch_unix_s: epoch_unix,
-            lines: shared.lines.load(Ordering::Relaxed),
-            malformed: shared.malformed.load(Ordering::Relaxed),
-            queue_overflow: shared.overflow.load(Ordering::Relaxed),
+            lines: rx_counters.lines,
+            malformed: rx_counters.malformed,
+            queue_overflow: rx_counters.queue_overflow,
             measurements_used: counters.accepted,
             rejected_measurements: counters.rejected,
             stale_measurements: counters.stale,
@@ -777,7 +873,7 @@ impl Live {
 fn receive(
     socket: UdpSocket,
     tx: SyncSender<Measurement>,
-    shared: &Shared,
+    shared: &RxShared,
     epoch: Instant,
     epoch_unix: f64,
     clock: ClockMode,

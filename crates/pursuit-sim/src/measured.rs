@@ -14,7 +14,8 @@ use pursuit_core::control::tracking::{
     DEFAULT_REACQUIRE_BLEND, DEFAULT_STOP_DECEL,
 };
 use pursuit_core::estimator::{
-    BeltParams, BeltTracker, Counters, EstimatorConfig, EstimatorKind, EstimatorParams, Measurement,
+    BeltParams, BeltTracker, Counters, EstimatorConfig, EstimatorKind, EstimatorParams,
+    Measurement, UpdateOutcome,
 };
 use pursuit_core::{Model, TargetState};
 use serde::Deserialize;
@@ -410,6 +411,8 @@ pub struct MeasuredReport {
 
 /// The per-run state of the measured mode: the stream, the tracker and its state.
 pub struct MeasuredRun<'m> {
+    /// Measurements come from outside ([`MeasuredRun::measurement`]), not from the scenario.
+    external: bool,
     stream: Option<MeasurementStream>,
     conveyor: Option<ConveyorSource>,
     tracker: Tracker<'m>,
@@ -436,11 +439,35 @@ impl<'m> MeasuredRun<'m> {
             );
         }
         Ok(MeasuredRun {
+            external: false,
             stream,
             conveyor: None,
             tracker,
             state,
         })
+    }
+
+    /// Measurements from outside (a camera over UDP): no simulated stream; each is given with
+    /// [`MeasuredRun::measurement`] and the tick only runs the tracker.
+    pub fn external(
+        tracking: TrackingParams,
+        controller: pursuit_core::control::controller::PursuitController<'m>,
+        cs: &ControllerState,
+    ) -> Result<MeasuredRun<'m>, String> {
+        let tracker = Tracker::new(controller, tracking).map_err(|e| e.to_string())?;
+        let state = tracker.init(cs).map_err(|e| e.to_string())?;
+        Ok(MeasuredRun {
+            external: true,
+            stream: None,
+            conveyor: None,
+            tracker,
+            state,
+        })
+    }
+
+    /// Give the estimator one measurement (external mode; allocation-free).
+    pub fn measurement(&mut self, m: &Measurement) -> UpdateOutcome {
+        self.tracker.measurement(&mut self.state, m)
     }
 
     /// Start over from the controller state `cs` (e.g. the robot's actual pose at the first
@@ -492,6 +519,9 @@ impl<'m> MeasuredRun<'m> {
                     }
                 }
             }
+            return self.tracker.step(cs, &mut self.state, t, q, qd, dt).out;
+        }
+        if self.external {
             return self.tracker.step(cs, &mut self.state, t, q, qd, dt).out;
         }
         match self.stream.as_mut() {

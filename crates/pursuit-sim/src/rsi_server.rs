@@ -316,6 +316,10 @@ pub struct RsiServer<'s> {
     measured: Option<MeasuredRun<'s>>,
     /// Conveyor scenarios: the part on the belt (the truth instead of the law).
     conveyor: Option<ConveyorSource>,
+    /// Live measurements (a camera over UDP): no truth, the tick time is the server's clock.
+    external: bool,
+    /// The server's clock at the datagram being handled `[s]` (live measurements).
+    now: f64,
     ctrl: PursuitController<'s>,
     state: ControllerState,
     session: RsiSession,
@@ -433,6 +437,8 @@ impl<'s> RsiServer<'s> {
             law,
             measured,
             conveyor,
+            external: false,
+            now: 0.0,
             ctrl,
             state,
             session,
@@ -457,6 +463,46 @@ impl<'s> RsiServer<'s> {
             // Up to 50 ms in 1 µs bins (200 kB, once).
             latency: LatencyHistogram::new(50_000, (period * 1e9) as u64),
         })
+    }
+
+    /// A server whose target comes from live measurements ([`RsiServer::on_measurement`], e.g.
+    /// a camera's JSON lines over UDP) instead of the scenario's law: the scenario gives the
+    /// controller, its `[estimator]` (noise defaults from `[measurement]`) and the stop
+    /// deceleration; its `[target]`, `[measurement]` stream, `[conveyor]` and duration are not
+    /// used. Datagrams must be given with [`RsiServer::on_datagram_at`]; the pursuit runs until
+    /// the target is lost or a stop is requested. No tracking error is recorded (no truth).
+    pub fn with_live_measurements(
+        scenario: &'s Scenario,
+        opts: &ServerOptions,
+    ) -> Result<RsiServer<'s>, ServerError> {
+        let mut server = RsiServer::new(scenario, opts)?;
+        let tracking = crate::live::LiveConfig::from_scenario(scenario).tracking;
+        server.measured = Some(
+            MeasuredRun::external(tracking, server.ctrl, &server.state)
+                .map_err(|e| ServerError::Scenario(format!("live measurements: {e}")))?,
+        );
+        server.conveyor = None;
+        server.external = true;
+        Ok(server)
+    }
+
+    /// Give the estimator a live measurement, stamped on the clock of
+    /// [`RsiServer::on_datagram_at`] (allocation-free; ignored unless made by
+    /// [`RsiServer::with_live_measurements`]).
+    pub fn on_measurement(&mut self, m: &pursuit_core::estimator::Measurement) {
+        if !self.external {
+            return;
+        }
+        if let Some(r) = self.measured.as_mut() {
+            r.measurement(m);
+        }
+    }
+
+    /// Handle one datagram received at `now` on the server's clock `[s]` (the clock the live
+    /// measurements are stamped on). Otherwise as [`RsiServer::on_datagram`].
+    pub fn on_datagram_at(&mut self, bytes: &[u8], now: f64) -> Option<&[u8]> {
+        self.now = now;
+        self.on_datagram(bytes)
     }
 
     /// Handle one datagram; returns the reply to send (`None`: nothing to answer). Never
@@ -544,7 +590,7 @@ impl<'s> RsiServer<'s> {
         if self.stop_requested && self.phase == Phase::Tracking {
             self.begin_stop(StopCause::Requested, t);
         }
-        if self.phase == Phase::Tracking && t <= self.duration + 1e-9 {
+        if self.phase == Phase::Tracking && !self.external && t <= self.duration + 1e-9 {
             let target = self.truth(t);
             if target.is_finite() && forward_kinematics(self.model, &mut self.obs, &q).is_ok() {
                 let e = (target.position - self.obs.world_from_tool().translation.vector).norm();
@@ -554,8 +600,11 @@ impl<'s> RsiServer<'s> {
         match self.phase {
             Phase::Waiting | Phase::Holding => {}
             Phase::Tracking if self.measured.is_some() => {
-                let t_cmd = t + self.delay as f64 * self.period;
-                if t_cmd > self.duration + 1e-9 {
+                // Live measurements: the estimate at the server's clock when the command takes
+                // effect; a scenario's stream: the offline simulation's tick time.
+                let base = if self.external { self.now } else { t };
+                let t_cmd = base + self.delay as f64 * self.period;
+                if !self.external && t_cmd > self.duration + 1e-9 {
                     self.begin_stop(StopCause::TargetEnded, t);
                 } else {
                     // The estimator's own loss handling (extrapolate, then a smooth stop) runs
