@@ -143,9 +143,9 @@ fn verdict(r: &HostReport, reply_s: f64) -> String {
         );
     }
     format!(
-        "verdict: does not keep the {} ms cycle reliably: {} wake-ups and {} stalls of a whole \
-         cycle; at {} us per reply expect about {} late replies per 10 minutes from stalls \
-         alone{}",
+        "verdict: does not keep the {} ms cycle reliably: wake-ups a whole cycle late: {}, \
+         stalls of a whole cycle: {}; at {} us per reply expect about {} late replies per 10 \
+         minutes from stalls alone{}",
         fmt(r.cycle_ms),
         r.wake.over_cycle,
         r.stall.over_cycle,

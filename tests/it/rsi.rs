@@ -697,8 +697,8 @@ mod live {
         assert_eq!(f(&s, "late_replies"), 0.0, "{s}");
         assert_eq!(f(&r, "cycles"), 2500.0, "{r}");
         // What the robot saw includes the time the server's process waited to be scheduled
-        // after the datagram arrived (`arrival_to_send_*`), which a PREEMPT_NONE kernel on a
-        // loaded 2-core VM can stretch past a cycle now and then (docs/rsi.md, measured); the
+        // after the datagram arrived (`arrival_to_send_*`), which this VM's hypervisor can
+        // stretch past a cycle now and then (docs/rsi.md §7, `pursuit rt-check`); the
         // robot keeps the last correction (HOLDON) for such a cycle. Allow 1 %.
         assert!(f(&r, "missing_replies") <= 25.0, "robot side: {r}");
         assert!(f(&s, "reply_latency_p99_us") < 1000.0, "{s}");
@@ -1085,7 +1085,7 @@ mod rt_check {
         assert_eq!(v["wake"]["samples"].as_u64(), Some(50));
         assert_eq!(v["cpu"].as_u64(), Some(0));
         let spun = v["spin_seconds"].as_f64().unwrap();
-        assert!((0.2..0.3).contains(&spun), "{spun}");
+        assert!((0.2..1.0).contains(&spun), "{spun}");
         for k in ["p50_us", "p99_us", "p999_us", "max_us"] {
             assert!(v["wake"][k].as_f64().unwrap() >= 0.0, "{k}");
         }

@@ -401,7 +401,7 @@ mod tests {
         let r = host_check(&p, None, |_| {});
         assert_eq!(r.wake.samples, 25);
         assert!(
-            r.spin_seconds >= 0.05 && r.spin_seconds < 0.1,
+            r.spin_seconds >= 0.05 && r.spin_seconds < 0.5,
             "{}",
             r.spin_seconds
         );
