@@ -1,6 +1,9 @@
 //! `pursuit`: the command-line tool. Every subcommand lives in `cmd/`; errors reach `main`
 //! as `anyhow` chains and leave as one line on stderr with exit code 2.
 
+// The subcommands' doc comments are their `--help` texts: `[deg]` is a unit, `<case>` a placeholder.
+#![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
+
 mod cmd;
 
 use std::process::ExitCode;

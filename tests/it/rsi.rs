@@ -106,7 +106,7 @@ mod server {
     use pursuit_core::control::drive::DriveParams;
     use pursuit_core::rsi::{DatagramBuf, RobotControllerSim, SimConfig, SimStatus};
     use pursuit_core::{forward_kinematics, Data};
-    use pursuit_sim::rsi_server::{RsiServer, ServerOptions, StopCause};
+    use pursuit_sim::rsi_server::{RsiServer, ServerOptions, ServerStats, StopCause};
     use pursuit_sim::scenario::{LoadOptions, Scenario, TargetSource};
     use pursuit_sim::sim::{self, Sample, Summary, TraceSink};
 
@@ -232,23 +232,29 @@ mod server {
         ((sa / n as f64).sqrt(), (sb / n as f64).sqrt(), d, n)
     }
 
-    #[test]
-    fn server_loop_equals_the_offline_simulation() {
-        let _cpu = crate::common::heavy();
-        let scenario = scenario_with(|t| t);
+    /// Serve `scenario` in-process to the simulated robot (window ±120°) for `cycles` cycles:
+    /// the tool's |e| against the law at each cycle, and the server's statistics.
+    fn serve_in_process(s: &Scenario, cycles: usize) -> (Vec<(f64, f64)>, ServerStats) {
         let opts = ServerOptions {
             window_deg: [120.0; 6],
             ..ServerOptions::default()
         };
-        let mut server = RsiServer::new(&scenario, &opts).unwrap();
-        let mut sim = robot(start_deg(&scenario), 120.0);
-        let trace = run(&mut server, &mut sim, 2500, |_, _| {});
+        let mut server = RsiServer::new(s, &opts).unwrap();
+        let mut sim = robot(start_deg(s), 120.0);
+        let trace = run(&mut server, &mut sim, cycles, |_, _| {});
         let timed: Vec<(f64, [f64; 6])> = trace
             .iter()
             .enumerate()
             .map(|(k, a)| (k as f64 * 0.004, *a))
             .collect();
-        let live = tool_errors(&scenario, &timed);
+        (tool_errors(s, &timed), server.stats())
+    }
+
+    #[test]
+    fn server_loop_equals_the_offline_simulation() {
+        let _cpu = crate::common::heavy();
+        let scenario = scenario_with(|t| t);
+        let (live, st) = serve_in_process(&scenario, 2500);
         let (off, summary) = offline_errors(&scenario);
         let (rms_live, rms_off, max_diff, n) = compare(&live, &off, 1.0);
         println!(
@@ -258,7 +264,6 @@ mod server {
         );
         assert!(n > 2000);
         assert!(max_diff < 1e-4, "{max_diff}");
-        let st = server.stats();
         assert_eq!(st.cycles, 2500);
         assert!(st.window_clamped == 0 && st.limit_clamped == 0, "{st:?}");
         // The server sees AIPos printed with 6 decimals (1e-6 deg).
@@ -279,22 +284,9 @@ mod server {
             .join("examples/scenarios/rsi_kr30_camera.toml");
         let scenario = Scenario::from_file(&path).unwrap();
         assert!(scenario.measured.is_some());
-        let opts = ServerOptions {
-            window_deg: [120.0; 6],
-            ..ServerOptions::default()
-        };
-        let mut server = RsiServer::new(&scenario, &opts).unwrap();
-        let mut sim = robot(start_deg(&scenario), 120.0);
-        let trace = run(&mut server, &mut sim, 2500, |_, _| {});
-        let timed: Vec<(f64, [f64; 6])> = trace
-            .iter()
-            .enumerate()
-            .map(|(k, a)| (k as f64 * 0.004, *a))
-            .collect();
-        let live = tool_errors(&scenario, &timed);
+        let (live, st) = serve_in_process(&scenario, 2500);
         let (off, summary) = offline_errors(&scenario);
         let (rms_live, rms_off, max_diff, n) = compare(&live, &off, 1.0);
-        let st = server.stats();
         println!(
             "rsi camera in-process vs offline, t >= 1 s ({n} ticks): rms |e| {rms_live:.6e} vs \
              {rms_off:.6e} m, max difference {max_diff:.3e} m; measurements {:?} vs {}",
@@ -548,6 +540,13 @@ mod live {
     /// Start `pursuit rsi` on a free port; returns the child, its address and a thread
     /// collecting the rest of its stderr.
     fn spawn_server(args: &[&str]) -> (Child, String, JoinHandle<String>) {
+        let (child, first, rest) = spawn_server_line(args);
+        (child, address_after(&first, "listening on udp "), rest)
+    }
+
+    /// Start `pursuit rsi` on a free port; returns the child, the first line it printed
+    /// (its addresses) and a thread collecting all of its stderr.
+    fn spawn_server_line(args: &[&str]) -> (Child, String, JoinHandle<String>) {
         let mut child = Command::new(bin())
             .args(["rsi", "--listen", "127.0.0.1:0"])
             .args(args)
@@ -558,18 +557,22 @@ mod live {
         let mut err = BufReader::new(child.stderr.take().unwrap());
         let mut first = String::new();
         err.read_line(&mut first).unwrap();
-        let addr = first
-            .split("listening on udp ")
-            .nth(1)
-            .and_then(|r| r.split_whitespace().next())
-            .unwrap_or_else(|| panic!("no address in {first:?}"))
-            .to_string();
+        let line = first.clone();
         let rest = std::thread::spawn(move || {
             let mut s = first;
             let _ = err.read_to_string(&mut s);
             s
         });
-        (child, addr, rest)
+        (child, line, rest)
+    }
+
+    /// The address printed after `key` in `line`.
+    fn address_after(line: &str, key: &str) -> String {
+        line.split(key)
+            .nth(1)
+            .and_then(|r| r.split_whitespace().next())
+            .unwrap_or_else(|| panic!("no {key:?} in {line:?}"))
+            .to_string()
     }
 
     /// Run `attempt` up to three times until the server reports no late reply and a maximum
@@ -737,41 +740,22 @@ mod live {
             .join("examples/scenarios/rsi_kr30_camera.toml");
         let scenario = Scenario::from_file(&path).unwrap();
         let (srv_json, trace) = (dir.join("server.json"), dir.join("trace.csv"));
-        let mut server = Command::new(bin())
-            .args([
-                "rsi",
-                "--listen",
-                "127.0.0.1:0",
-                "--measurements",
-                "127.0.0.1:0",
-            ])
-            .args(["--robot", "kr30-3", "--scenario", path.to_str().unwrap()])
-            .args(["--window-deg", "120", "--rt-priority", "10"])
-            .args(["--stats-json", srv_json.to_str().unwrap()])
-            .stdin(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("runs pursuit rsi");
-        let mut err = BufReader::new(server.stderr.take().unwrap());
-        let mut first = String::new();
-        err.read_line(&mut first).unwrap();
-        let addr_after = |key: &str| -> String {
-            first
-                .split(key)
-                .nth(1)
-                .and_then(|r| r.split_whitespace().next())
-                .unwrap_or_else(|| panic!("no {key:?} in {first:?}"))
-                .to_string()
-        };
-        let (rsi_addr, meas_addr) = (
-            addr_after("listening on udp "),
-            addr_after("measurements on udp "),
-        );
-        let server_err = std::thread::spawn(move || {
-            let mut s = first;
-            let _ = err.read_to_string(&mut s);
-            s
-        });
+        let (mut server, first, server_err) = spawn_server_line(&[
+            "--measurements",
+            "127.0.0.1:0",
+            "--robot",
+            "kr30-3",
+            "--scenario",
+            path.to_str().unwrap(),
+            "--window-deg",
+            "120",
+            "--rt-priority",
+            "10",
+            "--stats-json",
+            srv_json.to_str().unwrap(),
+        ]);
+        let rsi_addr = address_after(&first, "listening on udp ");
+        let meas_addr = address_after(&first, "measurements on udp ");
         let sender = Command::new(bin())
             .args([
                 "live-send",

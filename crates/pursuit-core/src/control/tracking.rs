@@ -10,7 +10,7 @@
 //!    Ctrl-C) → `Stopping`, then `Stopped` once the program is at rest. A stop is final: the
 //!    robot does not resume by itself after a loss.
 //! 3. **Law**: the pursuit law (5) on the estimate (with its `ṙ_d, r̈_d` feed-forward), or the
-//!    [`baseline`](super::baseline) servo on the latest used measurement (no feed-forward).
+//!    [`baseline`] servo on the latest used measurement (no feed-forward).
 //! 4. **Stop** (`Waiting`, `Stopping`, `Stopped`): the program velocity of every joint is brought
 //!    to zero at a constant rate, time-synchronised (all joints stop together, so the joint-space
 //!    path stays straight): with `T = maxᵢ |q̇ᵢ|/aᵢ`, joint i decelerates at `|q̇ᵢ|/T ≤ aᵢ`;
