@@ -48,6 +48,11 @@ pub fn run(a: RtCheckArgs) -> Result<ExitCode> {
     if !(1..=99).contains(&a.rt_priority) {
         bail!("--rt-priority: must be in 1..=99, got {}", a.rt_priority);
     }
+    if let Some(dir) = a.json.as_ref().and_then(|p| p.parent()) {
+        if !dir.as_os_str().is_empty() && !dir.is_dir() {
+            bail!("--json: directory {} does not exist", dir.display());
+        }
+    }
     if let Some(cpu) = a.cpu {
         pin_to_cpu(cpu).map_err(|e| anyhow::anyhow!(e))?;
     }

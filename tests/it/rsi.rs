@@ -1030,6 +1030,14 @@ mod live {
             "--cpu 4096: no such CPU",
         );
         assert_bad_input(
+            &[
+                base.as_slice(),
+                &["--scenario", sc, "--measurements", "nonsense"],
+            ]
+            .concat(),
+            "--measurements nonsense: cannot bind",
+        );
+        assert_bad_input(
             &["rsi-sim", "--connect", "127.0.0.1:1", "--T=-1"],
             "--T/--zeta",
         );
@@ -1087,6 +1095,10 @@ mod rt_check {
         );
         assert_bad_input(&["rt-check", "--duration=-1"], "--duration: must be in");
         assert_bad_input(&["rt-check", "--cpu", "9999"], "--cpu 9999: no such CPU");
+        assert_bad_input(
+            &["rt-check", "--json", "/nonexistent-dir/x.json"],
+            "--json: directory /nonexistent-dir does not exist",
+        );
         assert_bad_input(
             &["rt-check", "--rt-priority", "0"],
             "--rt-priority: must be in 1..=99",
