@@ -38,6 +38,38 @@ impl TagsKey {
     }
 }
 
+/// The reply's names: a dialect, and overrides for ETHERNET configs that differ from it.
+#[derive(Args, Clone)]
+pub struct TagArgs {
+    /// Tag-name dialect of the reply.
+    #[arg(long, value_enum, default_value = "ak")]
+    tags: TagsKey,
+    /// The reply's `Type` attribute (the ETHERNET config's SENTYPE) [default: ImFree].
+    #[arg(long, value_name = "NAME")]
+    sen_type: Option<String>,
+    /// The axis-correction element (the RECEIVE tags `NAME.A1`..) [default: of --tags].
+    #[arg(long, value_name = "NAME")]
+    axis_tag: Option<String>,
+}
+
+impl TagArgs {
+    /// The tag names these options give.
+    pub fn names(&self) -> Result<TagNames> {
+        let mut t = self.tags.tags();
+        if let Some(v) = &self.sen_type {
+            t = t
+                .with_sen_type(v)
+                .map_err(|_| anyhow::anyhow!("--sen-type '{v}': not a valid attribute value (up to 32 printable ASCII characters, no quote, < or &)"))?;
+        }
+        if let Some(v) = &self.axis_tag {
+            t = t.with_axis_corr(v).map_err(|_| {
+                anyhow::anyhow!("--axis-tag '{v}': not a valid XML element name (1 to 32 letters, digits, _ - ., not starting with a digit)")
+            })?;
+        }
+        Ok(t)
+    }
+}
+
 #[derive(Args)]
 pub struct RsiArgs {
     /// Address and UDP port to listen on (the robot's ETHERNET config: IP_NUMBER, PORT).
@@ -71,9 +103,8 @@ pub struct RsiArgs {
     /// Deceleration of a smooth stop for joints whose model has no acceleration limit [deg/s²].
     #[arg(long, default_value_t = 100.0, value_name = "DEG/S2")]
     stop_decel: f64,
-    /// Tag names of the reply.
-    #[arg(long, value_enum, default_value = "ak")]
-    tags: TagsKey,
+    #[command(flatten)]
+    tags: TagArgs,
     /// Run the cycle at real-time priority (Linux SCHED_FIFO 1..=99, memory locked); a
     /// failure is a warning.
     #[arg(long, value_name = "N")]
@@ -128,7 +159,7 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
         );
     }
     let opts = ServerOptions {
-        tags: a.tags.tags(),
+        tags: a.tags.names()?,
         window_deg: window,
         stop_decel: a.stop_decel.to_radians(),
     };

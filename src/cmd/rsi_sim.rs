@@ -24,7 +24,7 @@ use pursuit_core::{ChainSpec, Model};
 use pursuit_sim::rsi_server::LatencyHistogram;
 use serde_json::json;
 
-use super::rsi::{fmt_deg, TagsKey};
+use super::rsi::{fmt_deg, TagArgs};
 use super::{interrupts, parse_axis_values, parse_values, pin_to_cpu, realtime, write_json};
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -75,9 +75,9 @@ pub struct RsiSimArgs {
     /// How late replies add up to the stop.
     #[arg(long, value_enum, default_value = "consecutive")]
     late_counting: LateKey,
-    /// Tag names expected in the reply.
-    #[arg(long, value_enum, default_value = "ak")]
-    tags: TagsKey,
+    /// Names expected in the reply (must match the server's).
+    #[command(flatten)]
+    tags: TagArgs,
     /// Busy-wait the last part of each cycle for an accurate period [µs].
     #[arg(long, default_value_t = 100)]
     spin_us: u64,
@@ -153,7 +153,7 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
     }
     let cycle = Duration::from_millis(a.cycle_ms);
     let cfg = SimConfig {
-        tags: a.tags.tags(),
+        tags: a.tags.names()?,
         cycle_ms: a.cycle_ms,
         start_deg,
         drive,

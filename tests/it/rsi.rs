@@ -839,6 +839,43 @@ mod live {
         assert!((rms_live - rms_off).abs() < 1e-3, "{rms_live} vs {rms_off}");
     }
 
+    /// The reply's names follow the options (dialect, SENTYPE, correction element); a robot
+    /// configured for other names accepts no reply and stops RSI after 100 cycles, as a real
+    /// controller with `Timeout = 100` would.
+    #[test]
+    fn reply_names_follow_the_options_and_a_mismatch_stops_rsi() {
+        let _cpu = crate::common::realtime();
+        let dir = temp_dir("tags");
+        let path = scenario_path();
+        let scenario = Scenario::from_file(&path).unwrap();
+        let sim_json = dir.join("sim.json");
+        let run = |server_tags: &[&str], robot_tags: &[&str]| -> (Option<i32>, Value) {
+            let mut args = vec!["--robot", "kr30-3", "--scenario", path.to_str().unwrap()];
+            args.extend_from_slice(server_tags);
+            let (mut server, addr, server_err) = spawn_server(&args);
+            let sim = Command::new(bin())
+                .args(["rsi-sim", "--connect", &addr, &start_arg(&scenario)])
+                .args(["--duration", "1"])
+                .args(robot_tags)
+                .args(["--stats-json", sim_json.to_str().unwrap()])
+                .output()
+                .expect("runs pursuit rsi-sim");
+            let status = wait(&mut server, "pursuit rsi", Duration::from_secs(10));
+            let server_err = server_err.join().unwrap();
+            assert!(status.success(), "{server_err}");
+            (sim.status.code(), json(&sim_json))
+        };
+        let custom = ["--tags", "akorr", "--sen-type", "MySensor"];
+        let (code, r) = run(&custom, &custom);
+        assert_eq!(code, Some(0), "{r}");
+        assert!(r["accepted"].as_u64().unwrap() >= 240, "{r}");
+        assert_eq!(r["type_mismatch"].as_u64(), Some(0), "{r}");
+        let (code, r) = run(&["--axis-tag", "AK"], &["--axis-tag", "AKorr"]);
+        assert_eq!(code, Some(1), "{r}");
+        assert_eq!(r["accepted"].as_u64(), Some(0), "{r}");
+        assert!(r["stopped_after_late"].as_u64().is_some(), "{r}");
+    }
+
     #[test]
     fn rsi_ctrl_c_brings_the_robot_to_rest_smoothly() {
         let _cpu = crate::common::realtime();
@@ -1021,6 +1058,14 @@ mod live {
             "--cycle-ms: must be in 1..=1000",
         );
         assert_bad_input(&["rsi-sim", "--connect", "nowhere"], "--connect nowhere");
+        assert_bad_input(
+            &["rsi-sim", "--connect", "127.0.0.1:1", "--axis-tag", "1AK"],
+            "--axis-tag '1AK': not a valid XML element name",
+        );
+        assert_bad_input(
+            &[base.as_slice(), &["--scenario", sc, "--sen-type", "a\"b"]].concat(),
+            "--sen-type 'a\"b': not a valid attribute value",
+        );
         assert_bad_input(
             &["rsi-sim", "--connect", "127.0.0.1:1", "--cpu", "4096"],
             "--cpu 4096: no such CPU",
