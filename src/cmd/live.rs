@@ -181,7 +181,7 @@ pub fn run(a: LiveArgs) -> Result<ExitCode> {
     }
     let live = Live::bind(cfg, listen).with_context(|| format!("--listen {listen}"))?;
     eprintln!(
-        "live: listening on {}; Ctrl-C stops the robot",
+        "live: listening on {}; Ctrl-C (or SIGTERM) stops the robot",
         live.local_addr()?
     );
     let report = live.run(&stop)?;

@@ -181,7 +181,8 @@ pub fn write_json(path: &std::path::Path, value: &serde_json::Value) -> Result<(
     std::fs::write(path, text + "\n").with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// The number of SIGINTs (Ctrl-C) received; the handler is installed on first use.
+/// The number of stop signals received (SIGINT = Ctrl-C, SIGTERM, SIGHUP); the handler is
+/// installed on first use.
 pub fn interrupts() -> Result<&'static std::sync::atomic::AtomicU32> {
     use std::sync::atomic::{AtomicU32, Ordering};
     use std::sync::OnceLock;

@@ -233,7 +233,10 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
             if last_rx.is_none() {
                 break "interrupted before the first datagram";
             }
-            eprintln!("pursuit rsi: Ctrl-C: stopping smoothly (Ctrl-C again to exit now)");
+            eprintln!(
+                "pursuit rsi: stop requested (Ctrl-C or SIGTERM): stopping smoothly (again to \
+                 exit now)"
+            );
         }
         if sigints >= 2 {
             break "interrupted";

@@ -876,10 +876,17 @@ mod live {
         assert!(r["stopped_after_late"].as_u64().is_some(), "{r}");
     }
 
+    /// Ctrl-C (SIGINT) or a service manager's SIGTERM: a smooth stop, then hold.
     #[test]
-    fn rsi_ctrl_c_brings_the_robot_to_rest_smoothly() {
+    fn rsi_ctrl_c_or_sigterm_brings_the_robot_to_rest_smoothly() {
+        for signal in ["INT", "TERM"] {
+            ctrl_c_or_sigterm_stops_smoothly(signal);
+        }
+    }
+
+    fn ctrl_c_or_sigterm_stops_smoothly(signal: &str) {
         let _cpu = crate::common::realtime();
-        let dir = temp_dir("sigint");
+        let dir = temp_dir(&format!("sig{signal}"));
         let path = scenario_path();
         let scenario = Scenario::from_file(&path).unwrap();
         let (srv_json, trace) = (dir.join("server.json"), dir.join("trace.csv"));
@@ -902,7 +909,7 @@ mod live {
             .unwrap();
         std::thread::sleep(Duration::from_millis(1500));
         let kill = Command::new("kill")
-            .args(["-INT", &server.id().to_string()])
+            .args([&format!("-{signal}"), &server.id().to_string()])
             .status()
             .unwrap();
         assert!(kill.success());
@@ -910,7 +917,7 @@ mod live {
         let status = wait(&mut server, "pursuit rsi", Duration::from_secs(10));
         let err = server_err.join().unwrap();
         assert!(status.success(), "{err}");
-        assert!(err.contains("Ctrl-C: stopping smoothly"), "{err}");
+        assert!(err.contains("stop requested (Ctrl-C or SIGTERM)"), "{err}");
         let s = json(&srv_json);
         assert_eq!(s["stop_cause"], "requested", "{s}");
         assert_eq!(s["late_replies"], 0, "{s}");
