@@ -105,6 +105,10 @@ pub struct RsiArgs {
     stop_decel: f64,
     #[command(flatten)]
     tags: TagArgs,
+    /// An IPOC step of more than this starts a new RSI run: re-latch the start pose, correction
+    /// from zero [ms] (0: never). Keep it above the controller's Timeout × cycle.
+    #[arg(long, default_value_t = 500, value_name = "MS")]
+    new_run_gap_ms: u64,
     /// Run the cycle at real-time priority (Linux SCHED_FIFO 1..=99, memory locked); a
     /// failure is a warning.
     #[arg(long, value_name = "N")]
@@ -162,6 +166,7 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
         tags: a.tags.names()?,
         window_deg: window,
         stop_decel: a.stop_decel.to_radians(),
+        new_run_gap_ms: a.new_run_gap_ms,
     };
     let mut server = match a.measurements {
         Some(_) => RsiServer::with_live_measurements(&scenario, &opts),
@@ -223,7 +228,7 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
     let mut send_errors = 0u64;
     let mut recv_errors = 0u64;
     let mut stop_seen = false;
-    let mut announced = false;
+    let mut announced = 0u64;
     let mut announced_stop = false;
     let exit = loop {
         let sigints = interrupts.load(Ordering::Relaxed);
@@ -265,13 +270,20 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
                     Some(Err(_)) => send_errors += 1,
                     None => {}
                 }
-                if !announced {
+                let runs = server.session().stats().runs;
+                if runs > announced {
                     if let Some(s) = server.session().start_deg() {
-                        announced = true;
+                        announced = runs;
+                        let which = if runs > 1 {
+                            format!("new RSI run (#{runs}), ")
+                        } else {
+                            String::new()
+                        };
                         eprintln!(
-                            "pursuit rsi: robot {from}: start pose latched [{}] deg",
+                            "pursuit rsi: robot {from}: {which}start pose latched [{}] deg",
                             fmt_deg(&s)
                         );
+                        announced_stop = false;
                     }
                 }
                 if !announced_stop {

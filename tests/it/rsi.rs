@@ -431,6 +431,46 @@ mod server {
         }
     }
 
+    /// A second RSI run 2 s after the first (the robot moved back to the start pose, IPOC
+    /// moved on): the server latches the new start, answers it with zero correction first, and
+    /// pursues from the start again, exactly as in the first run.
+    #[test]
+    fn a_second_rsi_run_starts_over_from_its_own_start_pose() {
+        let scenario = scenario_with(|t| t);
+        let opts = ServerOptions {
+            window_deg: [120.0; 6],
+            ..ServerOptions::default()
+        };
+        let mut server = RsiServer::new(&scenario, &opts).unwrap();
+        let mut first = robot(start_deg(&scenario), 120.0);
+        let run1 = run(&mut server, &mut first, 500, |_, _| {});
+        let moved = (0..6)
+            .map(|i| (run1[499][i] - run1[0][i]).abs())
+            .fold(0.0, f64::max);
+        assert!(moved > 5.0, "the first run moved the robot: {moved} deg");
+        let mut second = RobotControllerSim::new(SimConfig {
+            ipoc_start: first.ipoc() + 2000,
+            ..*first.config()
+        })
+        .unwrap();
+        let run2 = run(&mut server, &mut second, 500, |_, _| {});
+        let st = server.stats();
+        assert_eq!(st.rsi_runs, 2, "{st:?}");
+        let latched = st.start_deg.unwrap();
+        assert!((0..6).all(|i| (latched[i] - start_deg(&scenario)[i]).abs() < 1e-6));
+        // No jump at the start of the second run: the robot follows the same path again.
+        for k in 0..500 {
+            for i in 0..6 {
+                assert!(
+                    (run2[k][i] - run1[k][i]).abs() < 1e-6,
+                    "cycle {k}, A{}",
+                    i + 1
+                );
+            }
+        }
+        assert_eq!(st.stop_cause, None, "{st:?}");
+    }
+
     #[test]
     fn target_loss_ramps_the_robot_to_rest_within_its_limits() {
         // The law turns NaN at t = 1.5 s (sqrt of a negative number).

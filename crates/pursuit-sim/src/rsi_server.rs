@@ -45,6 +45,9 @@ pub struct ServerOptions {
     /// Deceleration of a smooth stop for joints whose model has no `max_acceleration`
     /// `[rad/s²]`.
     pub stop_decel: f64,
+    /// An IPOC step larger than this starts a new RSI run `[ms]` (0: never; see
+    /// [`SessionConfig::new_run_gap_ms`]).
+    pub new_run_gap_ms: u64,
 }
 
 impl Default for ServerOptions {
@@ -53,6 +56,7 @@ impl Default for ServerOptions {
             tags: TagNames::default(),
             window_deg: [90.0; 6],
             stop_decel: 100f64.to_radians(),
+            new_run_gap_ms: SessionConfig::default().new_run_gap_ms,
         }
     }
 }
@@ -269,6 +273,9 @@ pub struct ServerStats {
     pub ipoc_jumps: u64,
     /// Cycles missed, from the IPOC jumps.
     pub missed_cycles: u64,
+    /// RSI runs served (a new run: an IPOC step of more than the new-run gap; each latches
+    /// its own start pose; the tracking statistics are those of the last run).
+    pub rsi_runs: u64,
     /// Duplicate or reordered datagrams.
     pub ipoc_not_increasing: u64,
     /// Commands clamped to the correction window.
@@ -393,6 +400,7 @@ impl<'s> RsiServer<'s> {
         let mut cfg = SessionConfig {
             tags: opts.tags,
             cycle_ms: cycle_ms as u64,
+            new_run_gap_ms: opts.new_run_gap_ms,
             ..SessionConfig::default()
         }
         .with_model_limits(model);
@@ -552,6 +560,14 @@ impl<'s> RsiServer<'s> {
             return;
         };
         let dt = if first {
+            if self.phase != Phase::Waiting {
+                // A new RSI run (the session re-latched): start over, statistics of the
+                // tracking included; a stop asked for earlier still holds.
+                self.stop_cause = None;
+                self.stop_at = None;
+                self.stopped_at = None;
+                self.tracking = Tracking::new(self.tracking.threshold);
+            }
             self.ipoc0 = ipoc;
             self.prev_q = q;
             self.state = self.ctrl.init(&q, &[0.0; 6]);
@@ -784,6 +800,7 @@ impl<'s> RsiServer<'s> {
             robot_delay: s.robot_delay,
             ipoc_jumps: s.ipoc_jumps,
             missed_cycles: s.missed_cycles,
+            rsi_runs: s.runs,
             ipoc_not_increasing: s.ipoc_not_increasing,
             window_clamped: s.window_clamped,
             limit_clamped: s.limit_clamped,

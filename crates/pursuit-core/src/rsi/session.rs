@@ -16,6 +16,13 @@
 //! `LowerLimA*`/`UpperLimA*` in `kuka_rsi_hw_interface`'s context), after the commanded position
 //! has been clamped to the joint limits; the window wins where the two disagree, so the robot
 //! never sees a correction outside its own AXISCORR limits if they are configured the same.
+//!
+//! **A new RSI run.** The robot stops RSI after `Timeout` (100) cycles without a reply, so an
+//! IPOC that jumps forward by more than [`SessionConfig::new_run_gap_ms`] (500 ms by default,
+//! above 100 cycles of 4 ms), or back by more than it, cannot belong to the same run: the session
+//! starts over — the datagram must carry `ASPos`, which is latched as the new start pose, and the
+//! correction restarts from zero ([`Incoming::Frame`] with `first`). Without this the new run
+//! would be answered with the old run's correction, relative to a start pose it no longer has.
 
 use super::parse::{parse_rob, RobFrame, AXIS_ATTRS};
 use super::write::{write_reply, Reply};
@@ -40,6 +47,9 @@ pub struct SessionConfig {
     /// Nominal IPOC increment per cycle `[ms]` (4 on a KR C4, 12 on a KR C2), for counting
     /// missed datagrams from IPOC jumps.
     pub cycle_ms: u64,
+    /// An IPOC step larger than this (forward or back) starts a new run `[ms]` (0: never).
+    /// Keep it above the controller's `Timeout` × cycle.
+    pub new_run_gap_ms: u64,
 }
 
 impl Default for SessionConfig {
@@ -52,6 +62,7 @@ impl Default for SessionConfig {
             joint_lower_rad: [f64::NEG_INFINITY; 6],
             joint_upper_rad: [f64::INFINITY; 6],
             cycle_ms: 4,
+            new_run_gap_ms: 500,
         }
     }
 }
@@ -135,6 +146,8 @@ pub struct SessionStats {
     pub limit_clamped: u64,
     /// Commands rejected because not finite (the last correction was kept).
     pub rejected: u64,
+    /// RSI runs seen (start-pose latches).
+    pub runs: u64,
 }
 
 /// Which axes a command had clamped (bit `i` = axis `i + 1`).
@@ -214,8 +227,19 @@ impl RsiSession {
     /// ignored, as in `kuka_rsi_hw_interface`).
     pub fn on_datagram(&mut self, bytes: &[u8]) -> Incoming {
         self.stats.datagrams += 1;
+        let parsed = parse_rob(bytes, &self.cfg.tags, &mut self.scratch);
+        // A well-formed datagram far from the last IPOC belongs to a new RSI run.
+        if let (Ok(()), Some(ipoc), Some(last)) = (&parsed, self.scratch.ipoc, self.last_ipoc) {
+            let gap = self.cfg.new_run_gap_ms;
+            if self.start_deg.is_some() && gap > 0 && ipoc.abs_diff(last) > gap {
+                self.start_deg = None;
+                self.last_ipoc = None;
+                // Until the new start pose is latched, any reply holds the robot where it is.
+                self.correction_deg = [0.0; 6];
+            }
+        }
         let latched = self.start_deg.is_some();
-        let result = parse_rob(bytes, &self.cfg.tags, &mut self.scratch).and_then(|()| {
+        let result = parsed.and_then(|()| {
             self.scratch.aipos.require(Element::AIPos, &AXIS_ATTRS)?;
             if !latched {
                 self.scratch.aspos.require(Element::ASPos, &AXIS_ATTRS)?;
@@ -234,6 +258,7 @@ impl RsiSession {
                 if !latched {
                     self.start_deg = Some(self.scratch.aspos.v);
                     self.correction_deg = [0.0; 6];
+                    self.stats.runs += 1;
                 }
                 self.frame = Some(self.scratch);
                 Incoming::Frame { first: !latched }

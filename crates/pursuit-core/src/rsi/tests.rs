@@ -278,10 +278,78 @@ fn session_latches_aspos_and_turns_targets_into_corrections() {
     assert_eq!(s.stats().missed_cycles, 2);
     s.on_datagram(&rob_with(start, start, 1016));
     assert_eq!(s.stats().ipoc_not_increasing, 1);
-    // Absurd jumps do not overflow.
+    // Absurd jumps do not overflow (with new-run detection off: they would start new runs).
+    let mut s = RsiSession::new(SessionConfig {
+        new_run_gap_ms: 0,
+        ..SessionConfig::default()
+    })
+    .unwrap();
+    s.on_datagram(&rob_with(start, start, 1000));
     s.on_datagram(&rob_with(start, start, u64::MAX));
     s.on_datagram(&rob_with(start, start, 0));
-    assert_eq!(s.stats().ipoc_jumps, 2);
+    assert_eq!(s.stats().ipoc_jumps, 1);
+    assert_eq!(s.stats().ipoc_not_increasing, 1);
+    assert_eq!(s.stats().runs, 1);
+}
+
+#[test]
+fn a_far_ipoc_starts_a_new_run_with_its_own_start_pose() {
+    let mut s = RsiSession::new(SessionConfig::default()).unwrap();
+    let a = [10.0, -90.0, 90.0, 0.0, 45.0, 0.0];
+    assert_eq!(
+        s.on_datagram(&rob_with(a, a, 1000)),
+        Incoming::Frame { first: true }
+    );
+    let mut q = a.map(f64::to_radians);
+    q[0] += 20f64.to_radians();
+    s.set_target_rad(&q).unwrap();
+    assert!((s.correction_deg()[0] - 20.0).abs() < 1e-9);
+    // Within the gap: the same run (a pause of 400 ms, e.g. lost datagrams).
+    assert_eq!(
+        s.on_datagram(&rob_with(a, a, 1400)),
+        Incoming::Frame { first: false }
+    );
+    assert_eq!(s.stats().runs, 1);
+    // 2 s later, the robot at a new pose: a new run, the new ASPos latched, correction zero.
+    let b = [30.0, -80.0, 85.0, 0.0, 40.0, 5.0];
+    assert_eq!(
+        s.on_datagram(&rob_with(b, b, 3400)),
+        Incoming::Frame { first: true }
+    );
+    assert_eq!(s.start_deg(), Some(b));
+    assert_eq!(s.correction_deg(), [0.0; 6]);
+    let mut out = [0u8; 512];
+    let n = s.write_reply(&mut out).unwrap();
+    let r = sen(&out[..n], &tags()).unwrap();
+    assert_eq!(r.ipoc, Some(3400));
+    assert!(
+        r.axis_corr.v.iter().all(|c| *c == 0.0),
+        "{:?}",
+        r.axis_corr.v
+    );
+    // A small step back is a reordered datagram; a large one (a restarted controller) a new run.
+    assert_eq!(
+        s.on_datagram(&rob_with(b, b, 3396)),
+        Incoming::Frame { first: false }
+    );
+    assert_eq!(s.stats().ipoc_not_increasing, 1);
+    assert_eq!(
+        s.on_datagram(&rob_with(a, a, 100)),
+        Incoming::Frame { first: true }
+    );
+    assert_eq!(s.start_deg(), Some(a));
+    assert_eq!(s.stats().runs, 3);
+    // A new run whose first datagram lacks ASPos cannot latch: held at zero correction.
+    let no_aspos = "<Rob TYPE=\"KUKA\"><AIPos A1=\"1\" A2=\"2\" A3=\"3\" A4=\"4\" A5=\"5\" \
+                    A6=\"6\"/><IPOC>90000</IPOC></Rob>";
+    assert!(matches!(
+        s.on_datagram(no_aspos.as_bytes()),
+        Incoming::HoldOn { ipoc: 90000, .. }
+    ));
+    assert_eq!(s.start_deg(), None);
+    let n = s.write_reply(&mut out).unwrap();
+    let r = sen(&out[..n], &tags()).unwrap();
+    assert!(r.axis_corr.v.iter().all(|c| *c == 0.0));
 }
 
 #[test]
