@@ -75,7 +75,8 @@ pub fn run(a: RtCheckArgs) -> Result<ExitCode> {
     );
     let r = host_check(&params, a.cpu, |f| {
         bar.set_position((f.clamp(0.0, 1.0) * 1000.0) as u64)
-    });
+    })
+    .map_err(|e| anyhow::anyhow!(e))?;
     bar.finish_and_clear();
 
     let where_ = match a.cpu {

@@ -90,6 +90,27 @@ pub struct CheckParams {
     pub stall_threshold: f64,
 }
 
+impl CheckParams {
+    /// Check the parameters: a positive cycle and threshold, durations in [0, 1 day].
+    pub fn validate(&self) -> Result<(), String> {
+        let finite_pos = |v: f64| v > 0.0 && v.is_finite();
+        let duration = |v: f64| (0.0..=86_400.0).contains(&v);
+        if !finite_pos(self.cycle) {
+            return Err(format!("cycle: must be positive, got {}", self.cycle));
+        }
+        if !finite_pos(self.stall_threshold) {
+            return Err(format!(
+                "stall threshold: must be positive, got {}",
+                self.stall_threshold
+            ));
+        }
+        if !duration(self.wake_duration) || !duration(self.spin_duration) {
+            return Err("durations: must be in [0, 86400] s".into());
+        }
+        Ok(())
+    }
+}
+
 impl Default for CheckParams {
     fn default() -> Self {
         CheckParams {
@@ -287,7 +308,8 @@ pub fn host_check(
     params: &CheckParams,
     cpu: Option<usize>,
     mut progress: impl FnMut(f64),
-) -> HostReport {
+) -> Result<HostReport, String> {
+    params.validate()?;
     let cycle_ns = (params.cycle * 1e9).round().max(1.0) as u64;
     let total = params.wake_duration + params.spin_duration;
     let steal0 = steal_ms(cpu);
@@ -349,7 +371,7 @@ pub fn host_check(
     };
     let spin_seconds = spun_ns as f64 / 1e9;
     let stall_figures = stall.figures(cycle_ns);
-    HostReport {
+    Ok(HostReport {
         cycle_ms: params.cycle * 1e3,
         wake: wake.figures(cycle_ns),
         cycle_stalls_per_minute: if spin_seconds > 0.0 {
@@ -365,7 +387,7 @@ pub fn host_check(
             0.0
         },
         steal_ms: steal,
-    }
+    })
 }
 
 #[cfg(test)]
@@ -398,7 +420,7 @@ mod tests {
             spin_duration: 0.05,
             stall_threshold: 20e-6,
         };
-        let r = host_check(&p, None, |_| {});
+        let r = host_check(&p, None, |_| {}).unwrap();
         assert_eq!(r.wake.samples, 25);
         assert!(
             r.spin_seconds >= 0.05 && r.spin_seconds < 0.5,
@@ -409,5 +431,12 @@ mod tests {
         assert!(r.wake.p50_us <= r.wake.max_us);
         let e = r.expected_late(25e-6, 600.0);
         assert!(e >= 0.0 && e.is_finite());
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let p = CheckParams {
+                cycle: bad,
+                ..CheckParams::default()
+            };
+            assert!(host_check(&p, None, |_| {}).is_err(), "{bad}");
+        }
     }
 }
