@@ -91,6 +91,11 @@ pub struct RsiArgs {
     /// Write the run's statistics here (JSON).
     #[arg(long, value_name = "FILE")]
     stats_json: Option<PathBuf>,
+    /// Write a per-cycle CSV here (IPOC, t, reply latency, AIPos, AK, |e|, phase), by a thread
+    /// of its own: the cycle never waits for the disk (records are dropped, and counted, if
+    /// it falls 4096 behind).
+    #[arg(long, value_name = "FILE")]
+    log: Option<PathBuf>,
     /// Correction window around the start pose, ± per axis: one value or six [deg].
     #[arg(long, default_value = "90", value_name = "DEG[,..]")]
     window_deg: String,
@@ -220,6 +225,19 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
         None => None,
     };
 
+    let (log_tx, log_thread) = match &a.log {
+        Some(path) => {
+            let file = std::fs::File::create(path)
+                .with_context(|| format!("--log {}: cannot create", path.display()))?;
+            let (tx, rx) = std::sync::mpsc::sync_channel::<LogRecord>(4096);
+            let thread = std::thread::Builder::new()
+                .name("rsi-log".into())
+                .spawn(move || write_log(file, rx))?;
+            (Some(tx), Some(thread))
+        }
+        None => (None, None),
+    };
+    let mut log_dropped = 0u64;
     let stamped = stamp::enable(&socket);
     let mut from_arrival = LatencyHistogram::new(50_000, (period_s(&scenario) * 1e9) as u64);
     let mut buf = [0u8; 65536];
@@ -263,6 +281,13 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
                     Some(Ok(_)) => {
                         let ns = t_rx.elapsed().as_nanos() as u64;
                         server.record_latency(ns);
+                        if let Some(tx) = &log_tx {
+                            if let Some(rec) = LogRecord::of(&server, ns) {
+                                if tx.try_send(rec).is_err() {
+                                    log_dropped += 1;
+                                }
+                            }
+                        }
                         if let Some(w) = waited_ns {
                             from_arrival.record(w + ns);
                         }
@@ -313,6 +338,17 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
     };
 
     let rx_counters = receiver.map(MeasurementReceiver::stop);
+    drop(log_tx);
+    if let Some(t) = log_thread {
+        match t.join() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => eprintln!("pursuit rsi: --log: write failed: {e}"),
+            Err(_) => eprintln!("pursuit rsi: --log: the writer thread failed"),
+        }
+    }
+    if log_dropped > 0 {
+        eprintln!("pursuit rsi: --log: {log_dropped} records dropped (the disk fell behind)");
+    }
     let stats = server.stats();
     eprintln!(
         "pursuit rsi: {exit}: {} cycles, {} late replies, {} malformed; reply latency p50 {:.0} \
@@ -381,6 +417,9 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
                 m.insert("malformed_measurement_lines".into(), c.malformed.into());
                 m.insert("measurement_queue_overflow".into(), c.queue_overflow.into());
             }
+            if a.log.is_some() {
+                m.insert("log_records_dropped".into(), log_dropped.into());
+            }
             m.insert("exit_reason".into(), exit.into());
             m.insert("send_errors".into(), send_errors.into());
             m.insert("recv_errors".into(), recv_errors.into());
@@ -389,6 +428,55 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
         write_json(path, &v)?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// One cycle of `--log`.
+struct LogRecord {
+    ipoc: u64,
+    t: f64,
+    latency_ns: u64,
+    aipos: [f64; 6],
+    correction: [f64; 6],
+    error_m: f64,
+    phase: &'static str,
+}
+
+impl LogRecord {
+    /// The record of the datagram just answered (none before the first well-formed one).
+    fn of(server: &RsiServer, latency_ns: u64) -> Option<LogRecord> {
+        let session = server.session();
+        Some(LogRecord {
+            ipoc: session.reply_ipoc()?,
+            t: server.last_t(),
+            latency_ns,
+            aipos: session.frame()?.aipos.v,
+            correction: session.correction_deg(),
+            error_m: server.last_error_m().unwrap_or(f64::NAN),
+            phase: server.phase_name(),
+        })
+    }
+}
+
+/// The `--log` writer thread: CSV rows until the channel closes.
+fn write_log(file: std::fs::File, rx: std::sync::mpsc::Receiver<LogRecord>) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(
+        w,
+        "ipoc,t_s,reply_latency_us,a1,a2,a3,a4,a5,a6,ak1,ak2,ak3,ak4,ak5,ak6,error_m,phase"
+    )?;
+    while let Ok(r) = rx.recv() {
+        write!(w, "{},{:.3},{:.1}", r.ipoc, r.t, r.latency_ns as f64 / 1e3)?;
+        for v in r.aipos.iter().chain(&r.correction) {
+            write!(w, ",{v:.6}")?;
+        }
+        if r.error_m.is_finite() {
+            writeln!(w, ",{:.6e},{}", r.error_m, r.phase)?;
+        } else {
+            writeln!(w, ",,{}", r.phase)?;
+        }
+    }
+    w.flush()
 }
 
 pub fn fmt_deg(v: &[f64]) -> String {

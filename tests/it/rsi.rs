@@ -930,6 +930,7 @@ mod live {
         let path = scenario_path();
         let scenario = Scenario::from_file(&path).unwrap();
         let (srv_json, trace) = (dir.join("server.json"), dir.join("trace.csv"));
+        let log = dir.join("server_log.csv");
         let (mut server, addr, server_err) = spawn_server(&[
             "--robot",
             "kr30-3",
@@ -939,6 +940,8 @@ mod live {
             "10",
             "--stats-json",
             srv_json.to_str().unwrap(),
+            "--log",
+            log.to_str().unwrap(),
         ]);
         let mut sim = Command::new(bin())
             .args(["rsi-sim", "--connect", &addr, &start_arg(&scenario)])
@@ -981,6 +984,30 @@ mod live {
         }
         assert!(a_max < 114.0, "deceleration {a_max} deg/s²");
         assert!(v_end < 0.05, "still moving at {v_end} deg/s");
+
+        // The server's own per-cycle log: one row per reply, IPOC rising by 4 ms, the tracking
+        // error while pursuing, then the stop ramp and the hold.
+        let text = std::fs::read_to_string(&log).unwrap();
+        let rows: Vec<Vec<&str>> = text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').collect())
+            .collect();
+        assert_eq!(rows.len() as u64, s["replies"].as_u64().unwrap(), "{s}");
+        assert_eq!(s["log_records_dropped"], 0, "{s}");
+        assert!(rows.iter().all(|r| r.len() == 17));
+        let ipocs: Vec<u64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
+        assert!(ipocs.windows(2).all(|w| w[1] > w[0]));
+        let phases: Vec<&str> = rows.iter().map(|r| r[16]).collect();
+        assert_eq!(phases[0], "tracking");
+        assert_eq!(*phases.last().unwrap(), "holding");
+        assert!(phases.contains(&"stopping"));
+        let tracked = rows.iter().filter(|r| !r[15].is_empty()).count();
+        assert_eq!(tracked as u64, s["tracked_cycles"].as_u64().unwrap(), "{s}");
+        // AIPos in the log is the robot's trace (the same cycles).
+        let last = rows.last().unwrap();
+        let a1: f64 = last[3].parse().unwrap();
+        assert!((a1 - tr.last().unwrap().1[0]).abs() < 0.01, "{a1}");
     }
 
     #[test]

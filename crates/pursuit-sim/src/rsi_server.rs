@@ -184,6 +184,7 @@ impl LatencyHistogram {
 #[derive(Debug, Clone, Copy)]
 struct Tracking {
     threshold: f64,
+    last_t: f64,
     n: u64,
     sumsq: f64,
     max: f64,
@@ -199,6 +200,7 @@ impl Tracking {
     fn new(threshold: f64) -> Tracking {
         Tracking {
             threshold,
+            last_t: f64::NAN,
             n: 0,
             sumsq: 0.0,
             max: 0.0,
@@ -212,6 +214,7 @@ impl Tracking {
     }
 
     fn record(&mut self, t: f64, e: f64) {
+        self.last_t = t;
         self.n += 1;
         self.sumsq += e * e;
         self.max = self.max.max(e);
@@ -553,6 +556,28 @@ impl<'s> RsiServer<'s> {
     /// The latency histogram.
     pub fn latency(&self) -> &LatencyHistogram {
         &self.latency
+    }
+
+    /// What the server is doing: `waiting` (no datagram yet), `tracking`, `stopping`,
+    /// `holding`.
+    pub fn phase_name(&self) -> &'static str {
+        match self.phase {
+            Phase::Waiting => "waiting",
+            Phase::Tracking => "tracking",
+            Phase::Stopping { .. } => "stopping",
+            Phase::Holding => "holding",
+        }
+    }
+
+    /// The tool's |e| against the true target at the last datagram `[m]`, if it was measured
+    /// there (pursuing, a known truth).
+    pub fn last_error_m(&self) -> Option<f64> {
+        (self.tracking.n > 0 && self.tracking.last_t == self.last_t).then_some(self.tracking.last)
+    }
+
+    /// Time of the last well-formed datagram, `(IPOC − IPOC₀)/1000` `[s]`.
+    pub fn last_t(&self) -> f64 {
+        self.last_t
     }
 
     fn on_frame(&mut self, first: bool) {
