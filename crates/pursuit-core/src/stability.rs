@@ -654,12 +654,24 @@ fn first_crossing(
     }
 }
 
-/// Bisect between a good `lo` and a bad `hi`; returns the bad end (relative 1e-10).
+/// Bisect between a good `lo` and a bad `hi`; returns the midpoint of the final bracket
+/// (relative width 1e-10).
 fn bisect(
+    lo: f64,
+    hi: f64,
+    bad: &mut impl FnMut(f64) -> Result<bool, StabilityError>,
+) -> Result<f64, StabilityError> {
+    let (lo, hi) = bracket(lo, hi, bad)?;
+    Ok(0.5 * (lo + hi))
+}
+
+/// Narrow a bracket with `lo` good and `hi` bad to a relative width of 1e-10 (at most 200
+/// halvings); returns the final `(good, bad)` ends.
+fn bracket(
     mut lo: f64,
     mut hi: f64,
     bad: &mut impl FnMut(f64) -> Result<bool, StabilityError>,
-) -> Result<f64, StabilityError> {
+) -> Result<(f64, f64), StabilityError> {
     for _ in 0..200 {
         if hi - lo <= 1e-10 * hi {
             break;
@@ -671,7 +683,7 @@ fn bisect(
             lo = mid;
         }
     }
-    Ok(0.5 * (lo + hi))
+    Ok((lo, hi))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1334,20 +1346,9 @@ pub fn recommend(
         }
         match found {
             Some((lo, hi)) => {
-                // bisect on "fast enough" with lo slow, hi fast.
-                let (mut lo, mut hi) = (lo, hi);
-                for _ in 0..200 {
-                    if hi - lo <= 1e-10 * hi {
-                        break;
-                    }
-                    let mid = 0.5 * (lo + hi);
-                    if slow(mid)? {
-                        lo = mid;
-                    } else {
-                        hi = mid;
-                    }
-                }
-                lambda_min = Some(hi);
+                // The smallest λ that is fast enough: lo slow, hi fast; keep the fast end.
+                let (_, fast) = bracket(lo, hi, &mut |l| slow(l).map(|s| !s))?;
+                lambda_min = Some(fast);
             }
             None => warnings.push(format!(
                 "settle time {ts} s is not reachable with lambda <= lambda_max = {lambda_max:.3} \

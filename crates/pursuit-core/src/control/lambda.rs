@@ -502,12 +502,7 @@ mod tests {
                 min: LO,
                 max: HI,
                 rate,
-                initial: 12.0,
-                preferred: 12.0,
-                xi: 0.8,
-                coefficients: Coefficients::Exact,
-                selection: Selection::Nearest,
-                eps: 1e-6,
+                ..AdaptiveParams::paper()
             }),
         }
     }
