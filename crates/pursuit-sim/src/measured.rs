@@ -120,6 +120,43 @@ impl ConveyorSetup {
     }
 }
 
+/// The true target of a scenario: its law, or — with `[conveyor]` — the part the belt carries
+/// from the law's pose at the trigger time.
+pub struct Truth<'a> {
+    law: &'a crate::target_law::TargetLaw,
+    conveyor: Option<ConveyorSource>,
+}
+
+impl<'a> Truth<'a> {
+    /// The truth of a scenario with target `law` and measured-target setup `measured`.
+    pub fn new(
+        law: &'a crate::target_law::TargetLaw,
+        measured: Option<&MeasuredSetup>,
+    ) -> Result<Truth<'a>, MeasurementError> {
+        let conveyor = match measured.and_then(|m| m.conveyor.as_ref()) {
+            Some(c) => {
+                let at = law.sample(c.params.trigger_time);
+                Some(c.source(at.position, at.orientation)?)
+            }
+            None => None,
+        };
+        Ok(Truth { law, conveyor })
+    }
+
+    /// The true target at `t` `[s]`.
+    pub fn at(&self, t: f64) -> TargetState {
+        match &self.conveyor {
+            Some(c) => c.truth(t),
+            None => self.law.sample(t),
+        }
+    }
+
+    /// The conveyor source (its encoder and trigger events), if the target rides a belt.
+    pub fn conveyor(&self) -> Option<&ConveyorSource> {
+        self.conveyor.as_ref()
+    }
+}
+
 /// Encoder age before the belt tracker extrapolates: the default, or five encoder periods
 /// plus the encoder latency if that is longer.
 fn belt_params(p: &ConveyorParams) -> BeltParams {

@@ -30,10 +30,8 @@ use pursuit_core::rsi::{
 use pursuit_core::{forward_kinematics, Data, Model, MAX_DOF};
 use serde::Serialize;
 
-use crate::measured::MeasuredRun;
-use crate::measurement::ConveyorSource;
+use crate::measured::{MeasuredRun, Truth};
 use crate::scenario::{Hold, Mode, Scenario, TargetSource, Velocity};
-use crate::target_law::TargetLaw;
 
 /// Options of the server beyond the scenario.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -320,12 +318,11 @@ pub struct ServerStats {
 /// The RSI server loop over a scenario (see the module documentation).
 pub struct RsiServer<'s> {
     model: &'s Model,
-    law: &'s TargetLaw,
+    /// The true target: the law, or (conveyor scenarios) the part on the belt.
+    truth: Truth<'s>,
     /// Measured-target scenarios: the simulated measurement stream (or conveyor) and the
     /// estimator; the controller sees only the estimate.
     measured: Option<MeasuredRun<'s>>,
-    /// Conveyor scenarios: the part on the belt (the truth instead of the law).
-    conveyor: Option<ConveyorSource>,
     /// Live measurements (a camera over UDP): no truth, the tick time is the server's clock.
     external: bool,
     /// The server's clock at the datagram being handled `[s]` (live measurements).
@@ -422,21 +419,13 @@ impl<'s> RsiServer<'s> {
         let state = ctrl.init(&scenario.q0, &scenario.qd0);
         // Measured-target mode, as in the offline simulation (everything allocated now; the
         // tracking state starts over at the first datagram, from the robot's pose).
-        let conveyor = match scenario.measured.as_ref().and_then(|m| m.conveyor.as_ref()) {
-            Some(c) => {
-                let at = law.sample(c.params.trigger_time);
-                Some(
-                    c.source(at.position, at.orientation)
-                        .map_err(|e| ServerError::Scenario(format!("[conveyor]: {e}")))?,
-                )
-            }
-            None => None,
-        };
+        let truth = Truth::new(law, scenario.measured.as_ref())
+            .map_err(|e| ServerError::Scenario(format!("[conveyor]: {e}")))?;
         let measured = match &scenario.measured {
             Some(setup) => {
                 let mut m = MeasuredRun::new(setup, ctrl, &state)
                     .map_err(|e| ServerError::Scenario(format!("measured target: {e}")))?;
-                if let Some(c) = &conveyor {
+                if let Some(c) = truth.conveyor() {
                     m.set_conveyor(c.clone());
                 }
                 Some(m)
@@ -445,9 +434,8 @@ impl<'s> RsiServer<'s> {
         };
         Ok(RsiServer {
             model,
-            law,
+            truth,
             measured,
-            conveyor,
             external: false,
             now: 0.0,
             ctrl,
@@ -492,7 +480,6 @@ impl<'s> RsiServer<'s> {
             MeasuredRun::external(tracking, server.ctrl, &server.state)
                 .map_err(|e| ServerError::Scenario(format!("live measurements: {e}")))?,
         );
-        server.conveyor = None;
         server.external = true;
         Ok(server)
     }
@@ -632,7 +619,7 @@ impl<'s> RsiServer<'s> {
             self.begin_stop(StopCause::Requested, t);
         }
         if self.phase == Phase::Tracking && !self.external && t <= self.duration + 1e-9 {
-            let target = self.truth(t);
+            let target = self.truth.at(t);
             if target.is_finite() && forward_kinematics(self.model, &mut self.obs, &q).is_ok() {
                 let e = (target.position - self.obs.world_from_tool().translation.vector).norm();
                 self.tracking.record(t, e);
@@ -651,11 +638,8 @@ impl<'s> RsiServer<'s> {
                     // The estimator's own loss handling (extrapolate, then a smooth stop) runs
                     // inside the tracker; the measurements are those arrived by the time the
                     // command takes effect (the offline simulation's tick time).
-                    let (law, conveyor) = (self.law, &self.conveyor);
-                    let truth = |t: f64| match conveyor {
-                        Some(c) => c.truth(t),
-                        None => law.sample(t),
-                    };
+                    let truth = &self.truth;
+                    let truth = |t: f64| truth.at(t);
                     let before = self.state.program;
                     let (fault, lost) = match self.measured.as_mut() {
                         Some(m) => {
@@ -679,7 +663,7 @@ impl<'s> RsiServer<'s> {
             }
             Phase::Tracking => {
                 let t_cmd = t + self.delay as f64 * self.period;
-                let target = self.law.sample(t_cmd);
+                let target = self.truth.at(t_cmd);
                 if t_cmd > self.duration + 1e-9 {
                     self.begin_stop(StopCause::TargetEnded, t);
                 } else if !target.is_finite() {
@@ -708,14 +692,6 @@ impl<'s> RsiServer<'s> {
             self.ramp(&decel, dt, t);
         }
         self.command(t);
-    }
-
-    /// The true target at `t`: the law, or the part on the belt.
-    fn truth(&self, t: f64) -> pursuit_core::target::TargetState {
-        match &self.conveyor {
-            Some(c) => c.truth(t),
-            None => self.law.sample(t),
-        }
     }
 
     fn begin_stop(&mut self, cause: StopCause, t: f64) {

@@ -345,21 +345,10 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
     let n = model.nq();
     let TargetSource::Law(law) = &scenario.target;
     // Conveyor mode: the true target is the part on the belt, at the law's pose at the trigger.
-    let conveyor = match scenario.measured.as_ref().and_then(|m| m.conveyor.as_ref()) {
-        Some(c) => {
-            let at = law.sample(c.params.trigger_time);
-            // The parameters were validated (by the same constructor) when the scenario loaded.
-            Some(
-                c.source(at.position, at.orientation)
-                    .expect("[conveyor] validated at load"),
-            )
-        }
-        None => None,
-    };
-    let target_at = |t: f64| match &conveyor {
-        Some(c) => c.truth(t),
-        None => law.sample(t),
-    };
+    // The parameters were validated (by the same constructor) when the scenario loaded.
+    let truth = crate::measured::Truth::new(law, scenario.measured.as_ref())
+        .expect("[conveyor] validated at load");
+    let target_at = |t: f64| truth.at(t);
     let pose = scenario.controller.law.task == Task::Pose;
     let ctrl = PursuitController::new(model, scenario.controller);
     let servo = !matches!(scenario.drive, DriveParams::Ideal);
@@ -608,7 +597,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
             let mut measured = match &scenario.measured {
                 Some(setup) => match crate::measured::MeasuredRun::new(setup, ctrl, &state) {
                     Ok(mut m) => {
-                        if let Some(c) = &conveyor {
+                        if let Some(c) = truth.conveyor() {
                             m.set_conveyor(c.clone());
                         }
                         Some(m)
