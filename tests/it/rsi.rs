@@ -116,6 +116,11 @@ mod server {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/rsi_kr30.toml")
     }
 
+    /// The camera example: the paper's target seen at 30 Hz with 50 ms latency.
+    pub fn camera_scenario_path() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/rsi_kr30_camera.toml")
+    }
+
     /// The example scenario with its text edited.
     pub fn scenario_with(edit: impl Fn(String) -> String) -> Scenario {
         let text = std::fs::read_to_string(scenario_path()).unwrap();
@@ -280,9 +285,7 @@ mod server {
     #[test]
     fn measured_target_over_rsi_equals_the_offline_simulation() {
         let _cpu = crate::common::heavy();
-        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("examples/scenarios/rsi_kr30_camera.toml");
-        let scenario = Scenario::from_file(&path).unwrap();
+        let scenario = camera_scenario();
         assert!(scenario.measured.is_some());
         let (live, st) = serve_in_process(&scenario, 2500);
         let (off, summary) = offline_errors(&scenario);
@@ -306,12 +309,9 @@ mod server {
         assert!(st.error_max_after_settle_m.unwrap() < 0.01, "{st:?}");
     }
 
-    /// A conveyor scenario (belt encoder + one camera trigger) over RSI: the tracked |e| equals
-    /// the offline simulation's.
-    #[test]
-    fn conveyor_over_rsi_equals_the_offline_simulation() {
-        let _cpu = crate::common::heavy();
-        let scenario = scenario_with(|t| {
+    /// The RSI example with its target on a belt (encoder + one camera trigger), 6 s.
+    fn conveyor_scenario() -> Scenario {
+        scenario_with(|t| {
             t.replace(
                 "position = [\"0.25*sin(0.5*t) + 1.25\", \"-0.3*t + 1.5\", \"0.3\"]",
                 "position = [\"1.25\", \"-0.5\", \"0.3\"]\n\n[conveyor]\ndirection = [0.0, \
@@ -320,7 +320,20 @@ mod server {
                  trigger_time = 0.2\ncamera_latency = 0.05\nnoise_pos = 0.001\nseed = 7",
             )
             .replace("duration = 10.0", "duration = 6.0")
-        });
+        })
+    }
+
+    /// The camera example (`rsi_kr30_camera.toml`).
+    fn camera_scenario() -> Scenario {
+        Scenario::from_file(&camera_scenario_path()).unwrap()
+    }
+
+    /// A conveyor scenario (belt encoder + one camera trigger) over RSI: the tracked |e| equals
+    /// the offline simulation's.
+    #[test]
+    fn conveyor_over_rsi_equals_the_offline_simulation() {
+        let _cpu = crate::common::heavy();
+        let scenario = conveyor_scenario();
         assert!(scenario.measured.as_ref().unwrap().conveyor.is_some());
         let opts = ServerOptions {
             window_deg: [120.0; 6],
@@ -386,9 +399,7 @@ mod server {
     /// stream with its estimator, and live measurements handed in between datagrams.
     #[test]
     fn measured_server_cycles_allocate_nothing() {
-        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("examples/scenarios/rsi_kr30_camera.toml");
-        let scenario = Scenario::from_file(&path).unwrap();
+        let scenario = camera_scenario();
         let TargetSource::Law(law) = &scenario.target;
         for live in [false, true] {
             let opts = ServerOptions::default();
@@ -469,6 +480,54 @@ mod server {
             }
         }
         assert_eq!(st.stop_cause, None, "{st:?}");
+    }
+
+    /// A second RSI run of a measured-target scenario (camera stream, belt) replays the first:
+    /// the simulated stream or belt starts again from t = 0 with the estimator, nothing is
+    /// allocated for it, and the robot follows the first run's path.
+    #[test]
+    fn a_second_run_of_a_measured_scenario_repeats_the_first() {
+        for (name, scenario) in [
+            ("camera", camera_scenario()),
+            ("conveyor", conveyor_scenario()),
+        ] {
+            let opts = ServerOptions {
+                window_deg: [120.0; 6],
+                ..ServerOptions::default()
+            };
+            let mut server = RsiServer::new(&scenario, &opts).unwrap();
+            let mut first = robot(start_deg(&scenario), 120.0);
+            let run1 = run(&mut server, &mut first, 750, |_, _| {});
+            let used1 = server.stats().measurements_used.unwrap();
+            let mut second = RobotControllerSim::new(SimConfig {
+                ipoc_start: first.ipoc() + 2000,
+                ..*first.config()
+            })
+            .unwrap();
+            let mut rob = DatagramBuf::<2048>::new();
+            let mut run2 = Vec::with_capacity(750);
+            let count = allocations_in(|| {
+                for _ in 0..750 {
+                    run2.push(second.actual_deg());
+                    let bytes = rob.fill(|b| second.write_datagram(b)).unwrap();
+                    if let Some(reply) = server.on_datagram(bytes) {
+                        second.on_reply(reply);
+                    }
+                    second.end_cycle();
+                }
+            });
+            assert_eq!(count, 0, "{name}: {count} allocations");
+            let st = server.stats();
+            assert_eq!(st.rsi_runs, 2, "{name}: {st:?}");
+            assert_eq!(st.stop_cause, None, "{name}: {st:?}");
+            assert!(used1 > 50, "{name}: {used1}");
+            for k in 0..750 {
+                for i in 0..6 {
+                    let d = (run2[k][i] - run1[k][i]).abs();
+                    assert!(d < 1e-6, "{name}: cycle {k}, A{}: {d} deg", i + 1);
+                }
+            }
+        }
     }
 
     #[test]
@@ -567,7 +626,9 @@ mod live {
     use pursuit_sim::scenario::Scenario;
     use serde_json::Value;
 
-    use super::server::{compare, offline_errors, scenario_path, start_deg, tool_errors};
+    use super::server::{
+        camera_scenario_path, compare, offline_errors, scenario_path, start_deg, tool_errors,
+    };
     use crate::cli::assert_bad_input;
     use crate::common::bin;
 
@@ -776,8 +837,7 @@ mod live {
     fn rsi_with_live_camera_measurements_tracks_like_the_offline_simulation() {
         let _cpu = crate::common::realtime();
         let dir = temp_dir("camera");
-        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("examples/scenarios/rsi_kr30_camera.toml");
+        let path = camera_scenario_path();
         let scenario = Scenario::from_file(&path).unwrap();
         let (srv_json, trace) = (dir.join("server.json"), dir.join("trace.csv"));
         let (mut server, first, server_err) = spawn_server_line(&[

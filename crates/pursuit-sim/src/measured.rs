@@ -448,6 +448,8 @@ pub struct MeasuredReport {
 
 /// The per-run state of the measured mode: the stream, the tracker and its state.
 pub struct MeasuredRun<'m> {
+    /// The belt tracker as set up (for [`MeasuredRun::restart`]).
+    belt0: Option<BeltTracker>,
     /// Measurements come from outside ([`MeasuredRun::measurement`]), not from the scenario.
     external: bool,
     stream: Option<MeasurementStream>,
@@ -469,13 +471,15 @@ impl<'m> MeasuredRun<'m> {
         };
         let tracker = Tracker::new(controller, setup.tracking).map_err(|e| e.to_string())?;
         let mut state = tracker.init(cs).map_err(|e| e.to_string())?;
-        if let Some(c) = &setup.conveyor {
-            tracker.use_belt(
-                &mut state,
-                BeltTracker::new(c.belt).map_err(|e| e.to_string())?,
-            );
+        let belt0 = match &setup.conveyor {
+            Some(c) => Some(BeltTracker::new(c.belt).map_err(|e| e.to_string())?),
+            None => None,
+        };
+        if let Some(b) = &belt0 {
+            tracker.use_belt(&mut state, b.clone());
         }
         Ok(MeasuredRun {
+            belt0,
             external: false,
             stream,
             conveyor: None,
@@ -494,6 +498,7 @@ impl<'m> MeasuredRun<'m> {
         let tracker = Tracker::new(controller, tracking).map_err(|e| e.to_string())?;
         let state = tracker.init(cs).map_err(|e| e.to_string())?;
         Ok(MeasuredRun {
+            belt0: None,
             external: true,
             stream: None,
             conveyor: None,
@@ -508,13 +513,18 @@ impl<'m> MeasuredRun<'m> {
     }
 
     /// Start over from the controller state `cs` (e.g. the robot's actual pose at the first
-    /// RSI datagram): a fresh tracking state (estimator, loss state machine), the stream and
-    /// the conveyor kept.
+    /// datagram of an RSI run): a fresh tracking state (estimator, loss state machine, belt
+    /// tracker) and the simulated stream or conveyor rewound to `t = 0`. Allocation-free.
     pub fn restart(&mut self, cs: &ControllerState) -> Result<(), String> {
-        let belt = self.state.belt.clone();
         self.state = self.tracker.init(cs).map_err(|e| e.to_string())?;
-        if let Some(b) = belt {
-            self.tracker.use_belt(&mut self.state, b);
+        if let Some(b) = &self.belt0 {
+            self.tracker.use_belt(&mut self.state, b.clone());
+        }
+        if let Some(s) = self.stream.as_mut() {
+            s.rewind();
+        }
+        if let Some(c) = self.conveyor.as_mut() {
+            c.rewind();
         }
         Ok(())
     }

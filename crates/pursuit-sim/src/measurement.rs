@@ -309,15 +309,28 @@ impl MeasurementStream {
     /// A new stream (validates the parameters; the random stream starts from `seed`).
     pub fn new(params: MeasurementParams) -> Result<MeasurementStream, MeasurementError> {
         params.validate()?;
-        Ok(MeasurementStream {
+        let mut s = MeasurementStream {
             rng: ChaCha8Rng::seed_from_u64(params.seed),
             params,
             next_k: 0,
-            last_arrival: f64::NEG_INFINITY,
-            last_delivered_t: f64::NEG_INFINITY,
+            last_arrival: 0.0,
+            last_delivered_t: 0.0,
             in_flight: InFlight::new(),
             stats: StreamStats::default(),
-        })
+        };
+        s.rewind();
+        Ok(s)
+    }
+
+    /// Back to the start: the same samples, noise and dropouts again from `t = 0`, the
+    /// counters zeroed (allocation-free).
+    pub fn rewind(&mut self) {
+        self.rng = ChaCha8Rng::seed_from_u64(self.params.seed);
+        self.next_k = 0;
+        self.last_arrival = f64::NEG_INFINITY;
+        self.last_delivered_t = f64::NEG_INFINITY;
+        self.in_flight.len = 0;
+        self.stats = StreamStats::default();
     }
 
     /// The parameters.
@@ -550,6 +563,8 @@ pub struct ConveyorSource {
     position0: Vector3<f64>,
     orientation: Rotation3<f64>,
     trigger: Option<ConveyorEvent>,
+    /// The trigger event as drawn at construction (for [`ConveyorSource::rewind`]).
+    trigger_drawn: Option<ConveyorEvent>,
     next_k: u64,
 }
 
@@ -590,6 +605,7 @@ impl ConveyorSource {
             position0,
             orientation,
             trigger: None,
+            trigger_drawn: None,
             next_k: 0,
         };
         // The one camera measurement, drawn now (seeded) so that the stream is reproducible.
@@ -613,7 +629,14 @@ impl ConveyorSource {
             },
             count: src.count(tt),
         });
+        src.trigger_drawn = src.trigger;
         Ok(src)
+    }
+
+    /// Back to the start: the same encoder readings and trigger again from `t = 0`.
+    pub fn rewind(&mut self) {
+        self.trigger = self.trigger_drawn;
+        self.next_k = 0;
     }
 
     /// The parameters.
