@@ -201,3 +201,21 @@ pub fn interrupts() -> Result<&'static std::sync::atomic::AtomicU32> {
 }
 
 pub use pursuit_sim::rt::{pin_to_cpu, realtime};
+
+/// `--cpu` and `--rt-priority` of a real-time command (`who` names it in the warning): pin to
+/// the CPU (refused: an error), then `SCHED_FIFO` with locked memory (out of range: an error;
+/// not permitted: a warning, the command runs on).
+pub fn realtime_options(who: &str, cpu: Option<usize>, priority: Option<i32>) -> Result<()> {
+    if let Some(cpu) = cpu {
+        pin_to_cpu(cpu).map_err(|e| anyhow::anyhow!(e))?;
+    }
+    if let Some(p) = priority {
+        if !(1..=99).contains(&p) {
+            bail!("--rt-priority: must be in 1..=99, got {p}");
+        }
+        if let Err(e) = realtime(p) {
+            eprintln!("{who}: warning: no real-time priority ({e}); timing may suffer");
+        }
+    }
+    Ok(())
+}

@@ -18,7 +18,7 @@ use pursuit_sim::live::{unix_now, MeasurementReceiver};
 use pursuit_sim::rsi_server::{LatencyHistogram, RsiServer, ServerOptions};
 use pursuit_sim::scenario::{Mode, Scenario};
 
-use super::{interrupts, parse_axis_values, pin_to_cpu, realtime, write_json};
+use super::{interrupts, parse_axis_values, realtime_options, write_json};
 
 /// Tag-name dialect of the reply (must match the robot's ETHERNET configuration).
 #[derive(Clone, Copy, ValueEnum)]
@@ -189,17 +189,7 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
     };
     let meas_local = meas_socket.as_ref().map(|s| s.local_addr()).transpose()?;
     let interrupts = interrupts()?;
-    if let Some(cpu) = a.cpu {
-        pin_to_cpu(cpu).map_err(|e| anyhow::anyhow!(e))?;
-    }
-    if let Some(p) = a.rt_priority {
-        if !(1..=99).contains(&p) {
-            bail!("--rt-priority: must be in 1..=99, got {p}");
-        }
-        if let Err(e) = realtime(p) {
-            eprintln!("pursuit rsi: warning: no real-time priority ({e}); timing may suffer");
-        }
-    }
+    realtime_options("pursuit rsi", a.cpu, a.rt_priority)?;
     // Poll often enough to see Ctrl-C and the idle timeout; a datagram wakes us at once.
     let poll = Duration::from_secs_f64(a.idle_timeout.min(0.05));
     socket.set_read_timeout(Some(poll))?;

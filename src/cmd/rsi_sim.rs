@@ -25,7 +25,7 @@ use pursuit_sim::rsi_server::LatencyHistogram;
 use serde_json::json;
 
 use super::rsi::{fmt_deg, TagArgs};
-use super::{interrupts, parse_axis_values, parse_values, pin_to_cpu, realtime, write_json};
+use super::{interrupts, parse_axis_values, parse_values, realtime_options, write_json};
 
 #[derive(Clone, Copy, ValueEnum)]
 enum LateKey {
@@ -195,17 +195,7 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
         None => None,
     };
     let interrupts = interrupts()?;
-    if let Some(cpu) = a.cpu {
-        pin_to_cpu(cpu).map_err(|e| anyhow::anyhow!(e))?;
-    }
-    if let Some(p) = a.rt_priority {
-        if !(1..=99).contains(&p) {
-            bail!("--rt-priority: must be in 1..=99, got {p}");
-        }
-        if let Err(e) = realtime(p) {
-            eprintln!("pursuit rsi-sim: warning: no real-time priority ({e}); timing may suffer");
-        }
-    }
+    realtime_options("pursuit rsi-sim", a.cpu, a.rt_priority)?;
     let cycles_max = a
         .duration
         .map(|d| (d * 1000.0 / a.cycle_ms as f64).round() as u64);
