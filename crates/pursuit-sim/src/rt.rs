@@ -166,66 +166,105 @@ impl HostReport {
     }
 }
 
-/// Fixed-bucket histogram: 1 µs buckets to 20 ms, then one overflow bucket with the exact max.
-struct Histogram {
-    buckets: Vec<u64>,
+/// Latencies in 1 µs bins (allocated once), with an exact maximum: the reply latencies of
+/// `pursuit rsi` and `rsi-sim`, the wake-ups and stalls of [`host_check`].
+#[derive(Debug, Clone)]
+pub struct LatencyHistogram {
+    bins: Vec<u32>,
+    overflow: u64,
     count: u64,
     max_ns: u64,
+    sum_ns: u128,
+    late: u64,
+    cycle_ns: u64,
 }
 
-impl Histogram {
-    const BUCKET_NS: u64 = 1_000;
-
-    fn new() -> Histogram {
-        Histogram {
-            buckets: vec![0; 20_001],
+impl LatencyHistogram {
+    /// Bins up to `max_us` µs; latencies above `cycle_ns` count as late.
+    pub fn new(max_us: usize, cycle_ns: u64) -> LatencyHistogram {
+        LatencyHistogram {
+            bins: vec![0; max_us.max(1)],
+            overflow: 0,
             count: 0,
             max_ns: 0,
+            sum_ns: 0,
+            late: 0,
+            cycle_ns,
         }
     }
 
-    fn record(&mut self, ns: u64) {
-        let i = ((ns / Self::BUCKET_NS) as usize).min(self.buckets.len() - 1);
-        self.buckets[i] += 1;
+    /// Record one latency `[ns]` (allocation-free).
+    pub fn record(&mut self, ns: u64) {
         self.count += 1;
         self.max_ns = self.max_ns.max(ns);
+        self.sum_ns += u128::from(ns);
+        if ns > self.cycle_ns {
+            self.late += 1;
+        }
+        match self.bins.get_mut((ns / 1000) as usize) {
+            Some(b) => *b = b.saturating_add(1),
+            None => self.overflow += 1,
+        }
     }
 
-    fn quantile_us(&self, q: f64) -> f64 {
+    /// Latencies recorded.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// Latencies longer than the cycle.
+    pub fn late(&self) -> u64 {
+        self.late
+    }
+
+    /// Largest latency `[µs]`.
+    pub fn max_us(&self) -> f64 {
+        self.max_ns as f64 / 1000.0
+    }
+
+    /// Mean latency `[µs]`.
+    pub fn mean_us(&self) -> f64 {
         if self.count == 0 {
             return 0.0;
         }
-        let rank = ((q * self.count as f64).ceil() as u64).clamp(1, self.count);
-        let mut seen = 0;
-        for (i, &c) in self.buckets.iter().enumerate() {
-            seen += c;
-            if seen >= rank {
-                if i == self.buckets.len() - 1 {
-                    return self.max_ns as f64 / 1e3;
-                }
-                return ((i as u64 + 1) * Self::BUCKET_NS).min(self.max_ns) as f64 / 1e3;
-            }
-        }
-        self.max_ns as f64 / 1e3
+        self.sum_ns as f64 / self.count as f64 / 1000.0
     }
 
-    fn at_least(&self, ns: u64) -> u64 {
-        let from = ((ns / Self::BUCKET_NS) as usize).min(self.buckets.len() - 1);
-        // Buckets hold [i, i+1) µs; the one containing `ns` is counted whole (conservative
-        // by under 1 µs).
-        self.buckets[from..].iter().sum()
+    /// Latencies of at least `ns` (the bin holding `ns` counted whole: conservative by under
+    /// 1 µs; beyond the bins, every overflow).
+    pub fn at_least(&self, ns: u64) -> u64 {
+        let from = ((ns / 1000) as usize).min(self.bins.len());
+        self.bins[from..].iter().map(|&b| u64::from(b)).sum::<u64>() + self.overflow
     }
 
+    /// The figures of a [`host_check`] phase.
     fn figures(&self, cycle_ns: u64) -> LatencyFigures {
         LatencyFigures {
-            samples: self.count,
+            samples: self.count(),
             p50_us: self.quantile_us(0.5),
             p99_us: self.quantile_us(0.99),
             p999_us: self.quantile_us(0.999),
-            max_us: self.max_ns as f64 / 1e3,
+            max_us: self.max_us(),
             over_tenth_cycle: self.at_least(cycle_ns / 10),
             over_cycle: self.at_least(cycle_ns),
         }
+    }
+
+    /// The `p`-quantile (0 < p ≤ 1) `[µs]`: the upper edge of the bin holding it (so never
+    /// below the true value by more than 1 µs), capped at the maximum; 0 when empty.
+    pub fn quantile_us(&self, p: f64) -> f64 {
+        if self.count == 0 {
+            return 0.0;
+        }
+        let rank = ((p.clamp(0.0, 1.0) * self.count as f64).ceil() as u64).max(1);
+        let mut seen = 0u64;
+        for (i, &b) in self.bins.iter().enumerate() {
+            seen += u64::from(b);
+            if seen >= rank {
+                return ((i + 1) as f64).min(self.max_us());
+            }
+        }
+        self.max_us()
     }
 }
 
@@ -315,7 +354,7 @@ pub fn host_check(
     let steal0 = steal_ms(cpu);
 
     // Phase 1: wake-ups at absolute deadlines.
-    let mut wake = Histogram::new();
+    let mut wake = LatencyHistogram::new(20_000, cycle_ns);
     let cycles = (params.wake_duration / params.cycle).round() as u64;
     let mut deadline = now_ns() + cycle_ns;
     for k in 0..cycles {
@@ -334,7 +373,7 @@ pub fn host_check(
     }
 
     // Phase 2: spinning in bursts of 8 ms every 10 ms (80 % duty, below RT throttling).
-    let mut stall = Histogram::new();
+    let mut stall = LatencyHistogram::new(20_000, cycle_ns);
     let threshold_ns = (params.stall_threshold * 1e9).max(1.0) as u64;
     let burst_ns = 8_000_000u64;
     let rest = Duration::from_millis(2);
@@ -395,13 +434,30 @@ mod tests {
     use super::*;
 
     #[test]
+    fn histogram_quantiles() {
+        let mut h = LatencyHistogram::new(1000, 4_000_000);
+        for us in 1..=100u64 {
+            h.record(us * 1000 - 500);
+        }
+        assert_eq!(h.count(), 100);
+        assert_eq!(h.quantile_us(0.5), 50.0);
+        assert_eq!(h.quantile_us(0.99), 99.0);
+        assert!((h.max_us() - 99.5).abs() < 1e-9);
+        h.record(5_000_000);
+        assert_eq!(h.late(), 1);
+        assert_eq!(h.max_us(), 5000.0);
+        assert_eq!(h.quantile_us(1.0), 5000.0);
+        assert_eq!(LatencyHistogram::new(10, 1).quantile_us(0.5), 0.0);
+    }
+
+    #[test]
     fn histogram_quantiles_and_counts() {
-        let mut h = Histogram::new();
+        let mut h = LatencyHistogram::new(20_000, 4_000_000);
         for us in 1..=100u64 {
             h.record(us * 1_000 + 500);
         }
-        h.record(30_000_000); // 30 ms: overflow bucket, exact max
-        assert_eq!(h.count, 101);
+        h.record(30_000_000); // 30 ms: overflow, exact max
+        assert_eq!(h.count(), 101);
         assert_eq!(h.quantile_us(0.5), 52.0); // upper edge of the 51.5 µs bucket
         assert_eq!(h.quantile_us(1.0), 30_000.0);
         assert_eq!(h.at_least(4_000_000), 1);
