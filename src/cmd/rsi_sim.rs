@@ -94,6 +94,19 @@ pub struct RsiSimArgs {
     /// Run the cycle only on this CPU (Linux); see `pursuit rt-check` for choosing one.
     #[arg(long, value_name = "N")]
     cpu: Option<usize>,
+    /// Wait for each cycle's reply (up to --reply-timeout-ms) instead of ending the cycle at
+    /// its deadline, so that the exchange is the same whatever the load on this machine: for
+    /// tests and debugging (a real controller never waits). A reply that is not accepted
+    /// (malformed, wrong names) ends its cycle as a late one, as on the robot.
+    #[arg(long)]
+    lockstep: bool,
+    /// With --lockstep: a reply not in by then is missing [ms].
+    #[arg(long, default_value_t = 2000, value_name = "MS", requires = "lockstep")]
+    reply_timeout_ms: u64,
+    /// With --lockstep: send each cycle as soon as the previous reply is in, not on the
+    /// --cycle-ms schedule (the IPOC still steps by the cycle).
+    #[arg(long, requires = "lockstep")]
+    no_pacing: bool,
 }
 
 pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
@@ -136,6 +149,12 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
     }
     if a.max_late == 0 {
         bail!("--max-late: must be positive");
+    }
+    if a.reply_timeout_ms == 0 || a.reply_timeout_ms > 60_000 {
+        bail!(
+            "--reply-timeout-ms: must be in 1..=60000, got {}",
+            a.reply_timeout_ms
+        );
     }
     if let Some(d) = a.duration {
         if !(d > 0.0 && d.is_finite()) {
@@ -230,7 +249,9 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
             break;
         }
         let deadline = base + Duration::from_nanos(cycle.as_nanos() as u64 * k);
-        wait_until(deadline, spin);
+        if !a.no_pacing {
+            wait_until(deadline, spin);
+        }
         let bytes = match rob.fill(|b| sim.write_datagram(b)) {
             Ok(b) => b,
             Err(_) => break,
@@ -240,8 +261,12 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
             send_errors += 1;
         }
         let late_by = sent_at.saturating_duration_since(deadline);
-        lateness.record(late_by.as_nanos() as u64);
-        let end = if late_by > cycle / 4 {
+        if !a.no_pacing {
+            lateness.record(late_by.as_nanos() as u64);
+        }
+        let end = if a.lockstep {
+            deadline + cycle
+        } else if late_by > cycle / 4 {
             overruns += 1;
             base += late_by;
             sent_at + cycle
@@ -269,6 +294,21 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
         // the end, then take whatever is queued (it arrived before the deadline). If this
         // process wakes up late (it was not running: a real controller never is), the server
         // gets that much more time, up to a cycle, and the schedule shifts (an overrun).
+        if a.lockstep {
+            await_reply(
+                &socket,
+                &mut buf,
+                &mut sim,
+                sent_at,
+                Duration::from_millis(a.reply_timeout_ms),
+                |rtt_ns| rtt.record(rtt_ns),
+            );
+            k += 1;
+            if let SimStatus::Stopped(_) = sim.end_cycle() {
+                break;
+            }
+            continue;
+        }
         let mut end = end;
         let tolerance = cycle / 8;
         loop {
@@ -350,6 +390,7 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
             "window_clamped": s.window_clamped,
             "stopped_after_late": stopped,
             "interrupted": interrupted,
+            "lockstep": a.lockstep,
             "send_errors": send_errors,
             "elapsed_s": elapsed,
             "send_lateness_p50_us": lateness.quantile_us(0.5),
@@ -369,6 +410,39 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// `--lockstep`: take replies until one ends the cycle (accepted, or refused as malformed) or
+/// `timeout` after `sent_at` passes; stale replies and duplicates are counted by the simulator
+/// and skipped. `on_accepted` gets the round trip [ns].
+fn await_reply(
+    socket: &UdpSocket,
+    buf: &mut [u8],
+    sim: &mut RobotControllerSim,
+    sent_at: Instant,
+    timeout: Duration,
+    mut on_accepted: impl FnMut(u64),
+) {
+    let limit = sent_at + timeout;
+    loop {
+        let now = Instant::now();
+        if now >= limit {
+            return;
+        }
+        match recv_within(socket, buf, limit - now) {
+            Some(Ok(n)) => match sim.on_reply(&buf[..n]) {
+                ReplyOutcome::Accepted => {
+                    on_accepted(sent_at.elapsed().as_nanos() as u64);
+                    return;
+                }
+                ReplyOutcome::Malformed(_) | ReplyOutcome::Stopped => return,
+                ReplyOutcome::Stale { .. } | ReplyOutcome::Duplicate => {}
+            },
+            // Port unreachable (no server yet): wait a little for it.
+            Some(Err(_)) => std::thread::sleep(Duration::from_millis(1)),
+            None => return,
+        }
+    }
 }
 
 /// Receive one datagram if one arrives within `timeout` (zero: only if one is queued). Uses

@@ -34,18 +34,3 @@ pub fn example_robots() -> Vec<Model> {
 pub fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_pursuit")
 }
-
-/// Timing-critical tests (real sockets against a deadline) run alone: they take this lock
-/// exclusively, and every CPU-heavy test takes it shared, so that on a 2-core CI machine no
-/// simulation batch competes with a 4 ms control loop. Light tests take nothing.
-static CPU: std::sync::RwLock<()> = std::sync::RwLock::new(());
-
-/// Guard for a timing-critical test (exclusive).
-pub fn realtime() -> std::sync::RwLockWriteGuard<'static, ()> {
-    CPU.write().unwrap_or_else(|e| e.into_inner())
-}
-
-/// Guard for a CPU-heavy test (shared with other heavy tests, exclusive of real-time ones).
-pub fn heavy() -> std::sync::RwLockReadGuard<'static, ()> {
-    CPU.read().unwrap_or_else(|e| e.into_inner())
-}

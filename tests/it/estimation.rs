@@ -87,7 +87,6 @@ seed = 1
 
 #[test]
 fn zero_noise_zero_latency_converges_to_the_known_law_run() {
-    let _cpu = crate::common::heavy();
     let (known, rk) = simulate(&paper_measured("", "", 6.0));
     let meas = "[measurement]\nrate = 30.0\nlatency = 0.0\nnoise_pos = 0.0\nseed = 1\n";
     let (est, re) = simulate(&paper_measured("", meas, 6.0));
@@ -114,7 +113,6 @@ fn zero_noise_zero_latency_converges_to_the_known_law_run() {
 
 #[test]
 fn pursuit_beats_the_baseline_on_the_same_camera_measurements() {
-    let _cpu = crate::common::heavy();
     let (p, _) = simulate(&paper_measured("law = \"pursuit\"", CAMERA, 8.0));
     let (b, _) = simulate(&paper_measured("law = \"servo-baseline\"", CAMERA, 8.0));
     let (rp, rb) = (
@@ -147,7 +145,6 @@ fn max_qdd_step(r: &Rec, t0: f64, t1: f64) -> f64 {
 
 #[test]
 fn dropout_is_bridged_and_reacquired_without_an_acceleration_jump() {
-    let _cpu = crate::common::heavy();
     let drop = format!("{CAMERA}dropouts = [{{ start = 3.0, duration = 0.5 }}]\n");
     let (s, r) = simulate(&paper_measured("", &drop, 6.0));
     let (_, r0) = simulate(&paper_measured(
@@ -180,7 +177,6 @@ fn dropout_is_bridged_and_reacquired_without_an_acceleration_jump() {
 
 #[test]
 fn permanent_loss_ends_at_rest_within_limits() {
-    let _cpu = crate::common::heavy();
     let lost = format!("{CAMERA}dropouts = [{{ start = 3.0, duration = 100.0 }}]\n");
     let (s, r) = simulate(&paper_measured("stop_decel = 2.0", &lost, 6.0));
     let t_lost = s.target_lost_at_s.unwrap();
@@ -265,16 +261,17 @@ fn measured_scenario_errors_name_file_line_and_key() {
     }
 }
 
-/// `pursuit live` in-process against a sender thread on 127.0.0.1 for 3 s at h = 4 ms, then the
-/// offline simulation of the same data: the same law (shifted to the live loop's clock), the
-/// same seeded noise draws per sample, the same drives and initial state.
+/// `pursuit live`'s per-tick core on a simulated clock, fed the sender's measurements through
+/// the wire format (written as `live-send` writes them, parsed and stamped as the receiver
+/// does, every 25th line garbage), against the offline simulation of the same data: the same
+/// law (shifted to the loop's clock), the same seeded noise draws per sample, the same drives
+/// and initial state. The simulated clock makes the run the same whatever the machine's load;
+/// the UDP path itself is covered by `live_cli_runs_counts_malformed_lines_and_stops_on_ctrl_c`.
 #[test]
 fn live_matches_the_offline_simulation_of_the_same_data() {
-    let _cpu = crate::common::realtime();
-    use pursuit_sim::live::{send, CommandOut, Live, LiveConfig, SendConfig};
-    use pursuit_sim::measurement::MeasurementParams;
+    use pursuit_sim::live::{parse_line, stamp_line, write_line, ClockMode, LiveConfig, LiveCore};
+    use pursuit_sim::measurement::{MeasurementParams, MeasurementStream};
     use pursuit_sim::scenario::TargetSource;
-    use std::sync::atomic::AtomicBool;
 
     let (duration, noise, seed) = (3.0, 0.001, 7u64);
     let q0 = load(&paper_measured("", "", 1.0)).q0;
@@ -286,73 +283,69 @@ fn live_matches_the_offline_simulation_of_the_same_data() {
     };
     let sc = load(&with_initial(paper_measured("", &meas(0.0), duration)));
     let TargetSource::Law(law) = &sc.target;
-    let send_cfg = SendConfig {
-        law: law.clone(),
-        measurement: MeasurementParams {
-            rate: 30.0,
-            latency: 0.0,
-            noise_pos: noise,
-            orientation: false,
-            seed,
-            ..MeasurementParams::default()
-        },
-        to: "127.0.0.1:9".parse().unwrap(),
-        duration: duration - 0.2,
-        with_time: true,
-        garbage_every: 25,
-        poll: 0.0002,
-    };
-    // A loaded 2-core CI can stall any thread for milliseconds: up to three attempts, the first
-    // without a missed tick counts (a systematic miss fails all three).
-    let mut attempt = 0;
-    let (report, sent) = loop {
-        attempt += 1;
-        let mut cfg = LiveConfig::from_scenario(&sc);
-        cfg.robot_sim = true;
-        cfg.duration = Some(duration);
-        cfg.record = true;
-        cfg.out = CommandOut::None;
-        cfg.rt_priority = Some(20);
-        let live = Live::bind(cfg, "127.0.0.1:0".parse().unwrap()).unwrap();
-        let send_cfg = SendConfig {
-            to: live.local_addr().unwrap(),
-            ..send_cfg.clone()
-        };
-        let stop = AtomicBool::new(false);
-        let (report, sent) = std::thread::scope(|s| {
-            let rt = s.spawn(|| live.run(&stop).unwrap());
-            std::thread::sleep(std::time::Duration::from_millis(100));
-            let tx = s.spawn(|| send(&send_cfg, &AtomicBool::new(false)).unwrap());
-            (rt.join().unwrap(), tx.join().unwrap())
-        });
-        let t = &report.timing;
-        eprintln!(
-            "live (attempt {attempt}): {} ticks, missed {}, overruns {}, lateness p50/p99/max {:.0}/{:.0}/{:.0} µs, period jitter p50/p99/max {:.0}/{:.0}/{:.0} µs, compute p50/p99/max {:.1}/{:.1}/{:.1} µs, rt priority {}",
-            t.ticks, t.missed_ticks, t.overruns, t.lateness.p50_us, t.lateness.p99_us, t.lateness.max_us,
-            t.period_jitter.p50_us, t.period_jitter.p99_us, t.period_jitter.max_us, t.compute.p50_us, t.compute.p99_us, t.compute.max_us,
-            report.rt_priority_applied
-        );
-        for r in report.records.iter().filter(|r| r.lateness > 0.001) {
-            eprintln!("  late tick at {:.3} s: {:.0} µs", r.t, r.lateness * 1e6);
+    let mut stream = MeasurementStream::new(MeasurementParams {
+        rate: 30.0,
+        latency: 0.0,
+        noise_pos: noise,
+        orientation: false,
+        seed,
+        ..MeasurementParams::default()
+    })
+    .unwrap();
+    let mut cfg = LiveConfig::from_scenario(&sc);
+    cfg.robot_sim = true;
+    cfg.duration = Some(duration);
+    // The sender starts `d` after the loop (its τ = 0 is the loop's t = d); both clocks are
+    // UNIX time, as on a real cell.
+    let (epoch_unix, d, every) = (1.7e9, 0.1037, 25u64);
+    let sender_epoch = epoch_unix + d;
+    let send_until = duration - 0.2;
+    let mut core = LiveCore::new(&cfg).unwrap();
+    let (mut lines, mut garbage, mut malformed, mut sent) = (0u64, 0u64, 0u64, 0u64);
+    let mut buf = Vec::with_capacity(256);
+    let mut records = Vec::new();
+    loop {
+        let t = core.next_t();
+        let tau = t - d;
+        if (0.0..=send_until).contains(&tau) {
+            while let Some(m) = stream.poll(tau, &|t| law.sample(t)) {
+                lines += 1;
+                buf.clear();
+                if lines % every == 0 {
+                    buf.extend_from_slice(b"{\"t\": oops, \"p\": [1, 2]}\n");
+                    garbage += 1;
+                } else {
+                    write_line(&mut buf, &m, Some(sender_epoch));
+                    sent += 1;
+                }
+                let line = buf.trim_ascii();
+                match parse_line(line)
+                    .and_then(|l| stamp_line(l, t, epoch_unix, ClockMode::Unix, 0.05))
+                {
+                    Ok(m) => core.measurement(&m),
+                    Err(_) => malformed += 1,
+                }
+            }
         }
-        if t.missed_ticks == 0 || attempt == 3 {
-            break (report, sent);
+        if t >= duration - 0.6 {
+            // Ctrl-C shortly before the end of the data.
+            core.request_stop();
         }
-    };
-    assert_eq!(
-        report.timing.missed_ticks, 0,
-        "a tick started more than one period late"
-    );
-    assert_eq!(report.malformed, sent.garbage);
-    assert!(report.malformed >= 2 && report.measurements_used == sent.sent);
-    assert!(report.ended_at_rest && report.stop_reason.as_deref() == Some("requested"));
+        let tick = core.tick();
+        records.push((tick.t, core.tool_position(&tick)));
+        if tick.done {
+            break;
+        }
+        assert!(records.len() < 10_000, "the run does not end");
+    }
+    assert_eq!(malformed, garbage);
+    assert!(garbage >= 2);
+    assert_eq!(core.counters().accepted, sent);
+    assert!(core.at_rest() && core.stop_reason() == Some("requested"));
 
-    // The sender's τ = 0 on the loop's clock.
-    let d = sent.epoch_unix_s - report.epoch_unix_s;
-    // The samples the sender replaced by garbage are missing offline too (the noise draws per
-    // sample do not depend on drops).
-    let every = send_cfg.garbage_every;
-    let bursts: Vec<String> = (1..=sent.sent + sent.garbage)
+    // The samples replaced by garbage are missing offline too (the noise draws per sample do
+    // not depend on drops).
+    let bursts: Vec<String> = (1..=lines)
         .filter(|line| line % every == 0)
         .map(|line| {
             format!(
@@ -367,14 +360,14 @@ fn live_matches_the_offline_simulation_of_the_same_data() {
         .replace("-0.3*t", &format!("-0.3*(t - {d})"));
     let (_, offline) = simulate(&with_initial(shifted));
     let truth = |t: f64| law.sample(t - d).position;
-    let (t0, t1) = (d + 1.0, duration - 0.05);
+    let (t0, t1) = (d + 1.0, duration - 0.65);
     let (mut sq_live, mut sq_sim, mut worst, mut count) = (0.0, 0.0, 0.0f64, 0);
-    for (k, r) in report.records.iter().enumerate() {
-        if r.t < t0 || r.t > t1 {
+    for (k, (t, tool)) in records.iter().enumerate() {
+        if *t < t0 || *t > t1 {
             continue;
         }
-        assert!((offline.t[k] - r.t).abs() < 1e-9);
-        let e_live = (truth(r.t) - r.tool).norm();
+        assert!((offline.t[k] - t).abs() < 1e-9);
+        let e_live = (truth(*t) - tool).norm();
         let e_sim = offline.e[k];
         sq_live += e_live * e_live;
         sq_sim += e_sim * e_sim;
@@ -386,23 +379,21 @@ fn live_matches_the_offline_simulation_of_the_same_data() {
         (sq_sim / count as f64).sqrt(),
     );
     eprintln!(
-        "live vs offline over [{t0:.2}, {t1:.2}] s: rms {:.3} vs {:.3} mm, max |Δe| {:.3} mm",
+        "live vs offline over [{t0:.2}, {t1:.2}] s: rms {:.4} vs {:.4} mm, max |Δe| {:.2e} mm",
         rms_live * 1e3,
         rms_sim * 1e3,
         worst * 1e3
     );
     assert!(count > 300);
-    // Tolerance: 20 µm on the RMS and 0.1 mm pointwise (a measurement arriving just after a tick
-    // boundary is fused one tick later than offline; the filter state after it is the same).
-    assert!((rms_live - rms_sim).abs() < 2e-5, "{rms_live} vs {rms_sim}");
-    assert!(worst < 1e-4, "{worst}");
+    // The wire format rounds t to 1 µs and the position to 1 nm.
+    assert!((rms_live - rms_sim).abs() < 1e-6, "{rms_live} vs {rms_sim}");
+    assert!(worst < 1e-5, "{worst}");
 }
 
 /// The binaries: `pursuit live` against `pursuit live-send`, stopped by Ctrl-C (SIGINT).
 #[cfg(unix)]
 #[test]
 fn live_cli_runs_counts_malformed_lines_and_stops_on_ctrl_c() {
-    let _cpu = crate::common::realtime();
     use std::process::{Command, Stdio};
     let dir = std::env::temp_dir().join(format!("pursuit-live-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -413,7 +404,7 @@ fn live_cli_runs_counts_malformed_lines_and_stops_on_ctrl_c() {
         .unwrap()
         .port();
     let addr = format!("127.0.0.1:{port}");
-    let live = Command::new(crate::common::bin())
+    let mut live = Command::new(crate::common::bin())
         .args([
             "live",
             "--robot",
@@ -427,7 +418,16 @@ fn live_cli_runs_counts_malformed_lines_and_stops_on_ctrl_c() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(300));
+    // Send once it listens (its first line says so), not after a guessed delay.
+    let mut live_err = std::io::BufReader::new(live.stderr.take().unwrap());
+    let mut first = String::new();
+    std::io::BufRead::read_line(&mut live_err, &mut first).unwrap();
+    assert!(first.contains("live: listening on"), "{first}");
+    let rest = std::thread::spawn(move || {
+        let mut s = first;
+        let _ = std::io::Read::read_to_string(&mut live_err, &mut s);
+        s
+    });
     let send = crate::cli::pursuit(&[
         "live-send",
         "--to",
@@ -448,15 +448,32 @@ fn live_cli_runs_counts_malformed_lines_and_stops_on_ctrl_c() {
         .unwrap();
     assert!(killed.success());
     let out = live.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = rest.join().unwrap();
     assert!(out.status.success(), "{err}");
     assert!(err.contains("malformed line #1"), "{err}");
     let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
-    let lines_in = s["lines"].as_u64().unwrap();
-    assert_eq!(s["malformed"].as_u64().unwrap(), lines_in / 10, "{s}");
+    // Every line the sender sent arrived (loopback); the counts add up.
+    let sent_err = String::from_utf8_lossy(&send.stderr);
+    let sent: u64 = sent_err
+        .split("live-send: ")
+        .nth(1)
+        .and_then(|r| r.split(" lines").next())
+        .and_then(|x| x.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no line count in {sent_err:?}"));
+    let u = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} in {s}"));
+    let lines_in = u("lines");
+    assert_eq!(lines_in, sent, "{s}");
+    assert_eq!(u("malformed"), lines_in / 10, "{s}");
+    assert_eq!(u("queue_overflow"), 0, "{s}");
+    let well_formed = lines_in - u("malformed");
+    let used = u("measurements_used");
+    assert!(used > 0, "{s}");
+    assert!(
+        used + u("rejected_measurements") + u("stale_measurements") <= well_formed,
+        "{s}"
+    );
     assert_eq!(s["stop_reason"], "requested");
     assert_eq!(s["ended_at_rest"], true);
-    assert!(s["measurements_used"].as_u64().unwrap() >= 25, "{s}");
     for key in ["missed_ticks", "period_jitter", "compute", "lateness"] {
         assert!(s["timing"].get(key).is_some(), "{key}: {s}");
     }
@@ -481,64 +498,6 @@ fn live_cli_runs_counts_malformed_lines_and_stops_on_ctrl_c() {
     );
 }
 
-/// The comparison table of docs/estimation.md:
-/// `cargo test --release --test it comparison_table -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn comparison_table() {
-    let seeds = [1, 2, 3];
-    let rms = |controller: &str, meas: &str, estimator: &str| -> f64 {
-        let mut sum = 0.0;
-        for seed in seeds {
-            let mut text = paper_measured(
-                &controller.replace("DELAY1", ""),
-                &format!("{meas}seed = {seed}\n{estimator}"),
-                8.0,
-            );
-            if controller.contains("DELAY1") {
-                text = text.replace("delay = 0", "delay = 1");
-            }
-            let (s, _) = simulate(&text);
-            sum += s.rms_error_after_settle_m.unwrap();
-        }
-        sum / seeds.len() as f64 * 1e3
-    };
-    let row = |rate: f64, latency: f64, noise: f64, extra_controller: &str| {
-        let meas =
-            format!("[measurement]\nrate = {rate}\nlatency = {latency}\nnoise_pos = {noise}\n");
-        let kal = rms(extra_controller, &meas, "");
-        let abg = rms(extra_controller, &meas, "[estimator]\nkind = \"abg\"\n");
-        let base = rms(
-            &format!("{extra_controller}\nlaw = \"servo-baseline\""),
-            &meas,
-            "",
-        );
-        let base2 = rms(
-            &format!("{extra_controller}\nlaw = \"servo-baseline\"\nbaseline_gain = 24.0"),
-            &meas,
-            "",
-        );
-        println!(
-            "| {rate:.0} | {:.0} | {:.1} | {kal:.2} | {abg:.2} | {base:.1} | {base2:.1} | {:.0}x |",
-            latency * 1e3,
-            noise * 1e3,
-            base / kal
-        );
-    };
-    println!("| rate [Hz] | latency [ms] | noise [mm] | pursuit, Kalman | pursuit, α-β-γ | baseline K = λ = 12 | baseline K = 24 | baseline / pursuit |");
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
-    for rate in [15.0, 30.0, 60.0] {
-        for latency in [0.02, 0.05, 0.1] {
-            row(rate, latency, 0.001, "");
-        }
-    }
-    for noise in [0.0, 0.0005, 0.003] {
-        row(30.0, 0.05, noise, "");
-    }
-    println!("delay = 1:");
-    row(30.0, 0.05, 0.001, "DELAY1");
-}
-
 /// Conveyor source (examples/scenarios/conveyor_belt.toml): one camera pose at the trigger, then
 /// the belt-synchronous estimate from the encoder. After settling the tool follows the part on
 /// the belt; the residual error is the camera's error on the trigger pose (a constant offset the
@@ -546,7 +505,6 @@ fn comparison_table() {
 /// noise, rms ≤ 0.5 mm. The same seed gives the same run.
 #[test]
 fn conveyor_scenario_follows_the_part_on_the_belt() {
-    let _cpu = crate::common::heavy();
     let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("examples/scenarios/conveyor_belt.toml");
     let text = std::fs::read_to_string(&path).unwrap();

@@ -94,7 +94,6 @@ proptest! {
         unit in prop::collection::vec(0.0f64..1.0, 7),
         qd in prop::collection::vec(-1.5f64..1.5, 7),
     ) {
-        let _cpu = crate::common::heavy();
         let model = &example_robots()[robot];
         let n = model.nq();
         let q = random_q(model, &unit[..n]);
@@ -129,7 +128,6 @@ proptest! {
     #[test]
     fn kr30_dh_tables_agree_with_urdf_chain(unit in prop::collection::vec(0.0f64..1.0, 6),
                                            qd in prop::collection::vec(-1.0f64..1.0, 6)) {
-        let _cpu = crate::common::heavy();
         let urdf = Model::preset("kr30-3").unwrap();
         let q = random_q(&urdf, &unit);
         let mut du = Data::new(&urdf);

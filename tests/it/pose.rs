@@ -38,7 +38,6 @@ impl TraceSink for Rows {
 /// < 1e-6 (m, rad) on every example robot (position error for the 3-axis transport model).
 #[test]
 fn pose_error_converges_on_every_example_robot() {
-    let _cpu = crate::common::heavy();
     for model in example_robots() {
         let n = model.nq();
         // comfortable configurations, away from singularities and limits
@@ -122,7 +121,6 @@ step = 0.001
 /// to the next (after the start transient).
 #[test]
 fn wrist_singularity_is_passed_smoothly() {
-    let _cpu = crate::common::heavy();
     let sc = example("kr30_wrist_singularity.toml");
     let accel: Vec<f64> = sc
         .model
@@ -169,7 +167,6 @@ fn wrist_singularity_is_passed_smoothly() {
 /// the joint limits.
 #[test]
 fn out_of_reach_target_ends_at_rest_inside_limits() {
-    let _cpu = crate::common::heavy();
     let sc = example("kr30_out_of_reach.toml");
     let mut rows = Rows(Vec::new());
     let s = run(&sc, &mut rows).unwrap();
@@ -195,7 +192,6 @@ fn out_of_reach_target_ends_at_rest_inside_limits() {
 /// The example scenarios of issue 5 run clean.
 #[test]
 fn pose_examples_track() {
-    let _cpu = crate::common::heavy();
     for (name, pos_tol, rot_tol) in [
         ("kr30_conveyor_pose.toml", 5e-3, 5e-3),
         ("panda_pose.toml", 1e-4, 1e-4),
@@ -280,7 +276,6 @@ proptest! {
         rpy in prop::collection::vec(-3.0f64..3.0, 3),
         lambda in 3.0f64..25.0,
     ) {
-        let _cpu = crate::common::heavy();
         let models = example_robots();
         let model = &models[[0usize, 1, 3][robot]];
         let q0: Vec<f64> = model.joints().iter().zip(&unit).map(|(j, u)| {

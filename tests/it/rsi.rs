@@ -1,8 +1,7 @@
 //! RSI protocol layer: the per-cycle path (parse, session, reply; and the simulator's side)
-//! allocates nothing, and how long it takes.
+//! allocates nothing (its cost: `cargo bench --bench rsi`).
 
 use std::hint::black_box;
-use std::time::Instant;
 
 use pursuit_core::control::drive::DriveParams;
 use pursuit_core::rsi::{
@@ -69,32 +68,6 @@ fn simulator_cycle_allocates_nothing() {
     assert_eq!(count, 0, "{count} allocations");
     let a = sim.actual_rad();
     assert!((a[0] - 0.1).abs() < 1e-6, "{a:?}");
-}
-
-#[test]
-fn time_per_parse_and_reply() {
-    let _cpu = crate::common::heavy();
-    let mut session = RsiSession::new(SessionConfig::default()).unwrap();
-    let mut reply = DatagramBuf::<1024>::new();
-    let n = 20_000u32;
-    let mut best = f64::INFINITY;
-    for _ in 0..5 {
-        let t0 = Instant::now();
-        for k in 0..n {
-            session.on_datagram(black_box(ROB));
-            let mut q = session.actual_rad().unwrap();
-            q[1] += 1e-5 * f64::from(k);
-            session.set_target_rad(&q).unwrap();
-            black_box(reply.fill(|b| session.write_reply(b)).unwrap());
-        }
-        best = best.min(t0.elapsed().as_nanos() as f64 / f64::from(n));
-    }
-    println!(
-        "rsi: parse + session + reply of a {}-byte datagram: {best:.0} ns (best of 5 x {n})",
-        ROB.len()
-    );
-    // A 4 ms cycle leaves room for the controller: even a debug build stays far below 1 ms.
-    assert!(best < 200_000.0, "{best} ns");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -239,7 +212,7 @@ mod server {
 
     /// Serve `scenario` in-process to the simulated robot (window ±120°) for `cycles` cycles:
     /// the tool's |e| against the law at each cycle, and the server's statistics.
-    fn serve_in_process(s: &Scenario, cycles: usize) -> (Vec<(f64, f64)>, ServerStats) {
+    pub fn serve_in_process(s: &Scenario, cycles: usize) -> (Vec<(f64, f64)>, ServerStats) {
         let opts = ServerOptions {
             window_deg: [120.0; 6],
             ..ServerOptions::default()
@@ -257,7 +230,6 @@ mod server {
 
     #[test]
     fn server_loop_equals_the_offline_simulation() {
-        let _cpu = crate::common::heavy();
         let scenario = scenario_with(|t| t);
         let (live, st) = serve_in_process(&scenario, 2500);
         let (off, summary) = offline_errors(&scenario);
@@ -284,7 +256,6 @@ mod server {
     /// against its offline simulation: the same measurements, the same estimate, the same |e|.
     #[test]
     fn measured_target_over_rsi_equals_the_offline_simulation() {
-        let _cpu = crate::common::heavy();
         let scenario = camera_scenario();
         assert!(scenario.measured.is_some());
         let (live, st) = serve_in_process(&scenario, 2500);
@@ -307,6 +278,85 @@ mod server {
         assert_eq!(st.stop_cause, None, "{st:?}");
         // Through the 0.5 s camera dropout the estimate carried the pursuit: still mm-level.
         assert!(st.error_max_after_settle_m.unwrap() < 0.01, "{st:?}");
+    }
+
+    /// `pursuit rsi --measurements` on a simulated clock: the scenario's camera stream written
+    /// as `live-send` writes it, parsed and stamped as the receiver does, given to the server
+    /// before each datagram, the datagram handled at its cycle's time. The tool's path is the
+    /// offline simulation's: what the UDP test cannot assert under load.
+    ///
+    /// The offline simulation (and the server on a scenario's own stream) gives the estimator
+    /// the measurements that arrive by the time the command takes effect, `delay` cycles after
+    /// the datagram; a live receiver has only those that arrived by the datagram. With that
+    /// look-ahead the two paths are the same computation (to the wire format's rounding);
+    /// without it, one cycle less of information costs about 1 % of RMS.
+    #[test]
+    fn live_measurements_over_rsi_equal_the_offline_simulation() {
+        use pursuit_sim::live::{parse_line, stamp_line, write_line, ClockMode};
+        use pursuit_sim::measurement::MeasurementStream;
+
+        let scenario = camera_scenario();
+        let TargetSource::Law(law) = &scenario.target;
+        let params = scenario
+            .measured
+            .as_ref()
+            .unwrap()
+            .measurement
+            .clone()
+            .unwrap();
+        let (off, summary) = offline_errors(&scenario);
+        let serve = |lookahead: f64| {
+            let mut stream = MeasurementStream::new(params.clone()).unwrap();
+            let opts = ServerOptions {
+                window_deg: [120.0; 6],
+                ..ServerOptions::default()
+            };
+            let mut server = RsiServer::with_live_measurements(&scenario, &opts).unwrap();
+            let mut sim = robot(start_deg(&scenario), 120.0);
+            let epoch_unix = 1.7e9;
+            let mut buf = Vec::with_capacity(256);
+            let mut rob = DatagramBuf::<2048>::new();
+            let mut trace = Vec::new();
+            for k in 0..2500 {
+                let t = k as f64 * 0.004;
+                let arrival = t + lookahead;
+                while let Some(m) = stream.poll(arrival, &|t| law.sample(t)) {
+                    buf.clear();
+                    write_line(&mut buf, &m, Some(epoch_unix));
+                    let m = parse_line(buf.trim_ascii())
+                        .and_then(|l| stamp_line(l, arrival, epoch_unix, ClockMode::Unix, 0.05))
+                        .unwrap();
+                    server.on_measurement(&m);
+                }
+                trace.push((t, sim.actual_deg()));
+                let bytes = rob.fill(|b| sim.write_datagram(b)).unwrap();
+                if let Some(reply) = server.on_datagram_at(bytes, t) {
+                    sim.on_reply(reply);
+                }
+                assert_eq!(sim.end_cycle(), SimStatus::Running);
+            }
+            let st = server.stats();
+            assert_eq!(st.stop_cause, None, "{st:?}");
+            let (rms_live, rms_off, max_diff, n) =
+                compare(&tool_errors(&scenario, &trace), &off, 1.0);
+            println!(
+                "rsi live measurements on a simulated clock (look-ahead {lookahead} s) vs \
+                 offline, t >= 1 s ({n} cycles): rms |e| {rms_live:.6e} vs {rms_off:.6e} m, max \
+                 difference {max_diff:.3e} m; measurements {:?} vs {}",
+                st.measurements_used, summary.measurements_used
+            );
+            assert!(n > 2000);
+            (rms_live, rms_off, max_diff)
+        };
+        let (rms_live, rms_off, max_diff) = serve(0.004);
+        assert!(max_diff < 1e-6, "{max_diff}");
+        assert!((rms_live - rms_off).abs() < 1e-7, "{rms_live} vs {rms_off}");
+        let (rms_live, rms_off, max_diff) = serve(0.0);
+        assert!(max_diff < 5e-4, "{max_diff}");
+        assert!(
+            (rms_live / rms_off - 1.0).abs() < 0.03,
+            "{rms_live} vs {rms_off}"
+        );
     }
 
     /// The RSI example with its target on a belt (encoder + one camera trigger), 6 s.
@@ -332,7 +382,6 @@ mod server {
     /// the offline simulation's.
     #[test]
     fn conveyor_over_rsi_equals_the_offline_simulation() {
-        let _cpu = crate::common::heavy();
         let scenario = conveyor_scenario();
         assert!(scenario.measured.as_ref().unwrap().conveyor.is_some());
         let opts = ServerOptions {
@@ -617,9 +666,10 @@ mod server {
 // `pursuit rsi` against `pursuit rsi-sim` over UDP on 127.0.0.1.
 
 mod live {
-    use std::io::{BufRead, BufReader, Read};
+    use std::io::{BufRead, BufReader};
     use std::path::{Path, PathBuf};
     use std::process::{Child, Command, Stdio};
+    use std::sync::mpsc::Receiver;
     use std::thread::JoinHandle;
     use std::time::{Duration, Instant};
 
@@ -627,7 +677,8 @@ mod live {
     use serde_json::Value;
 
     use super::server::{
-        camera_scenario_path, compare, offline_errors, scenario_path, start_deg, tool_errors,
+        camera_scenario_path, compare, offline_errors, scenario_path, serve_in_process, start_deg,
+        tool_errors,
     };
     use crate::cli::assert_bad_input;
     use crate::common::bin;
@@ -641,13 +692,14 @@ mod live {
     /// Start `pursuit rsi` on a free port; returns the child, its address and a thread
     /// collecting the rest of its stderr.
     fn spawn_server(args: &[&str]) -> (Child, String, JoinHandle<String>) {
-        let (child, first, rest) = spawn_server_line(args);
+        let (child, first, rest, _) = spawn_server_line(args);
         (child, address_after(&first, "listening on udp "), rest)
     }
 
     /// Start `pursuit rsi` on a free port; returns the child, the first line it printed
-    /// (its addresses) and a thread collecting all of its stderr.
-    fn spawn_server_line(args: &[&str]) -> (Child, String, JoinHandle<String>) {
+    /// (its addresses), a thread collecting all of its stderr, and each further line of it as
+    /// it comes (to wait for an event without guessing how long it takes).
+    fn spawn_server_line(args: &[&str]) -> (Child, String, JoinHandle<String>, Receiver<String>) {
         let mut child = Command::new(bin())
             .args(["rsi", "--listen", "127.0.0.1:0"])
             .args(args)
@@ -659,12 +711,45 @@ mod live {
         let mut first = String::new();
         err.read_line(&mut first).unwrap();
         let line = first.clone();
+        let (tx, rx) = std::sync::mpsc::channel();
         let rest = std::thread::spawn(move || {
             let mut s = first;
-            let _ = err.read_to_string(&mut s);
+            let mut l = String::new();
+            while err.read_line(&mut l).is_ok_and(|n| n > 0) {
+                let _ = tx.send(l.clone());
+                s.push_str(&l);
+                l.clear();
+            }
             s
         });
-        (child, line, rest)
+        (child, line, rest, rx)
+    }
+
+    /// Wait for a line of the server's containing `what` (a guard against a hang, not a
+    /// timing requirement: the limit is far beyond any load).
+    fn wait_for_line(lines: &Receiver<String>, what: &str) {
+        let guard = Instant::now() + HANG_GUARD;
+        loop {
+            let left = guard.saturating_duration_since(Instant::now());
+            match lines.recv_timeout(left) {
+                Ok(l) if l.contains(what) => return,
+                Ok(_) => {}
+                Err(e) => panic!("no line with {what:?} from pursuit rsi: {e}"),
+            }
+        }
+    }
+
+    /// How long a process of these tests may take before it is taken for hung and killed:
+    /// far beyond any load, so that a test never fails for being slow.
+    const HANG_GUARD: Duration = Duration::from_secs(120);
+
+    /// `pursuit rsi-sim` against `addr` in lock-step (each cycle waits for its reply, so the
+    /// exchange is the same whatever the load), from the scenario's start pose, with `args`.
+    fn rsi_sim(addr: &str, s: &Scenario, args: &[&str]) -> Command {
+        let mut c = Command::new(bin());
+        c.args(["rsi-sim", "--connect", addr, &start_arg(s), "--lockstep"])
+            .args(args);
+        c
     }
 
     /// The address printed after `key` in `line`.
@@ -674,27 +759,6 @@ mod live {
             .and_then(|r| r.split_whitespace().next())
             .unwrap_or_else(|| panic!("no {key:?} in {line:?}"))
             .to_string()
-    }
-
-    /// Run `attempt` up to three times until the server reports no late reply and a maximum
-    /// reply latency under one cycle; returns the last attempt's (server, robot) statistics.
-    fn loop_attempts(mut attempt: impl FnMut() -> (Value, Value)) -> (Value, Value) {
-        let mut last = attempt();
-        for k in 2..=3 {
-            let late = last.0["late_replies"].as_f64().unwrap_or(f64::INFINITY);
-            let max = last.0["reply_latency_max_us"]
-                .as_f64()
-                .unwrap_or(f64::INFINITY);
-            if late == 0.0 && max < 4000.0 {
-                break;
-            }
-            eprintln!(
-                "attempt {}: {late} late replies, max latency {max} µs; retrying (attempt {k})",
-                k - 1
-            );
-            last = attempt();
-        }
-        last
     }
 
     fn start_arg(s: &Scenario) -> String {
@@ -714,16 +778,16 @@ mod live {
         serde_json::from_str(&text).unwrap()
     }
 
-    /// Wait for a child with a deadline (kill it and fail past it).
-    fn wait(child: &mut Child, what: &str, limit: Duration) -> std::process::ExitStatus {
+    /// Wait for a child (kill it and fail if it hangs: see [`HANG_GUARD`]).
+    fn wait(child: &mut Child, what: &str) -> std::process::ExitStatus {
         let t0 = Instant::now();
         loop {
             if let Some(s) = child.try_wait().unwrap() {
                 return s;
             }
-            if t0.elapsed() > limit {
+            if t0.elapsed() > HANG_GUARD {
                 let _ = child.kill();
-                panic!("{what} did not finish within {limit:?}");
+                panic!("{what} hung: still running after {HANG_GUARD:?}");
             }
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -743,9 +807,13 @@ mod live {
             .collect()
     }
 
+    /// The server over real UDP against the simulated controller in lock-step for 10 s of
+    /// robot time: every cycle answered with its own IPOC and accepted, the statistics add up,
+    /// and the robot's path is the offline simulation's. Lock-step makes the exchange the same
+    /// whatever the load on the machine; reply latencies are the soak's business
+    /// (docs/rsi.md §7), never a pass/fail figure here.
     #[test]
     fn rsi_over_udp_for_10_s_tracks_like_the_offline_simulation() {
-        let _cpu = crate::common::realtime();
         let dir = temp_dir("udp");
         let path = scenario_path();
         let scenario = Scenario::from_file(&path).unwrap();
@@ -754,59 +822,53 @@ mod live {
             dir.join("sim.json"),
             dir.join("trace.csv"),
         );
-        // A loaded 2-core VM now and then holds a runnable SCHED_FIFO process for several
-        // milliseconds (measured: docs/rsi.md §7), which no code can prevent: up to three
-        // attempts, of which one must run the 10 s without a late reply.
         let f = |v: &Value, k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k} in {v}"));
-        let (s, r) = loop_attempts(|| {
-            let (mut server, addr, server_err) = spawn_server(&[
-                "--robot",
-                "kr30-3",
-                "--scenario",
-                path.to_str().unwrap(),
-                // A1 turns 105° over the 10 s: AXISCORR configured to ±120° (docs/rsi.md).
-                "--window-deg",
-                "120",
-                "--rt-priority",
-                "10",
-                "--stats-json",
-                srv_json.to_str().unwrap(),
-            ]);
-            let sim = Command::new(bin())
-                .args(["rsi-sim", "--connect", &addr, &start_arg(&scenario)])
-                .args(["--T", "0.018", "--zeta", "0.55", "--cycle-ms", "4"])
-                .args([
-                    "--window-deg",
-                    "120",
-                    "--duration",
-                    "10",
-                    "--rt-priority",
-                    "10",
-                ])
-                .args(["--stats-json", sim_json.to_str().unwrap()])
-                .args(["--trace", trace.to_str().unwrap()])
-                .output()
-                .expect("runs pursuit rsi-sim");
-            let sim_err = String::from_utf8_lossy(&sim.stderr).to_string();
-            let status = wait(&mut server, "pursuit rsi", Duration::from_secs(10));
-            let server_err = server_err.join().unwrap();
-            println!("{sim_err}{server_err}");
-            assert!(sim.status.success(), "{sim_err}");
-            assert!(status.success(), "{server_err}");
-            (json(&srv_json), json(&sim_json))
-        });
+        let (mut server, addr, server_err) = spawn_server(&[
+            "--robot",
+            "kr30-3",
+            "--scenario",
+            path.to_str().unwrap(),
+            // A1 turns 105° over the 10 s: AXISCORR configured to ±120° (docs/rsi.md).
+            "--window-deg",
+            "120",
+            "--stats-json",
+            srv_json.to_str().unwrap(),
+        ]);
+        let sim = rsi_sim(&addr, &scenario, &["--no-pacing"])
+            .args(["--T", "0.018", "--zeta", "0.55", "--cycle-ms", "4"])
+            .args(["--window-deg", "120", "--duration", "10"])
+            .args(["--stats-json", sim_json.to_str().unwrap()])
+            .args(["--trace", trace.to_str().unwrap()])
+            .output()
+            .expect("runs pursuit rsi-sim");
+        let sim_err = String::from_utf8_lossy(&sim.stderr).to_string();
+        let status = wait(&mut server, "pursuit rsi");
+        let server_err = server_err.join().unwrap();
+        println!("{sim_err}{server_err}");
+        assert!(sim.status.success(), "{sim_err}");
+        assert!(status.success(), "{server_err}");
+        let (s, r) = (json(&srv_json), json(&sim_json));
 
-        assert_eq!(f(&s, "cycles"), 2500.0, "{s}");
-        assert_eq!(f(&s, "malformed"), 0.0, "{s}");
-        assert_eq!(f(&s, "late_replies"), 0.0, "{s}");
+        // The robot's side: every cycle's reply parsed, echoed the cycle's IPOC (a reply with
+        // another IPOC is counted late, not accepted) and was applied.
         assert_eq!(f(&r, "cycles"), 2500.0, "{r}");
-        // What the robot saw includes the time the server's process waited to be scheduled
-        // after the datagram arrived (`arrival_to_send_*`), which this VM's hypervisor can
-        // stretch past a cycle now and then (docs/rsi.md §7, `pursuit rt-check`); the
-        // robot keeps the last correction (HOLDON) for such a cycle. Allow 1 %.
-        assert!(f(&r, "missing_replies") <= 25.0, "robot side: {r}");
-        assert!(f(&s, "reply_latency_p99_us") < 1000.0, "{s}");
-        assert!(f(&s, "reply_latency_max_us") < 4000.0, "{s}");
+        assert_eq!(f(&r, "accepted"), 2500.0, "{r}");
+        for k in ["missing_replies", "late_replies", "malformed_replies"] {
+            assert_eq!(f(&r, k), 0.0, "{k}: {r}");
+        }
+        assert_eq!(f(&r, "duplicate_replies"), 0.0, "{r}");
+        // The server's side: one reply per datagram, the counts add up.
+        assert_eq!(f(&s, "cycles"), 2500.0, "{s}");
+        assert_eq!(f(&s, "replies"), 2500.0, "{s}");
+        assert_eq!(f(&s, "malformed"), 0.0, "{s}");
+        assert_eq!(f(&s, "missed_cycles"), 0.0, "{s}");
+        assert!(f(&s, "late_replies") <= f(&s, "replies"), "{s}");
+        let (p50, p99, max) = (
+            f(&s, "reply_latency_p50_us"),
+            f(&s, "reply_latency_p99_us"),
+            f(&s, "reply_latency_max_us"),
+        );
+        assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{s}");
         assert_eq!(s["exit_reason"], "the robot stopped sending");
 
         // Tracking: the tool error of the robot's trace vs the offline simulation.
@@ -824,23 +886,41 @@ mod live {
             summary.final_error_m
         );
         assert!(n >= 2240, "{n}");
-        assert!((rms_live - rms_off).abs() < 1e-3 && max_diff < 1e-3);
+        assert!(max_diff < 1e-4, "{max_diff}");
+        assert!((rms_live - rms_off).abs() < 1e-5);
         let off_max = summary.max_error_after_settle_m.unwrap();
-        assert!((f(&s, "error_max_after_settle_m") - off_max).abs() < 1e-3);
-        assert!((f(&s, "error_final_m") - summary.final_error_m).abs() < 1e-3);
+        assert!((f(&s, "error_max_after_settle_m") - off_max).abs() < 1e-4);
+        assert!((f(&s, "error_final_m") - summary.final_error_m).abs() < 1e-4);
+        // Over UDP the exchange is the in-process one, cycle for cycle (the trace is printed to
+        // 1e-6 deg, under 0.1 µm of tool motion).
+        let (inproc, _) = serve_in_process(&scenario, 2500);
+        assert_eq!(live.len(), inproc.len());
+        let worst = live
+            .iter()
+            .zip(&inproc)
+            .map(|(a, b)| (a.1 - b.1).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-6, "UDP vs in-process: {worst} m");
     }
 
     /// A camera's measurements over UDP (`pursuit live-send`, the scenario's 30 Hz / 50 ms /
-    /// 1 mm model) drive the robot through `pursuit rsi --measurements`: after the start the
-    /// tool tracks the true law as closely as the offline simulation of the same camera does.
+    /// 1 mm model) drive the robot through `pursuit rsi --measurements`: every line arrives and
+    /// parses, the estimator uses them, every cycle is answered, and the tool converges on the
+    /// true target. The path is timed by the wall clock (the measurements' UNIX times), so
+    /// how closely it tracks under load is not asserted here: the same path on a simulated
+    /// clock equals the offline simulation in
+    /// `server::live_measurements_over_rsi_equal_the_offline_simulation`.
     #[test]
-    fn rsi_with_live_camera_measurements_tracks_like_the_offline_simulation() {
-        let _cpu = crate::common::realtime();
+    fn rsi_with_live_camera_measurements_tracks_the_target() {
         let dir = temp_dir("camera");
         let path = camera_scenario_path();
         let scenario = Scenario::from_file(&path).unwrap();
-        let (srv_json, trace) = (dir.join("server.json"), dir.join("trace.csv"));
-        let (mut server, first, server_err) = spawn_server_line(&[
+        let (srv_json, sim_json, trace) = (
+            dir.join("server.json"),
+            dir.join("sim.json"),
+            dir.join("trace.csv"),
+        );
+        let (mut server, first, server_err, _) = spawn_server_line(&[
             "--measurements",
             "127.0.0.1:0",
             "--robot",
@@ -849,8 +929,6 @@ mod live {
             path.to_str().unwrap(),
             "--window-deg",
             "120",
-            "--rt-priority",
-            "10",
             "--stats-json",
             srv_json.to_str().unwrap(),
         ]);
@@ -864,41 +942,47 @@ mod live {
                 "--scenario",
                 path.to_str().unwrap(),
             ])
-            .args(["--duration", "7"])
+            .args(["--duration", "5"])
             .stderr(Stdio::piped())
             .spawn()
             .expect("runs pursuit live-send");
-        let sim = Command::new(bin())
-            .args(["rsi-sim", "--connect", &rsi_addr, &start_arg(&scenario)])
+        let sim = rsi_sim(&rsi_addr, &scenario, &[])
             .args(["--T", "0.018", "--zeta", "0.55", "--cycle-ms", "4"])
-            .args([
-                "--window-deg",
-                "120",
-                "--duration",
-                "6",
-                "--rt-priority",
-                "10",
-            ])
+            .args(["--window-deg", "120", "--duration", "6"])
+            .args(["--stats-json", sim_json.to_str().unwrap()])
             .args(["--trace", trace.to_str().unwrap()])
             .output()
             .expect("runs pursuit rsi-sim");
         let sent = sender.wait_with_output().unwrap();
         let sent_err = String::from_utf8_lossy(&sent.stderr).to_string();
-        let status = wait(&mut server, "pursuit rsi", Duration::from_secs(10));
+        let status = wait(&mut server, "pursuit rsi");
         let server_err = server_err.join().unwrap();
         println!(
             "{}{server_err}{sent_err}",
             String::from_utf8_lossy(&sim.stderr)
         );
         assert!(sim.status.success() && sent.status.success() && status.success());
-        let s = json(&srv_json);
-        assert_eq!(s["malformed_measurement_lines"].as_u64(), Some(0), "{s}");
-        assert_eq!(s["measurement_queue_overflow"].as_u64(), Some(0), "{s}");
-        assert!(s["measurements_used"].as_u64().unwrap() > 150, "{s}");
+        let (s, r) = (json(&srv_json), json(&sim_json));
+        let u = |v: &Value, k: &str| v[k].as_u64().unwrap_or_else(|| panic!("{k} in {v}"));
+        // Every cycle answered and accepted (lock-step), one reply per datagram.
+        assert_eq!(u(&r, "cycles"), 1500, "{r}");
+        assert_eq!(u(&r, "accepted"), 1500, "{r}");
+        assert_eq!(u(&s, "replies"), 1500, "{s}");
+        // Every line the sender sent arrived and parsed (loopback), and the counts add up.
+        let lines_sent: u64 = sent_err
+            .split("live-send: ")
+            .filter_map(|r| r.split(" lines").next()?.trim().parse().ok())
+            .next()
+            .unwrap_or_else(|| panic!("no line count in {sent_err:?}"));
+        assert_eq!(u(&s, "measurement_lines"), lines_sent, "{s}");
+        assert_eq!(u(&s, "malformed_measurement_lines"), 0, "{s}");
+        assert_eq!(u(&s, "measurement_queue_overflow"), 0, "{s}");
+        let (used, rejected) = (u(&s, "measurements_used"), u(&s, "measurements_rejected"));
+        assert!(used > 0 && used + rejected <= lines_sent, "{s}");
         assert_eq!(s["stop_cause"], Value::Null, "{s}");
 
-        // The law's time zero is the sender's; the trace's last column is the UNIX time of
-        // each robot cycle.
+        // The tool closes on the true target (the law at the trace's UNIX time): the start
+        // pose is 0.1 m off, the end far closer.
         let epoch: f64 = sent_err
             .split("time zero of the law at UNIX ")
             .nth(1)
@@ -917,26 +1001,15 @@ mod live {
             })
             .collect();
         let live = tool_errors(&scenario, &rows);
-        let (off, _) = offline_errors(&scenario);
-        let rms = |v: &[(f64, f64)], from: f64, to: f64| {
-            let w: Vec<f64> = v
-                .iter()
-                .filter(|(t, _)| *t >= from && *t < to)
-                .map(|x| x.1)
-                .collect();
-            (
-                (w.iter().map(|e| e * e).sum::<f64>() / w.len() as f64).sqrt(),
-                w.len(),
-            )
-        };
-        let end = rows.last().unwrap().0;
-        let ((rms_live, n), (rms_off, _)) = (rms(&live, 2.0, end), rms(&off, 2.0, end));
-        println!(
-            "rsi with live camera measurements, 2 s to {end:.2} s ({n} cycles): rms |e| \
-             {rms_live:.6e} m vs {rms_off:.6e} m offline"
-        );
-        assert!(n > 800, "{n}");
-        assert!((rms_live - rms_off).abs() < 1e-3, "{rms_live} vs {rms_off}");
+        let during: Vec<f64> = live
+            .iter()
+            .filter(|(t, _)| (2.0..4.5).contains(t))
+            .map(|x| x.1)
+            .collect();
+        let rms = (during.iter().map(|e| e * e).sum::<f64>() / during.len().max(1) as f64).sqrt();
+        println!("rsi with live camera measurements, 2 s to 4.5 s: rms |e| {rms:.6e} m");
+        assert!(!during.is_empty());
+        assert!(rms < 0.05, "{rms}");
     }
 
     /// The reply's names follow the options (dialect, SENTYPE, correction element); a robot
@@ -944,7 +1017,6 @@ mod live {
     /// controller with `Timeout = 100` would.
     #[test]
     fn reply_names_follow_the_options_and_a_mismatch_stops_rsi() {
-        let _cpu = crate::common::realtime();
         let dir = temp_dir("tags");
         let path = scenario_path();
         let scenario = Scenario::from_file(&path).unwrap();
@@ -953,14 +1025,12 @@ mod live {
             let mut args = vec!["--robot", "kr30-3", "--scenario", path.to_str().unwrap()];
             args.extend_from_slice(server_tags);
             let (mut server, addr, server_err) = spawn_server(&args);
-            let sim = Command::new(bin())
-                .args(["rsi-sim", "--connect", &addr, &start_arg(&scenario)])
-                .args(["--duration", "1"])
+            let sim = rsi_sim(&addr, &scenario, &["--no-pacing", "--duration", "1"])
                 .args(robot_tags)
                 .args(["--stats-json", sim_json.to_str().unwrap()])
                 .output()
                 .expect("runs pursuit rsi-sim");
-            let status = wait(&mut server, "pursuit rsi", Duration::from_secs(10));
+            let status = wait(&mut server, "pursuit rsi");
             let server_err = server_err.join().unwrap();
             assert!(status.success(), "{server_err}");
             (sim.status.code(), json(&sim_json))
@@ -968,12 +1038,13 @@ mod live {
         let custom = ["--tags", "akorr", "--sen-type", "MySensor"];
         let (code, r) = run(&custom, &custom);
         assert_eq!(code, Some(0), "{r}");
-        assert!(r["accepted"].as_u64().unwrap() >= 240, "{r}");
+        assert_eq!(r["accepted"].as_u64(), Some(250), "{r}");
         assert_eq!(r["type_mismatch"].as_u64(), Some(0), "{r}");
         let (code, r) = run(&["--axis-tag", "AK"], &["--axis-tag", "AKorr"]);
         assert_eq!(code, Some(1), "{r}");
         assert_eq!(r["accepted"].as_u64(), Some(0), "{r}");
-        assert!(r["stopped_after_late"].as_u64().is_some(), "{r}");
+        assert_eq!(r["malformed_replies"].as_u64(), Some(100), "{r}");
+        assert_eq!(r["stopped_after_late"].as_u64(), Some(100), "{r}");
     }
 
     /// Ctrl-C (SIGINT) or a service manager's SIGTERM: a smooth stop, then hold.
@@ -985,48 +1056,52 @@ mod live {
     }
 
     fn ctrl_c_or_sigterm_stops_smoothly(signal: &str) {
-        let _cpu = crate::common::realtime();
         let dir = temp_dir(&format!("sig{signal}"));
         let path = scenario_path();
         let scenario = Scenario::from_file(&path).unwrap();
         let (srv_json, trace) = (dir.join("server.json"), dir.join("trace.csv"));
         let log = dir.join("server_log.csv");
-        let (mut server, addr, server_err) = spawn_server(&[
+        let (mut server, first, server_err, lines) = spawn_server_line(&[
             "--robot",
             "kr30-3",
             "--scenario",
             path.to_str().unwrap(),
-            "--rt-priority",
-            "10",
             "--stats-json",
             srv_json.to_str().unwrap(),
             "--log",
             log.to_str().unwrap(),
         ]);
-        let mut sim = Command::new(bin())
-            .args(["rsi-sim", "--connect", &addr, &start_arg(&scenario)])
-            .args(["--duration", "3", "--rt-priority", "10"])
+        let addr = address_after(&first, "listening on udp ");
+        // Lock-step on the real-time schedule: the signal comes while the robot moves,
+        // whenever the machine lets it, and the run is long enough to come to rest after it.
+        let mut sim = rsi_sim(&addr, &scenario, &["--duration", "8"])
             .args(["--trace", trace.to_str().unwrap()])
             .stderr(Stdio::null())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_millis(1500));
+        wait_for_line(&lines, "start pose latched");
+        std::thread::sleep(Duration::from_millis(1000));
         let kill = Command::new("kill")
             .args([&format!("-{signal}"), &server.id().to_string()])
             .status()
             .unwrap();
         assert!(kill.success());
-        assert!(wait(&mut sim, "pursuit rsi-sim", Duration::from_secs(10)).success());
-        let status = wait(&mut server, "pursuit rsi", Duration::from_secs(10));
+        assert!(wait(&mut sim, "pursuit rsi-sim").success());
+        let status = wait(&mut server, "pursuit rsi");
         let err = server_err.join().unwrap();
         assert!(status.success(), "{err}");
         assert!(err.contains("stop requested (Ctrl-C or SIGTERM)"), "{err}");
         let s = json(&srv_json);
         assert_eq!(s["stop_cause"], "requested", "{s}");
-        assert_eq!(s["late_replies"], 0, "{s}");
         let stop_at = s["stop_at_s"].as_f64().unwrap();
         let stopped_at = s["stopped_at_s"].as_f64().unwrap();
-        assert!(stop_at > 0.5 && stopped_at - stop_at < 1.0, "{s}");
+        // The stop ramp's length is the program's (robot time, from the IPOC), not the
+        // machine's.
+        assert!(stop_at > 0.0 && stopped_at - stop_at < 1.0, "{s}");
+        assert!(
+            stopped_at < 7.0,
+            "the run ended before the robot came to rest: {s}"
+        );
         // The robot's trace: at rest at the end, the deceleration bounded (100 deg/s² program,
         // + 12.6 % servo overshoot), no jump.
         let tr = read_trace(&trace);
@@ -1054,10 +1129,11 @@ mod live {
             .map(|l| l.split(',').collect())
             .collect();
         assert_eq!(rows.len() as u64, s["replies"].as_u64().unwrap(), "{s}");
+        assert_eq!(rows.len(), tr.len(), "one reply per robot cycle");
         assert_eq!(s["log_records_dropped"], 0, "{s}");
         assert!(rows.iter().all(|r| r.len() == 17));
         let ipocs: Vec<u64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
-        assert!(ipocs.windows(2).all(|w| w[1] > w[0]));
+        assert!(ipocs.windows(2).all(|w| w[1] == w[0] + 4));
         let phases: Vec<&str> = rows.iter().map(|r| r[16]).collect();
         assert_eq!(phases[0], "tracking");
         assert_eq!(*phases.last().unwrap(), "holding");
@@ -1070,9 +1146,10 @@ mod live {
         assert!((a1 - tr.last().unwrap().1[0]).abs() < 0.01, "{a1}");
     }
 
+    /// The simulated controller counts a cycle without a reply as late and stops RSI after
+    /// `--max-late` of them, as a real one does (cycles are counted, not seconds).
     #[test]
     fn rsi_sim_stops_after_100_missing_replies() {
-        let _cpu = crate::common::realtime();
         // A "server" that never answers.
         let silent = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
         let addr = silent.local_addr().unwrap().to_string();
@@ -1089,7 +1166,15 @@ mod live {
         let r = json(&stats);
         assert_eq!(r["missing_replies"], 100, "{r}");
         assert_eq!(r["stopped_after_late"], 100, "{r}");
-        assert!(r["elapsed_s"].as_f64().unwrap() < 1.0, "{r}");
+        assert_eq!(r["accepted"], 0, "{r}");
+        // The datagrams really went out: 100 of them are waiting at the silent socket.
+        silent.set_nonblocking(true).unwrap();
+        let mut buf = [0u8; 4096];
+        let mut got = 0;
+        while silent.recv(&mut buf).is_ok() {
+            got += 1;
+        }
+        assert_eq!(got, 100);
     }
 
     #[test]
@@ -1227,9 +1312,10 @@ mod live {
 mod rt_check {
     use crate::cli::{assert_bad_input, pursuit};
 
+    /// The check runs and reports consistent figures (counts and order of quantiles; the
+    /// figures themselves are this machine's, never a pass/fail criterion).
     #[test]
     fn short_check_writes_its_figures() {
-        let _cpu = crate::common::realtime();
         let json =
             std::env::temp_dir().join(format!("pursuit-rtcheck-{}.json", std::process::id()));
         let out = pursuit(&[
@@ -1256,10 +1342,13 @@ mod rt_check {
         assert_eq!(v["wake"]["samples"].as_u64(), Some(50));
         assert_eq!(v["cpu"].as_u64(), Some(0));
         let spun = v["spin_seconds"].as_f64().unwrap();
-        assert!((0.2..1.0).contains(&spun), "{spun}");
-        for k in ["p50_us", "p99_us", "p999_us", "max_us"] {
-            assert!(v["wake"][k].as_f64().unwrap() >= 0.0, "{k}");
-        }
+        assert!(spun > 0.0 && spun.is_finite(), "{spun}");
+        let q: Vec<f64> = ["p50_us", "p99_us", "p999_us", "max_us"]
+            .iter()
+            .map(|k| v["wake"][k].as_f64().unwrap())
+            .collect();
+        assert!(q[0] >= 0.0 && q.windows(2).all(|w| w[0] <= w[1]), "{q:?}");
+        assert!(v["wake"]["over_cycle"].as_u64().unwrap() <= 50);
         let suitable = v["suitable"].as_bool().unwrap();
         let over =
             v["wake"]["over_cycle"].as_u64().unwrap() + v["stall"]["over_cycle"].as_u64().unwrap();

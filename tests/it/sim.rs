@@ -78,7 +78,6 @@ trace_every = 0.005
 
 #[test]
 fn ideal_drive_error_obeys_the_reference_dynamics_exactly() {
-    let _cpu = crate::common::heavy();
     let paper = r#"["0.25*sin(0.5*t) + 1.25", "-0.3*t + 1.5", "0.3"]"#;
     closed_form_case(
         "preset = \"kr30-3-transport\"",
@@ -113,7 +112,6 @@ fn ideal_drive_error_obeys_the_reference_dynamics_exactly() {
 
 #[test]
 fn runs_are_bit_identical() {
-    let _cpu = crate::common::heavy();
     let dir = std::env::temp_dir().join(format!("pursuit-det-{}", std::process::id()));
     let scen = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/paper.toml");
     let mut traces = Vec::new();
@@ -163,7 +161,6 @@ fn case<'a>(r: &'a [CaseResult], t: f64, mode: &str) -> &'a CaseResult {
 /// The paper's claims, on `pursuit paper`'s numbers.
 #[test]
 fn paper_claims_hold() {
-    let _cpu = crate::common::heavy();
     let dir = std::env::temp_dir().join(format!("pursuit-paper-{}", std::process::id()));
     let r = run_study(&dir, &|_| {}).unwrap();
     let settle = |c: &CaseResult| c.summary.settle_time_s.unwrap_or(f64::INFINITY);
@@ -262,7 +259,6 @@ fn bad_scenarios_name_file_line_and_key() {
 /// at 30 Hz / 50 ms / 1 mm stays within 2 mm RMS after settling.
 #[test]
 fn delay_compensation_recovers_no_delay_tracking() {
-    let _cpu = crate::common::heavy();
     let base = std::fs::read_to_string(
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/measured.toml"),
     )
@@ -295,7 +291,6 @@ fn delay_compensation_recovers_no_delay_tracking() {
 /// expression law it was sampled from.
 #[test]
 fn csv_target_tracks_like_the_expression_law() {
-    let _cpu = crate::common::heavy();
     let dir = std::env::temp_dir().join(format!("pursuit-csv-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let mut csv = String::from("t,x,y,z\n");

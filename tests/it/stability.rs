@@ -365,7 +365,6 @@ fn failures(results: &[(Case, f64, f64)], tolerance: f64) -> Vec<String> {
 /// The criterion: the paper's (moving) target, within 5 %.
 #[test]
 fn the_simulator_stops_settling_at_the_predicted_critical_lambda() {
-    let _cpu = crate::common::heavy();
     let bad = failures(&validate_all(OFFSET, true), 0.05);
     assert!(bad.is_empty(), "{bad:#?}");
 }
@@ -375,7 +374,6 @@ fn the_simulator_stops_settling_at_the_predicted_critical_lambda() {
 /// −2 %) comes from the velocity-dependent terms of the nonlinear law along the track.
 #[test]
 fn with_a_still_target_the_edge_is_exact() {
-    let _cpu = crate::common::heavy();
     let bad = failures(&validate_all(OFFSET, false), 0.005);
     assert!(bad.is_empty(), "{bad:#?}");
 }
@@ -435,7 +433,6 @@ fn load(text: &str) -> Result<Scenario, String> {
 
 #[test]
 fn auto_lambda_bounds_come_from_the_analysis_and_reach_summary_json() {
-    let _cpu = crate::common::heavy();
     use pursuit_core::control::lambda::LambdaPolicy;
     use pursuit_core::stability::{recommend, Requirements};
     // adaptive, both bounds auto, continuous (the paper's model)

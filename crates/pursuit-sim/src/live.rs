@@ -383,6 +383,55 @@ pub fn parse_line(line: &[u8]) -> Result<ParsedLine, String> {
     Ok((l.t, p, r))
 }
 
+/// A parsed line as a [`Measurement`] that arrived at `arrival` on the loop's clock (seconds
+/// since the loop's epoch, which is `epoch_unix` in UNIX time): its `t` maps to that clock as
+/// `clock` says; a `t` more than `future_tolerance` `[s]` after the arrival is refused (clocks
+/// not synchronised), one before it is kept, one after it (within the tolerance) clamped.
+pub fn stamp_line(
+    (t, position, orientation): ParsedLine,
+    arrival: f64,
+    epoch_unix: f64,
+    clock: ClockMode,
+    future_tolerance: f64,
+) -> Result<Measurement, String> {
+    let t_measured = match (clock, t) {
+        (ClockMode::Unix, Some(t)) => t - epoch_unix,
+        _ => arrival,
+    };
+    if t_measured > arrival + future_tolerance {
+        return Err(format!(
+            "t is {:.3} s in the future: clocks not synchronised?",
+            t_measured - arrival
+        ));
+    }
+    Ok(Measurement {
+        t_measured: t_measured.min(arrival),
+        t_arrival: arrival,
+        position,
+        orientation,
+    })
+}
+
+/// Write `m` as one JSON line of the protocol (docs/live.md) into `buf`: with its time `t` in
+/// UNIX seconds when `epoch_unix` (the UNIX time of the sender's τ = 0) is given.
+pub fn write_line(buf: &mut Vec<u8>, m: &Measurement, epoch_unix: Option<f64>) {
+    let _ = write!(buf, "{{");
+    if let Some(e) = epoch_unix {
+        let _ = write!(buf, "\"t\": {:.6}, ", e + m.t_measured);
+    }
+    let p = m.position;
+    let _ = write!(buf, "\"p\": [{:.9}, {:.9}, {:.9}]", p.x, p.y, p.z);
+    if let Some(r) = m.orientation {
+        let q = UnitQuaternion::from_rotation_matrix(&r);
+        let _ = write!(
+            buf,
+            ", \"q\": [{:.9}, {:.9}, {:.9}, {:.9}]",
+            q.w, q.i, q.j, q.k
+        );
+    }
+    let _ = writeln!(buf, "}}");
+}
+
 /// A bound live controller (socket open, threads not yet started).
 pub struct Live {
     cfg: LiveConfig,
@@ -657,7 +706,6 @@ impl Live {
     /// or the robot is at rest after a loss.
     pub fn run(self, stop: &AtomicBool) -> Result<LiveReport, LiveError> {
         let Live { cfg, socket } = self;
-        let n = cfg.model.nq();
         let h = cfg.period;
         let shared = Arc::new(Shared {
             commands_dropped: AtomicU64::new(0),
@@ -668,20 +716,7 @@ impl Live {
         let rt_applied = cfg.rt_priority.is_some_and(set_rt_priority);
 
         // Set-up: everything the loop needs, allocated now.
-        let ctrl = PursuitController::new(&cfg.model, cfg.controller);
-        let tracker =
-            Tracker::new(ctrl, cfg.tracking).map_err(|e| LiveError::Config(e.to_string()))?;
-        let mut cs = ctrl.init(&cfg.q0, &cfg.qd0);
-        let mut ts = tracker
-            .init(&cs)
-            .map_err(|e| LiveError::Config(e.to_string()))?;
-        let mut robot = RobotSim::new(&cfg);
-        let mut fk = Data::new(&cfg.model);
-        let mut line = [([0.0; MAX_DOF], [0.0; MAX_DOF]); 16];
-        let cap = cfg.delay + 1;
-        for slot in line.iter_mut() {
-            *slot = (robot.y, robot.yd);
-        }
+        let mut core = LiveCore::new(&cfg)?;
         let max_ticks_recorded = if cfg.record {
             let d = cfg.duration.unwrap_or(600.0).min(600.0) + cfg.stop_timeout + 1.0;
             (d / h).ceil() as usize
@@ -722,13 +757,10 @@ impl Live {
                 .spawn(move || write_out(out_rx, out, &shared))?
         };
 
-        let mut stop_requested = false;
-        let mut stop_since: Option<f64> = None;
         let mut prev_start: Option<Instant> = None;
         let mut next_stats = cfg.stats_every.unwrap_or(f64::INFINITY);
-        let mut k: u64 = 0;
         loop {
-            let t = k as f64 * h;
+            let (k, t) = (core.next_tick(), core.next_t());
             let deadline = epoch + Duration::from_secs_f64(t);
             let now = Instant::now();
             if now < deadline {
@@ -745,38 +777,20 @@ impl Live {
             }
             prev_start = Some(start);
 
-            // Stop requests: Ctrl-C, end of the duration.
-            let want_stop = stop.load(Ordering::Relaxed) || cfg.duration.is_some_and(|d| t >= d);
-            if want_stop && !stop_requested {
-                stop_requested = true;
-                tracker.request_stop(&mut ts, &cs);
+            if stop.load(Ordering::Relaxed) {
+                core.request_stop();
             }
             while let Some(m) = receiver.try_recv() {
-                tracker.measurement(&mut ts, &m);
+                core.measurement(&m);
                 if measurements.len() < measurements.capacity() {
                     measurements.push((k, m));
                 }
             }
-            // The measured joint state.
-            let (mq, mqd) = if cfg.robot_sim {
-                line[(k as usize) % cap] = (robot.y, robot.yd);
-                line[((k as usize) + 1) % cap]
-            } else {
-                (cs.program.q, cs.program.qd)
-            };
-            let before = cs.program;
-            let tick = tracker.step(&mut cs, &mut ts, t, &mq[..n], &mqd[..n], h);
-            if let TickStatus::Fault(_) = tick.out.status {
-                tracker.request_stop(&mut ts, &cs);
-                stop_requested = true;
-            }
-            if cfg.robot_sim {
-                robot.step(&before, &tick.out, cfg.hold);
-            }
+            let tick = core.tick();
             let msg = OutMsg::Command {
                 tick: k,
                 t,
-                n,
+                n: tick.n,
                 q: tick.out.q_program,
                 qd: tick.out.qd_program,
                 phase: tick.phase,
@@ -791,16 +805,12 @@ impl Live {
             }
             timing.ticks += 1;
             if records.len() < records.capacity() {
-                let tool = match forward_kinematics(&cfg.model, &mut fk, &mq[..n]) {
-                    Ok(()) => fk.tool_position(),
-                    Err(_) => Vector3::repeat(f64::NAN),
-                };
                 records.push(TickRecord {
                     t,
                     lateness,
                     compute,
-                    tool,
-                    estimate: tick.estimate.target.position,
+                    tool: core.tool_position(&tick),
+                    estimate: tick.estimate,
                     phase: tick.phase,
                 });
             }
@@ -811,23 +821,9 @@ impl Live {
                 timing.compute = compute_h.dist();
                 let _ = out_tx.try_send(OutMsg::Stats(timing));
             }
-
-            // End: stopped and at rest (or the stop took too long).
-            let program_at_rest = cs.program.qd[..n].iter().all(|&v| v == 0.0);
-            let robot_at_rest =
-                !cfg.robot_sim || robot.yd[..n].iter().all(|v| v.abs() < REST_SPEED);
-            if matches!(tick.phase, Phase::Stopped(_)) && program_at_rest && robot_at_rest {
+            if tick.done {
                 break;
             }
-            if matches!(tick.phase, Phase::Stopping(_) | Phase::Stopped(_)) {
-                let since = *stop_since.get_or_insert(t);
-                if t - since > cfg.stop_timeout {
-                    break;
-                }
-            } else if stop_requested && matches!(tick.phase, Phase::Waiting) {
-                break;
-            }
-            k += 1;
         }
         drop(out_tx);
         let rx_counters = receiver.stop();
@@ -836,10 +832,7 @@ impl Live {
         timing.period_jitter = jitter_h.dist();
         timing.lateness = lateness_h.dist();
         timing.compute = compute_h.dist();
-        let counters: Counters = ts.estimator.counters();
-        let phase = ts.phase();
-        let ended_at_rest = cs.program.qd[..n].iter().all(|&v| v == 0.0)
-            && (!cfg.robot_sim || robot.yd[..n].iter().all(|v| v.abs() < REST_SPEED));
+        let counters: Counters = core.ts.estimator.counters();
         Ok(LiveReport {
             timing,
             epoch_unix_s: epoch_unix,
@@ -850,22 +843,193 @@ impl Live {
             rejected_measurements: counters.rejected,
             stale_measurements: counters.stale,
             commands_dropped: shared.commands_dropped.load(Ordering::Relaxed),
-            target_lost: ts.target_lost_at.is_some(),
-            stop_reason: match phase {
-                Phase::Stopping(r) | Phase::Stopped(r) => Some(
-                    match r {
-                        StopReason::TargetLost => "target_lost",
-                        StopReason::Requested => "requested",
-                    }
-                    .into(),
-                ),
-                _ => None,
-            },
-            ended_at_rest,
+            target_lost: core.ts.target_lost_at.is_some(),
+            stop_reason: core.stop_reason().map(Into::into),
+            ended_at_rest: core.at_rest(),
             rt_priority_applied: rt_applied,
             records,
             measurements,
         })
+    }
+}
+
+/// The per-tick work of `pursuit live`, without sockets, threads or clocks: the caller gives
+/// the measurements received since the last tick ([`LiveCore::measurement`], stamped on the
+/// loop's clock) and calls [`LiveCore::tick`] once per period. [`Live::run`] drives it from the
+/// monotonic clock and a UDP socket; a test drives it from a simulated clock, which makes the
+/// run the same whatever the load on the machine.
+///
+/// Inputs: measurements, stop requests. Outputs per tick: the joint program (q, q̇, q̈), the
+/// phase, the estimate, and whether the run is over (stopped and at rest, or the stop took
+/// longer than `stop_timeout`, or a stop before the target was ever seen). With `robot_sim`
+/// the measured joint state is the simulated drives' after `delay` ticks; otherwise the
+/// controller is fed its own program. Allocation-free after [`LiveCore::new`].
+pub struct LiveCore<'c> {
+    cfg: &'c LiveConfig,
+    tracker: Tracker<'c>,
+    cs: pursuit_core::control::controller::ControllerState,
+    ts: pursuit_core::control::tracking::TrackingState,
+    robot: RobotSim,
+    fk: Data,
+    line: [([f64; MAX_DOF], [f64; MAX_DOF]); 16],
+    k: u64,
+    stop_requested: bool,
+    stop_since: Option<f64>,
+}
+
+/// One tick of [`LiveCore`].
+#[derive(Debug, Clone, Copy)]
+pub struct LiveTick {
+    /// Tick number (from 0).
+    pub k: u64,
+    /// Nominal tick time on the loop's clock `[s]`.
+    pub t: f64,
+    /// Joints.
+    pub n: usize,
+    /// The controller's output (program, status).
+    pub out: TickOutput,
+    /// The supervisor's phase after the tick.
+    pub phase: Phase,
+    /// The estimated target position used by the tick `[m]`.
+    pub estimate: Vector3<f64>,
+    /// The measured joint positions the tick used `[rad]`.
+    pub measured_q: [f64; MAX_DOF],
+    /// The run is over: no further tick is needed.
+    pub done: bool,
+}
+
+impl<'c> LiveCore<'c> {
+    /// Set up for `cfg` (validated by [`Live::bind`] or here).
+    pub fn new(cfg: &'c LiveConfig) -> Result<LiveCore<'c>, LiveError> {
+        if cfg.delay > 15 {
+            return Err(LiveError::Config(format!(
+                "delay of {} ticks exceeds the supported 15",
+                cfg.delay
+            )));
+        }
+        let ctrl = PursuitController::new(&cfg.model, cfg.controller);
+        let tracker =
+            Tracker::new(ctrl, cfg.tracking).map_err(|e| LiveError::Config(e.to_string()))?;
+        let cs = ctrl.init(&cfg.q0, &cfg.qd0);
+        let ts = tracker
+            .init(&cs)
+            .map_err(|e| LiveError::Config(e.to_string()))?;
+        let robot = RobotSim::new(cfg);
+        let line = [(robot.y, robot.yd); 16];
+        Ok(LiveCore {
+            cfg,
+            tracker,
+            cs,
+            ts,
+            robot,
+            fk: Data::new(&cfg.model),
+            line,
+            k: 0,
+            stop_requested: false,
+            stop_since: None,
+        })
+    }
+
+    /// Number of the next tick.
+    pub fn next_tick(&self) -> u64 {
+        self.k
+    }
+
+    /// Nominal time of the next tick on the loop's clock `[s]`.
+    pub fn next_t(&self) -> f64 {
+        self.k as f64 * self.cfg.period
+    }
+
+    /// Give the estimator a measurement received before the next tick.
+    pub fn measurement(&mut self, m: &Measurement) {
+        self.tracker.measurement(&mut self.ts, m);
+    }
+
+    /// Bring the robot to rest (Ctrl-C); idempotent.
+    pub fn request_stop(&mut self) {
+        if !self.stop_requested {
+            self.stop_requested = true;
+            self.tracker.request_stop(&mut self.ts, &self.cs);
+        }
+    }
+
+    /// Run the next tick.
+    pub fn tick(&mut self) -> LiveTick {
+        let cfg = self.cfg;
+        let (n, h, k) = (cfg.model.nq(), cfg.period, self.k);
+        let t = k as f64 * h;
+        if cfg.duration.is_some_and(|d| t >= d) {
+            self.request_stop();
+        }
+        // The measured joint state.
+        let cap = cfg.delay + 1;
+        let (mq, mqd) = if cfg.robot_sim {
+            self.line[(k as usize) % cap] = (self.robot.y, self.robot.yd);
+            self.line[((k as usize) + 1) % cap]
+        } else {
+            (self.cs.program.q, self.cs.program.qd)
+        };
+        let before = self.cs.program;
+        let tick = self
+            .tracker
+            .step(&mut self.cs, &mut self.ts, t, &mq[..n], &mqd[..n], h);
+        if let TickStatus::Fault(_) = tick.out.status {
+            self.stop_requested = false;
+            self.request_stop();
+        }
+        if cfg.robot_sim {
+            self.robot.step(&before, &tick.out, cfg.hold);
+        }
+        // End: stopped and at rest (or the stop took too long).
+        let mut done = matches!(tick.phase, Phase::Stopped(_)) && self.at_rest();
+        if matches!(tick.phase, Phase::Stopping(_) | Phase::Stopped(_)) {
+            let since = *self.stop_since.get_or_insert(t);
+            done |= t - since > cfg.stop_timeout;
+        } else if self.stop_requested && matches!(tick.phase, Phase::Waiting) {
+            done = true;
+        }
+        self.k += 1;
+        LiveTick {
+            k,
+            t,
+            n,
+            out: tick.out,
+            phase: tick.phase,
+            estimate: tick.estimate.target.position,
+            measured_q: mq,
+            done,
+        }
+    }
+
+    /// The tool position `[m]` at a tick's measured joints (NaN if the kinematics fail).
+    pub fn tool_position(&mut self, tick: &LiveTick) -> Vector3<f64> {
+        match forward_kinematics(&self.cfg.model, &mut self.fk, &tick.measured_q[..tick.n]) {
+            Ok(()) => self.fk.tool_position(),
+            Err(_) => Vector3::repeat(f64::NAN),
+        }
+    }
+
+    /// The program (and the simulated robot, if any) at rest.
+    pub fn at_rest(&self) -> bool {
+        let n = self.cfg.model.nq();
+        self.cs.program.qd[..n].iter().all(|&v| v == 0.0)
+            && (!self.cfg.robot_sim || self.robot.yd[..n].iter().all(|v| v.abs() < REST_SPEED))
+    }
+
+    /// Why the robot is stopping or stopped (`"target_lost"`, `"requested"`), if it is.
+    pub fn stop_reason(&self) -> Option<&'static str> {
+        match self.ts.phase() {
+            Phase::Stopping(r) | Phase::Stopped(r) => Some(match r {
+                StopReason::TargetLost => "target_lost",
+                StopReason::Requested => "requested",
+            }),
+            _ => None,
+        }
+    }
+
+    /// The estimator's counters (accepted, rejected, stale measurements).
+    pub fn counters(&self) -> Counters {
+        self.ts.estimator.counters()
     }
 }
 
@@ -911,33 +1075,14 @@ fn receive(
                 continue;
             }
             shared.lines.fetch_add(1, Ordering::Relaxed);
-            let (t, position, orientation) = match parse_line(raw) {
-                Ok(v) => v,
+            let stamped = parse_line(raw)
+                .and_then(|l| stamp_line(l, arrival, epoch_unix, clock, future_tolerance));
+            let m = match stamped {
+                Ok(m) => m,
                 Err(e) => {
                     log(&e, raw);
                     continue;
                 }
-            };
-            let mut t_measured = match (clock, t) {
-                (ClockMode::Unix, Some(t)) => t - epoch_unix,
-                _ => arrival,
-            };
-            if t_measured > arrival + future_tolerance {
-                log(
-                    &format!(
-                        "t is {:.3} s in the future: clocks not synchronised?",
-                        t_measured - arrival
-                    ),
-                    raw,
-                );
-                continue;
-            }
-            t_measured = t_measured.min(arrival);
-            let m = Measurement {
-                t_measured,
-                t_arrival: arrival,
-                position,
-                orientation,
             };
             if tx.try_send(m).is_err() {
                 shared.overflow.fetch_add(1, Ordering::Relaxed);
@@ -1078,21 +1223,7 @@ pub fn send(cfg: &SendConfig, stop: &AtomicBool) -> Result<SendReport, LiveError
                 let _ = writeln!(buf, "{{\"t\": oops, \"p\": [1, 2]}}");
                 report.garbage += 1;
             } else {
-                let _ = write!(buf, "{{");
-                if cfg.with_time {
-                    let _ = write!(buf, "\"t\": {:.6}, ", epoch_unix + m.t_measured);
-                }
-                let p = m.position;
-                let _ = write!(buf, "\"p\": [{:.9}, {:.9}, {:.9}]", p.x, p.y, p.z);
-                if let Some(r) = m.orientation {
-                    let q = UnitQuaternion::from_rotation_matrix(&r);
-                    let _ = write!(
-                        buf,
-                        ", \"q\": [{:.9}, {:.9}, {:.9}, {:.9}]",
-                        q.w, q.i, q.j, q.k
-                    );
-                }
-                let _ = writeln!(buf, "}}");
+                write_line(&mut buf, &m, cfg.with_time.then_some(epoch_unix));
                 report.sent += 1;
             }
             socket.send_to(&buf, cfg.to)?;

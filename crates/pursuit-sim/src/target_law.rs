@@ -2300,63 +2300,6 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
-    /// Prints ns per full sample (the fastest of several batches, to filter out preemption on a
-    /// shared machine); run with `--release -- --nocapture` to read it.
-    #[test]
-    fn sample_cost() {
-        let (batches, n) = if cfg!(debug_assertions) {
-            (2, 1_000)
-        } else {
-            (40, 10_000)
-        };
-        let cases = [
-            ("paper position", law(PAPER, None)),
-            (
-                "paper position + rpy",
-                law(PAPER, Some(["0.1*sin(t)", "0.2*cos(0.5*t)", "0.3*t"])),
-            ),
-            (
-                "csv 601 rows, position",
-                samples(&csv_of(|t| [t.sin(), t, 0.3], 0.0, 0.01, 601)),
-            ),
-        ];
-        for (name, l) in &cases {
-            let mut best = f64::INFINITY;
-            let mut acc = 0.0;
-            for b in 0..batches {
-                let start = std::time::Instant::now();
-                for i in 0..n {
-                    let t = std::hint::black_box((b * n + i) as f64 * 1.3e-5);
-                    let s = l.sample(t);
-                    acc += s.position.x + s.acceleration.x + s.angular_acceleration.z;
-                }
-                best = best.min(start.elapsed().as_nanos() as f64 / n as f64);
-            }
-            std::hint::black_box(acc);
-            println!("target_law sample: {name}: {best:.1} ns");
-        }
-        let mut best = f64::INFINITY;
-        let mut acc = 0.0;
-        for b in 0..batches {
-            let start = std::time::Instant::now();
-            for i in 0..n {
-                let t = std::hint::black_box((b * n + i) as f64 * 1.3e-5);
-                let (s, c) = (0.5 * t).sin_cos();
-                let st = TargetState {
-                    position: Vector3::new(0.25 * s + 1.25, -0.3 * t + 1.5, 0.3),
-                    velocity: Vector3::new(0.125 * c, -0.3, 0.0),
-                    acceleration: Vector3::new(-0.0625 * s, 0.0, 0.0),
-                    ..TargetState::at_rest(Vector3::zeros())
-                };
-                let st = std::hint::black_box(st);
-                acc += st.position.x + st.acceleration.x;
-            }
-            best = best.min(start.elapsed().as_nanos() as f64 / n as f64);
-        }
-        std::hint::black_box(acc);
-        println!("target_law sample: reference, the paper law written out by hand: {best:.1} ns");
-    }
-
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(3000))]
 
