@@ -77,7 +77,7 @@ mod server {
     use std::path::PathBuf;
 
     use pursuit_core::control::drive::DriveParams;
-    use pursuit_core::rsi::{DatagramBuf, RobotControllerSim, SimConfig, SimStatus};
+    use pursuit_core::rsi::{DatagramBuf, ReplyOutcome, RobotControllerSim, SimConfig, SimStatus};
     use pursuit_core::{forward_kinematics, Data};
     use pursuit_sim::rsi_server::{RsiServer, ServerOptions, ServerStats, StopCause};
     use pursuit_sim::scenario::{LoadOptions, Scenario, TargetSource};
@@ -442,6 +442,49 @@ mod server {
         assert_eq!(count, 0, "{count} allocations");
         assert_eq!(server.stop_cause(), Some(StopCause::Requested));
         assert_eq!(server.stats().malformed, 1000);
+    }
+
+    /// Replies the test delays on purpose are counted late, on both sides: the server's
+    /// statistics from the latencies it is given (an injected clock: no real waiting), the
+    /// robot's from a reply that arrives after its cycle ended; the counts add up.
+    #[test]
+    fn replies_delayed_on_purpose_are_counted_late() {
+        let scenario = scenario_with(|t| t);
+        let mut server = RsiServer::new(&scenario, &ServerOptions::default()).unwrap();
+        let mut sim = robot(start_deg(&scenario), 90.0);
+        let mut rob = DatagramBuf::<2048>::new();
+        let delays_us = [5_000, 12_000, 40_000];
+        let mut late_robot = 0;
+        for k in 0..100usize {
+            let bytes = rob.fill(|b| sim.write_datagram(b)).unwrap();
+            let reply = server.on_datagram(bytes).unwrap().to_vec();
+            // Every 25th reply (from the 10th) is held back past the cycle's end.
+            let delayed = k >= 10 && k % 25 == 10;
+            if delayed {
+                server.record_latency(delays_us[late_robot % 3] * 1000);
+                assert_eq!(sim.end_cycle(), SimStatus::Running);
+                assert!(
+                    matches!(sim.on_reply(&reply), ReplyOutcome::Stale { .. }),
+                    "a reply after its cycle is stale"
+                );
+                late_robot += 1;
+            } else {
+                server.record_latency(50_000);
+                assert_eq!(sim.on_reply(&reply), ReplyOutcome::Accepted);
+                assert_eq!(sim.end_cycle(), SimStatus::Running);
+            }
+        }
+        let st = server.stats();
+        assert_eq!(late_robot, 4);
+        assert_eq!(st.replies, 100);
+        assert_eq!(st.late_replies, 4, "{st:?}");
+        assert!(st.reply_latency_max_us >= 40_000.0, "{st:?}");
+        assert!(st.reply_latency_p50_us <= 51.0, "{st:?}");
+        let r = sim.stats();
+        assert_eq!(r.accepted, 96, "{r:?}");
+        assert_eq!(r.late_total, 4, "{r:?}");
+        assert_eq!(r.stale, 4, "{r:?}");
+        assert_eq!(r.accepted + r.late_total, 100);
     }
 
     /// The measured-target servers allocate nothing per cycle either: the scenario's camera
