@@ -9,6 +9,7 @@ mod rsi;
 mod rsi_sim;
 mod rt_check;
 mod run;
+mod sweep;
 mod tune;
 
 use std::process::ExitCode;
@@ -51,6 +52,8 @@ enum Command {
     RsiSim(rsi_sim::RsiSimArgs),
     /// Can this host keep the RSI cycle? Wake-up latency and stalls at real-time priority.
     RtCheck(rt_check::RtCheckArgs),
+    /// Run a parameter sweep over scenario keys in parallel: results.csv and a plot.
+    Sweep(sweep::SweepArgs),
 }
 
 /// Which robot, and how to cut its chain: shared by every subcommand that takes a robot.
@@ -158,6 +161,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Rsi(a) => rsi::run(a),
         Command::RsiSim(a) => rsi_sim::run(a),
         Command::RtCheck(a) => rt_check::run(a),
+        Command::Sweep(a) => sweep::run(a),
     }
 }
 

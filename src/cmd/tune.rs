@@ -12,7 +12,7 @@ use pursuit_core::stability::{
 use pursuit_sim::plot_locus::{
     write_root_locus, Boundary, LocusPoint, Marker, MarkerShape, RootLocusChart,
 };
-use serde_json::{json, Value};
+use pursuit_sim::tune_report::report_json;
 
 use super::parse_values;
 
@@ -123,30 +123,6 @@ fn params(a: &TuneArgs) -> Result<(LoopParams, Requirements)> {
     Ok((p, req))
 }
 
-/// JSON number, or null when not finite.
-fn num(x: f64) -> Value {
-    if x.is_finite() {
-        json!(x)
-    } else {
-        Value::Null
-    }
-}
-
-fn pole_json(p: &Pole) -> Value {
-    let mut v = json!({
-        "joint": p.joint + 1,
-        "re": num(p.s.re),
-        "im": num(p.s.im),
-        "damping": num(p.damping),
-    });
-    if let Some(z) = p.z {
-        v["z_re"] = num(z.re);
-        v["z_im"] = num(z.im);
-        v["z_abs"] = num(z.norm());
-    }
-    v
-}
-
 /// Upper half-plane poles (one per conjugate pair, real poles once).
 fn upper(poles: &[Pole]) -> impl Iterator<Item = &Pole> {
     poles.iter().filter(|p| p.z.map_or(p.s.im, |z| z.im) >= 0.0)
@@ -170,46 +146,6 @@ fn pole_text(p: &Pole) -> String {
         Some(z) => format!("z = {:<24} |z| = {:.4}   {s}", pm(z.re, z.im, 4), z.norm()),
         None => s,
     }
-}
-
-fn opt(x: Option<f64>) -> Value {
-    x.map_or(Value::Null, num)
-}
-
-fn report_json(p: &LoopParams, r: &Recommendation) -> Value {
-    let (mode, period, delay, hold) = match p.timing {
-        Timing::Continuous => ("continuous", Value::Null, Value::Null, Value::Null),
-        Timing::Discrete(s) => (
-            "discrete",
-            json!(s.period),
-            json!(s.delay),
-            json!(s.hold.name()),
-        ),
-    };
-    json!({
-        "mode": mode,
-        "period": period,
-        "delay": delay,
-        "hold": hold,
-        "xi": p.xi,
-        "drives": p.drives.iter().map(|d| json!({"T": d.t, "zeta": d.zeta})).collect::<Vec<_>>(),
-        "governing_joint": r.governing_joint + 1,
-        "slowest_joint": r.slowest_joint + 1,
-        "lambda_crit_per_joint": r.per_joint_crit.iter().map(|&x| num(x)).collect::<Vec<_>>(),
-        "lambda_crit": num(r.lambda_crit),
-        "lambda_max_recommended": num(r.lambda_max),
-        "lambda_min_recommended": opt(r.lambda_min),
-        "damping_at_max": num(r.damping_at_max),
-        "gain_margin_at_max": opt(r.gain_margin_at_max),
-        "settle_time_at_max": opt(r.settle_time_at_max),
-        "settle_time_at_min": opt(r.settle_time_at_min),
-        "min_damping": r.requirements.min_damping,
-        "settle_time_required": opt(r.requirements.settle_time),
-        "settle_band": r.requirements.settle_band,
-        "poles_at_max": r.poles_at_max.iter().map(pole_json).collect::<Vec<_>>(),
-        "poles_at_min": r.poles_at_min.as_ref().map(|v| v.iter().map(pole_json).collect::<Vec<_>>()),
-        "warnings": r.warnings,
-    })
 }
 
 fn print_text(p: &LoopParams, r: &Recommendation) {

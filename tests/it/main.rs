@@ -9,4 +9,5 @@ mod pose;
 mod rsi;
 mod sim;
 mod stability;
+mod sweep;
 mod tune;
