@@ -366,6 +366,118 @@ mod server {
         assert!(st.measurements_used.unwrap() > 1000, "{st:?}");
     }
 
+    // -----------------------------------------------------------------------------------------
+    // A real servo: commanded (ASPos + AK) vs actual (AIPos), and the posture of the spare joints.
+
+    /// The UR5's start pose of these tests [rad]: elbow up, wrist 1 and 2 away from the middle
+    /// of their ranges (0).
+    pub const UR5_START: [f64; 6] = [0.3, -1.2, 1.6, -1.9, -1.57, 0.4];
+
+    /// The UR5 (URDF, tip tool0).
+    pub fn ur5() -> pursuit_core::Model {
+        crate::common::urdf_robot("pinocchio/ur5_robot.urdf", "tool0")
+    }
+
+    /// Tool position of the UR5 at `q` [m].
+    pub fn ur5_tool(q: &[f64; 6]) -> [f64; 3] {
+        let m = ur5();
+        let mut d = Data::new(&m);
+        forward_kinematics(&m, &mut d, q).unwrap();
+        let p = d.world_from_tool().translation.vector;
+        [p.x, p.y, p.z]
+    }
+
+    /// The text of a UR5 position task over RSI (4 ms, delay 1, position hold, velocity by
+    /// difference, λ = 12, servo T = 0.018 s, ζ = 0.55): the target stands still at `target`,
+    /// the robot starts at `q0`; `controller` is added to `[controller]`.
+    pub fn ur5_scenario_text(q0: &[f64; 6], target: [f64; 3], controller: &str, dur: f64) -> String {
+        let urdf = crate::common::data("pinocchio/ur5_robot.urdf");
+        let list = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.12}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        format!(
+            "[robot]\nurdf = \"{}\"\ntip = \"tool0\"\n[target]\nposition = [\"{:.12}\", \
+             \"{:.12}\", \"{:.12}\"]\n[initial]\nq = [{}]\n[controller]\nxi = 0.8\nperiod = \
+             0.004\ndelay = 1\nhold = \"position\"\nvelocity = \"difference\"\nlambda = {{ mode \
+             = \"fixed\", value = 12.0 }}\n{controller}\n[drive]\nmodel = \"servo2\"\nT = \
+             0.018\nzeta = 0.55\n[sim]\nduration = {dur}\nstep = 0.0002\n",
+            urdf.display(),
+            target[0],
+            target[1],
+            target[2],
+            list(q0)
+        )
+    }
+
+    pub fn ur5_scenario(q0: &[f64; 6], target: [f64; 3], controller: &str, dur: f64) -> Scenario {
+        let opts = LoadOptions {
+            base_dir: PathBuf::from("."),
+        };
+        let text = ur5_scenario_text(q0, target, controller, dur);
+        Scenario::from_str(&text, "ur5.toml", "ur5", &opts).unwrap()
+    }
+
+    /// A servo under gravity: AIPos sits a constant 0.59° / 0.90° below the commanded angle
+    /// on joints 2 and 3 (what a physics-engine UR5 behind `pursuit rsi` showed), the target
+    /// stands still where the *commanded* start pose puts the tool. The program starts at the
+    /// commanded pose: the first correction is only the law's first step (not the sag), and the
+    /// tracking error falls from the first cycle on — it never grows.
+    #[test]
+    fn a_sagging_servo_starts_from_the_commanded_pose_and_the_error_never_grows() {
+        let start = UR5_START;
+        let s = ur5_scenario(&start, ur5_tool(&start), "", 1.0);
+        let sag = [0.0, -0.59, -0.90, 0.0, 0.0, 0.0];
+        let mut server = RsiServer::new(&s, &ServerOptions::default()).unwrap();
+        let mut sim = RobotControllerSim::new(SimConfig {
+            start_deg: start.map(f64::to_degrees),
+            drive: DriveParams::servo2_uniform(0.018, 0.55).unwrap(),
+            pipeline_delay: 1,
+            drive_substeps: 20,
+            actual_offset_deg: sag,
+            ..SimConfig::default()
+        })
+        .unwrap();
+        let (mut rob, mut corrections) = (DatagramBuf::<2048>::new(), Vec::new());
+        let mut trace = Vec::new();
+        for k in 0..250 {
+            trace.push((k as f64 * 0.004, sim.actual_deg()));
+            let bytes = rob.fill(|b| sim.write_datagram(b)).unwrap();
+            sim.on_reply(server.on_datagram(bytes).unwrap());
+            corrections.push(server.session().correction_deg());
+            assert_eq!(sim.end_cycle(), SimStatus::Running);
+        }
+        let e = tool_errors(&s, &trace);
+        let first = corrections[0].iter().fold(0.0f64, |m, c| m.max(c.abs()));
+        let e0 = e[0].1;
+        let e_max_01 = e[..=25].iter().fold(0.0f64, |m, x| m.max(x.1));
+        let worst_rise = e.windows(2).take(25).fold(0.0f64, |m, w| m.max(w[1].1 - w[0].1));
+        println!(
+            "sagging servo (A2 -0.59°, A3 -0.90°): first correction max |AK| = {first:.6}° \
+             ({:?}); |e| at t = 0: {:.3} mm, at 0.1 s: {:.3} mm, max over the first 0.1 s: \
+             {:.3} mm, largest rise between cycles {worst_rise:.3e} m; max over 1 s {:.3} mm, \
+             final {:.3} mm",
+            corrections[0],
+            e0 * 1e3,
+            e[25].1 * 1e3,
+            e_max_01 * 1e3,
+            e.iter().fold(0.0f64, |m, x| m.max(x.1)) * 1e3,
+            e.last().unwrap().1 * 1e3
+        );
+        assert!(e0 > 0.005, "the sag moves the tool: {e0}");
+        // The first correction is the law's first step from the commanded pose, ½q̈h², not the
+        // sag (0.59° / 0.90° with a program started at AIPos).
+        assert!(first < 0.01, "first correction {:?}", corrections[0]);
+        // The error never grows at the start: non-increasing cycle by cycle over 0.1 s, and
+        // never above its initial value over the whole run.
+        assert!(worst_rise <= 1e-9, "|e| rose by {worst_rise} m within the first 0.1 s");
+        assert!(e.iter().all(|x| x.1 <= e0 + 1e-9), "|e| rose above {e0}");
+        // And the loop removes the sag from the tool: the program ends offset by it.
+        assert!(e.last().unwrap().1 < 0.1 * e0, "{:?}", e.last());
+    }
+
     #[test]
     fn server_cycle_allocates_nothing() {
         let scenario = scenario_with(|t| t);

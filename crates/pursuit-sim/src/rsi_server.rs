@@ -2,7 +2,11 @@
 //! each received `<Rob>` datagram (the command owns the socket, the clock and the signals).
 //!
 //! Per datagram ([`RsiServer::on_datagram`], allocation-free): the [`RsiSession`] parses it
-//! (the first well-formed one latches the start pose); the pursuit controller runs on `AIPos`
+//! (the first well-formed one latches the start pose); the controller's program `(q_p, q̇_p)`
+//! starts at the **commanded** pose — the latched `ASPos` plus the correction (zero at the
+//! latch), the servo's reference — at rest, so the first correction is only the law's first
+//! step; `AIPos`, the **actual** pose (below the commanded one under gravity by the servo's
+//! steady error), is the measured state fed back. The pursuit controller runs on `AIPos`
 //! with `q̇` as the scenario's `[controller] velocity` says (`difference`: backward difference of
 //! successive `AIPos` over the IPOC step; `program`: the program velocity); the target is the
 //! scenario's law at the time the command takes effect, `t = (IPOC − IPOC₀)/1000 + delay·period`
@@ -502,7 +506,12 @@ impl<'s> RsiServer<'s> {
             }
             self.ipoc0 = ipoc;
             self.prev_q = q;
-            self.state = self.ctrl.init(&q, &[0.0; 6]);
+            // The program starts at the commanded pose (ASPos + the correction, zero at the
+            // latch): the servo's reference. AIPos is only the measured state the law sees; a
+            // position servo under load sits off its reference (gravity sag), and a program
+            // started at AIPos would move the reference to the sagged pose at once.
+            let commanded = self.session.commanded_rad().unwrap_or(q);
+            self.state = self.ctrl.init(&commanded, &[0.0; 6]);
             if let Some(m) = self.measured.as_mut() {
                 if m.restart(&self.state).is_err() {
                     // Cannot happen for a validated setup; never pursue without an estimator.

@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 use pursuit_core::control::controller::{ControllerParams, PhiOn};
 use pursuit_core::control::drive::{DriveParams, Servo2};
 use pursuit_core::control::lambda::{AdaptiveParams, Coefficients, LambdaPolicy, Selection};
-use pursuit_core::control::law::{LawParams, OrientationError, Task};
+use pursuit_core::control::law::{LawParams, OrientationError, Posture, Task};
 use pursuit_core::control::limits::JointLimits;
 use pursuit_core::ik::{solve_ik, IkOptions, IkTarget};
 use pursuit_core::math::iso_from_xyz_rpy;
@@ -156,6 +156,9 @@ struct ControllerSection {
     max_error: Option<f64>,
     #[serde(default)]
     compensate_delay: bool,
+    null_space: Option<Spanned<NullSpaceKey>>,
+    null_space_gain: Option<Spanned<f64>>,
+    null_space_weights: Option<Spanned<Vec<f64>>>,
 }
 
 fn default_xi() -> f64 {
@@ -192,6 +195,9 @@ impl Default for ControllerSection {
             max_damping: None,
             max_error: None,
             compensate_delay: false,
+            null_space: None,
+            null_space_gain: None,
+            null_space_weights: None,
         }
     }
 }
@@ -213,6 +219,15 @@ pub enum Velocity {
     Difference,
     /// The controller's own program velocity `q̇_p` (no velocity feedback).
     Program,
+}
+
+/// `[controller] null_space`: the posture objective of the spare joints of a redundant task.
+#[derive(Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+enum NullSpaceKey {
+    Hold,
+    Centre,
+    Off,
 }
 
 #[derive(Deserialize, Debug, Clone, Copy, Default)]
@@ -919,6 +934,43 @@ fn resolve(
     }
     if let Some(d) = c.max_damping {
         law.max_damping = positive(d, "[controller] max_damping")?;
+    }
+    if let Some(k) = &c.null_space {
+        law.nullspace.posture = match k.get_ref() {
+            NullSpaceKey::Hold => Posture::Hold,
+            NullSpaceKey::Centre => Posture::Centre,
+            NullSpaceKey::Off => Posture::Off,
+        };
+    }
+    if let Some(g) = &c.null_space_gain {
+        let v = *g.get_ref();
+        if !(v >= 0.0 && v.is_finite()) {
+            return Err(err_at(
+                Some(g.span()),
+                format!("[controller] null_space_gain: must be >= 0 and finite, got {v}"),
+            ));
+        }
+        law.nullspace.gain = v;
+    }
+    if let Some(w) = &c.null_space_weights {
+        let v = w.get_ref();
+        if v.len() != n {
+            return Err(err_at(
+                Some(w.span()),
+                format!(
+                    "[controller] null_space_weights: expected {n} values for {}, got {}",
+                    model.name,
+                    v.len()
+                ),
+            ));
+        }
+        if v.iter().any(|x| !(*x >= 0.0 && x.is_finite())) {
+            return Err(err_at(
+                Some(w.span()),
+                "[controller] null_space_weights: values must be >= 0 and finite".into(),
+            ));
+        }
+        law.nullspace.weights[..n].copy_from_slice(v);
     }
     let phi_on = match c.phi_angular_weight {
         None => PhiOn::Twist {

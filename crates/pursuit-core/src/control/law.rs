@@ -71,23 +71,45 @@ pub struct LawParams {
     pub singularity_slowdown: bool,
 }
 
+/// The posture objective of the spare joints of a redundant task (more joints than task rows).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Posture {
+    /// Hold the start posture: the joints the task does not need stay where they were at the
+    /// first evaluation (or at [`LawState::set_posture`]). Default.
+    #[default]
+    Hold,
+    /// Centre each joint with position limits in its range (continuous joints: damping only).
+    Centre,
+    /// No posture objective: only the self-motion damping.
+    Off,
+}
+
 /// The secondary task, projected into the null space of the task Jacobian (and, near a
-/// singularity, into the damped directions): `q̈_ns = k_c·(q_mid − q) − k_d·q̇` (joint-range
-/// centring plus damping of the self-motion; continuous joints get only the damping). For a
-/// regular square task it has no effect. Zero gains switch it off.
+/// singularity, into the damped directions):
+/// `q̈_ns,i = k_p·w_i·(q*_i − q_i) − k_d·q̇_i`, with `q*` the start posture ([`Posture::Hold`])
+/// or the middle of the joint's range ([`Posture::Centre`]), plus damping of the self-motion.
+/// The posture term acts only with spare joints (a square task keeps only the damping, which
+/// matters in the damped directions near a singularity); for a regular square task the whole
+/// term has no effect.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Nullspace {
-    /// Centring gain `k_c` `[1/s²]`.
-    pub centring: f64,
+    /// What the spare joints aim at.
+    pub posture: Posture,
+    /// Posture gain `k_p` `[1/s²]` (0: no posture term).
+    pub gain: f64,
     /// Self-motion damping `k_d` `[1/s]`.
     pub damping: f64,
+    /// Weight `w_i` of each joint's posture term (≥ 0; 0 leaves a joint free; default 1).
+    pub weights: [f64; MAX_DOF],
 }
 
 impl Default for Nullspace {
     fn default() -> Self {
         Nullspace {
-            centring: 4.0,
+            posture: Posture::Hold,
+            gain: 4.0,
             damping: 4.0,
+            weights: [1.0; MAX_DOF],
         }
     }
 }
@@ -166,10 +188,29 @@ pub enum LawError {
     },
 }
 
-/// Scratch state of the law kept between evaluations: the warm start of the σ_min estimate.
+/// State of the law kept between evaluations: the warm start of the σ_min estimate and the
+/// posture [`Posture::Hold`] holds (latched from the measured `q` of the first evaluation
+/// unless set).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LawState {
     sigma_vector: Option<Vector6<f64>>,
+    posture: Option<[f64; MAX_DOF]>,
+}
+
+impl LawState {
+    /// Hold this posture (first n joints used) instead of the first evaluation's `q`.
+    pub fn set_posture(&mut self, q: &[f64]) {
+        let mut p = [0.0; MAX_DOF];
+        for (o, v) in p.iter_mut().zip(q) {
+            *o = *v;
+        }
+        self.posture = Some(p);
+    }
+
+    /// The posture held, once latched.
+    pub fn posture(&self) -> Option<&[f64; MAX_DOF]> {
+        self.posture.as_ref()
+    }
 }
 
 /// The λ-independent part of an evaluation: kinematics, errors, feed-forward and `J̇q̇`.
@@ -313,14 +354,19 @@ pub fn finish(
     // damping keeps the unreachable motion from oscillating.
     let mut z = [0.0; MAX_DOF];
     {
-        let ns = params.nullspace;
+        let ns = &params.nullspace;
+        // The posture held: latched at the first evaluation's measured q unless set.
+        let held = *state.posture.get_or_insert(p.q);
         for (i, jt) in model.joints().iter().enumerate() {
-            let centre = match jt.position_limits {
-                // joint-range centring is the redundancy resolution: only with spare joints
-                Some([lo, hi]) if n > m => ns.centring * (0.5 * (lo + hi) - p.q[i]),
-                _ => 0.0,
+            // The posture term is the redundancy resolution: only with spare joints.
+            let aim = match (ns.posture, jt.position_limits) {
+                _ if n <= m => None,
+                (Posture::Hold, _) => Some(held[i]),
+                (Posture::Centre, Some([lo, hi])) => Some(0.5 * (lo + hi)),
+                (Posture::Centre, None) | (Posture::Off, _) => None,
             };
-            z[i] = centre - ns.damping * p.qd[i];
+            let posture = aim.map_or(0.0, |a| ns.gain * ns.weights[i] * (a - p.q[i]));
+            z[i] = posture - ns.damping * p.qd[i];
         }
     }
     let z_vec = SVector::<f64, MAX_DOF>::from_column_slice(&z);

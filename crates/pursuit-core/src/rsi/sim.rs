@@ -66,6 +66,12 @@ pub struct SimConfig {
     pub pipeline_delay: u32,
     /// Integration steps of the drive model per cycle (≥ 1; RK4 each).
     pub drive_substeps: u32,
+    /// A constant offset of the actual axis position from what the drives follow `[deg]`:
+    /// `AIPos = drive output + offset`, from the first datagram on (the start pose is the
+    /// commanded one, `ASPos`). Models the steady sag of a position servo under gravity (a
+    /// real robot's actual angles sit below the commanded ones by a load-dependent amount).
+    /// Zero by default.
+    pub actual_offset_deg: [f64; 6],
 }
 
 /// Largest [`SimConfig::pipeline_delay`].
@@ -87,6 +93,7 @@ impl Default for SimConfig {
             holdon: true,
             pipeline_delay: 0,
             drive_substeps: 1,
+            actual_offset_deg: [0.0; 6],
         }
     }
 }
@@ -187,9 +194,11 @@ impl RobotControllerSim {
             let (lo, hi) = (cfg.window_lower_deg[i], cfg.window_upper_deg[i]);
             lo.is_finite() && hi.is_finite() && lo <= 0.0 && hi >= 0.0
         });
-        if !window_ok || !cfg.start_deg.iter().all(|d| d.is_finite()) {
+        let finite = cfg.start_deg.iter().all(|d| d.is_finite())
+            && cfg.actual_offset_deg.iter().all(|d| d.is_finite());
+        if !window_ok || !finite {
             return Err(RsiError::BadConfig {
-                what: "window must be finite and contain 0; start pose finite",
+                what: "window must be finite and contain 0; start pose and offset finite",
             });
         }
         let mut drive = DriveState::default();
@@ -210,7 +219,8 @@ impl RobotControllerSim {
         })
     }
 
-    /// The `<Rob>` datagram of the current cycle: `AIPos` = drive output, `ASPos` = start pose,
+    /// The `<Rob>` datagram of the current cycle: `AIPos` = drive output (plus
+    /// [`SimConfig::actual_offset_deg`]), `ASPos` = start pose,
     /// `Delay` = late cycles so far, `IPOC`. (`RIst`/`RSol` are not sent: the simulator has no
     /// kinematics; the parsers treat them as optional.) [`RsiError::Stopped`] once stopped.
     pub fn write_datagram(&self, out: &mut [u8]) -> Result<usize, RsiError> {
@@ -318,11 +328,11 @@ impl RobotControllerSim {
         self.status
     }
 
-    /// Actual axis positions (drive outputs) `[deg]`.
+    /// Actual axis positions (drive outputs plus [`SimConfig::actual_offset_deg`]) `[deg]`.
     pub fn actual_deg(&self) -> [f64; 6] {
         let mut d = [0.0; 6];
         for (i, v) in d.iter_mut().enumerate() {
-            *v = self.drive.y[i].to_degrees();
+            *v = self.drive.y[i].to_degrees() + self.cfg.actual_offset_deg[i];
         }
         d
     }
@@ -330,7 +340,9 @@ impl RobotControllerSim {
     /// Actual axis positions `[rad]`.
     pub fn actual_rad(&self) -> [f64; 6] {
         let mut d = [0.0; 6];
-        d.copy_from_slice(&self.drive.y[..6]);
+        for (i, v) in d.iter_mut().enumerate() {
+            *v = self.drive.y[i] + self.cfg.actual_offset_deg[i].to_radians();
+        }
         d
     }
 
