@@ -478,6 +478,101 @@ mod server {
         assert!(e.last().unwrap().1 < 0.1 * e0, "{:?}", e.last());
     }
 
+    /// Joint positions of the offline simulation at each trace sample [rad].
+    pub fn offline_joints(s: &Scenario) -> Vec<[f64; 6]> {
+        struct Collect(Vec<[f64; 6]>);
+        impl TraceSink for Collect {
+            fn sample(&mut self, x: &Sample) -> std::io::Result<()> {
+                let mut q = [0.0; 6];
+                q.copy_from_slice(&x.q[..6]);
+                self.0.push(q);
+                Ok(())
+            }
+        }
+        let mut c = Collect(Vec::new());
+        let summary = sim::run(s, &mut c).unwrap();
+        assert!(!summary.diverged, "{summary:?}");
+        c.0
+    }
+
+    /// The UR5 position task with a static target 2.1 cm from the start tool, 2 s, over RSI
+    /// in-process and offline, with `controller` keys: the joint traces (RSI's AIPos and the
+    /// offline simulation's q) [rad] and the final |e| of each [m].
+    fn ur5_static_target(controller: &str) -> (Vec<[f64; 6]>, Vec<[f64; 6]>, f64, f64) {
+        let start = UR5_START;
+        let p = ur5_tool(&start);
+        let target = [p[0] + 0.01, p[1] - 0.01, p[2] + 0.015];
+        let s = ur5_scenario(&start, target, controller, 2.0);
+        let opts = ServerOptions {
+            window_deg: [180.0; 6],
+            ..ServerOptions::default()
+        };
+        let mut server = RsiServer::new(&s, &opts).unwrap();
+        let mut sim = robot(start.map(f64::to_degrees), 180.0);
+        let trace = run(&mut server, &mut sim, 500, |_, _| {});
+        let rsi: Vec<[f64; 6]> = trace.iter().map(|a| a.map(f64::to_radians)).collect();
+        let offline = offline_joints(&s);
+        let (off_e, _) = offline_errors(&s);
+        (rsi, offline, server.stats().error_final_m, off_e.last().unwrap().1)
+    }
+
+    /// Largest motion of the wrist joints (4, 5, 6) from the first row over a trace [deg].
+    fn wrist_motion_deg(trace: &[[f64; 6]]) -> [f64; 3] {
+        let mut m = [0.0f64; 3];
+        for q in trace {
+            for (i, v) in m.iter_mut().enumerate() {
+                *v = v.max((q[3 + i] - trace[0][3 + i]).abs().to_degrees());
+            }
+        }
+        m
+    }
+
+    /// A position task on six joints leaves three spare: by default (`null_space = "hold"`) they
+    /// hold the start posture — with a target held still the wrist moves less than 1°, over
+    /// RSI and in the offline simulation alike; `null_space = "centre"` (asked for) still
+    /// turns the wrist towards the middle of its ranges, and `"off"` leaves only the task.
+    #[test]
+    fn a_position_task_holds_the_wrist_still_unless_centring_is_asked_for() {
+        let _cpu = crate::common::heavy();
+        let (rsi, off, e_rsi, e_off) = ur5_static_target("");
+        let (w_rsi, w_off) = (wrist_motion_deg(&rsi), wrist_motion_deg(&off));
+        let (rsi_c, off_c, e_rsi_c, e_off_c) = ur5_static_target("null_space = \"centre\"");
+        let (wc_rsi, wc_off) = (wrist_motion_deg(&rsi_c), wrist_motion_deg(&off_c));
+        let (rsi_o, _, e_rsi_o, _) = ur5_static_target("null_space = \"off\"");
+        let wo_rsi = wrist_motion_deg(&rsi_o);
+        println!(
+            "UR5 position task, static target 2.1 cm away, 2 s: wrist motion (deg) hold: rsi \
+             {w_rsi:.4?} offline {w_off:.4?}, final |e| {e_rsi:.2e} / {e_off:.2e} m; centre: \
+             rsi {wc_rsi:.2?} offline {wc_off:.2?}, final |e| {e_rsi_c:.2e} / {e_off_c:.2e} m; \
+             off: rsi {wo_rsi:.4?}, final |e| {e_rsi_o:.2e} m"
+        );
+        for w in w_rsi.iter().chain(&w_off) {
+            assert!(*w < 1.0, "hold: wrist moved {w}°");
+        }
+        assert!(e_rsi < 1e-3 && e_off < 1e-3, "{e_rsi} {e_off}");
+        // Centring: wrist 1 (−1.9 rad) and wrist 2 (−1.57 rad) turn towards 0, the middle of
+        // their ±2π ranges, by far more than holding does, with the task still met.
+        for (rsi, off) in [(&rsi_c, &off_c)] {
+            for i in [3, 4] {
+                for tr in [rsi, off] {
+                    let (q0, q1) = (tr[0][i], tr.last().unwrap()[i]);
+                    assert!(q1.abs() < q0.abs() - 0.1, "joint {}: {q0} -> {q1}", i + 1);
+                }
+            }
+        }
+        assert!(e_rsi_c < 5e-3 && e_off_c < 5e-3, "{e_rsi_c} {e_off_c}");
+        assert!(e_rsi_o < 1e-3, "{e_rsi_o}");
+        // Per-joint weights: centring only wrist 3 (weight 0 frees the other joints).
+        let (rsi_w, _, _, _) = ur5_static_target(
+            "null_space = \"centre\"\nnull_space_weights = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]",
+        );
+        let ww = wrist_motion_deg(&rsi_w);
+        println!("centre, weights [0, 0, 0, 0, 0, 1]: rsi wrist motion {ww:.3?} deg");
+        assert!(ww[0] < 1.0 && ww[1] < 1.0, "{ww:?}");
+        let (q0, q1) = (rsi_w[0][5], rsi_w.last().unwrap()[5]);
+        assert!(q1.abs() < q0.abs() - 0.1, "wrist 3: {q0} -> {q1}");
+    }
+
     #[test]
     fn server_cycle_allocates_nothing() {
         let scenario = scenario_with(|t| t);

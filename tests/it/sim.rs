@@ -245,6 +245,10 @@ fn bad_scenarios_name_file_line_and_key() {
         (write("lam.toml", &format!("{base}[controller]\nlambda = {{ mode = \"adaptive\", min = 5.0, max = 2.0, rate = 80.0 }}\n")), "lambda: need 0 < min"),
         (write("drive.toml", &format!("{base}[drive]\nmodel = \"servo2\"\nT = -0.01\nzeta = 0.5\n")), "[drive] drive of joint 0: T = -0.01"),
         (write("far.toml", "[robot]\npreset = \"kr30-3-transport\"\n[target]\nposition = [\"9.0\", \"0\", \"0.5\"]\n"), "out of reach"),
+        (write("ns.toml", &format!("{base}[controller]\nnull_space = \"middle\"\n")), "ns.toml:6: [controller] null_space: unknown variant `middle`"),
+        (write("nsw.toml", &format!("{base}[controller]\nnull_space_weights = [1.0, 1.0]\n")), "nsw.toml:6: [controller] null_space_weights: expected 3 values"),
+        (write("nsw2.toml", &format!("{base}[controller]\nnull_space_weights = [1.0, -1.0, 1.0]\n")), "nsw2.toml:6: [controller] null_space_weights: values must be >= 0"),
+        (write("nsg.toml", &format!("{base}[controller]\nnull_space_gain = -4.0\n")), "nsg.toml:6: [controller] null_space_gain: must be >= 0"),
         (write("preset.toml", "[robot]\npreset = \"kr99\"\n[target]\nposition = [\"1\", \"0\", \"0.5\"]\n"), "unknown robot 'kr99'"),
     ];
     for (path, needle) in &cases {
