@@ -79,6 +79,10 @@ pub struct RsiArgs {
     /// The robot (preset, URDF or DH table): must be the scenario's robot, six axes.
     #[arg(long)]
     robot: String,
+    /// Tip link of the chain (URDF): must be the scenario's `[robot] tip` [default: the
+    /// scenario's].
+    #[arg(long, value_name = "LINK")]
+    tip: Option<String>,
     /// Scenario: target law, controller (discrete, period = RSI cycle, hold = "position").
     #[arg(long)]
     scenario: PathBuf,
@@ -147,9 +151,24 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
     if window.iter().any(|w| !(*w > 0.0 && *w <= 360.0)) {
         bail!("--window-deg: values must be in (0, 360] deg");
     }
-    let robot = Model::load(&a.robot, &ChainSpec::default())
-        .with_context(|| format!("--robot {}", a.robot))?;
+    let spec = ChainSpec {
+        tip: a.tip.clone(),
+        ..ChainSpec::default()
+    };
+    let robot = Model::load(&a.robot, &spec).with_context(|| match &a.tip {
+        Some(t) => format!("--robot {} --tip {t}", a.robot),
+        None => format!("--robot {}", a.robot),
+    })?;
     let scenario = Scenario::from_file(&a.scenario)?;
+    if let Some(tip) = &a.tip {
+        if robot.tip_link != scenario.model.tip_link {
+            bail!(
+                "--tip {tip}: {} ends the chain at '{}' ([robot] tip); give the same tip",
+                a.scenario.display(),
+                scenario.model.tip_link
+            );
+        }
+    }
     let same = robot.name == scenario.model.name
         && robot.nq() == scenario.model.nq()
         && robot

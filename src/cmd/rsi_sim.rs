@@ -69,6 +69,10 @@ pub struct RsiSimArgs {
     /// AXISCORR limits around the start pose, ± per axis: one value or six [deg].
     #[arg(long, default_value = "90", value_name = "DEG[,..]")]
     window_deg: String,
+    /// A constant offset of the actual position (AIPos) from the commanded one, one value or
+    /// six [deg]: a position servo's sag under gravity (e.g. 0,-0.6,-0.9,0,0,0).
+    #[arg(long, default_value = "0", value_name = "DEG[,..]", allow_hyphen_values = true)]
+    actual_offset_deg: String,
     /// Late replies after which RSI stops (the ETHERNET object's Timeout).
     #[arg(long, default_value_t = 100)]
     max_late: u32,
@@ -151,8 +155,10 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
     if window.iter().any(|w| !(*w > 0.0 && w.is_finite())) {
         bail!("--window-deg: values must be positive");
     }
+    let actual_offset_deg = parse_axis_values(&a.actual_offset_deg, "--actual-offset-deg")?;
     let cycle = Duration::from_millis(a.cycle_ms);
     let cfg = SimConfig {
+        actual_offset_deg,
         tags: a.tags.names()?,
         cycle_ms: a.cycle_ms,
         start_deg,

@@ -1299,6 +1299,90 @@ mod live {
         assert!(r["elapsed_s"].as_f64().unwrap() < 1.0, "{r}");
     }
 
+    /// `pursuit rsi --robot URDF --tip LINK` against `pursuit rsi-sim` for 0.4 s with a
+    /// sagging servo (AIPos 0.59° / 0.90° below the command on A2 / A3): it serves every cycle
+    /// from the commanded start pose, and the error never rises above its start value; a tip
+    /// other than the scenario's is a one-line error, exit code 2.
+    #[test]
+    fn rsi_takes_the_tip_and_refuses_a_mismatch() {
+        use super::server::{ur5_scenario, ur5_scenario_text, ur5_tool, UR5_START};
+        let _cpu = crate::common::realtime();
+        let dir = temp_dir("tip");
+        let path = dir.join("ur5.toml");
+        let start = UR5_START;
+        std::fs::write(&path, ur5_scenario_text(&start, ur5_tool(&start), "", 5.0)).unwrap();
+        let scenario = ur5_scenario(&start, ur5_tool(&start), "", 5.0);
+        let urdf = crate::common::data("pinocchio/ur5_robot.urdf");
+        let (urdf, sc) = (urdf.to_str().unwrap(), path.to_str().unwrap());
+        let (srv_json, sim_json) = (dir.join("server.json"), dir.join("sim.json"));
+        let (mut server, addr, server_err) = spawn_server(&[
+            "--robot",
+            urdf,
+            "--tip",
+            "tool0",
+            "--scenario",
+            sc,
+            "--idle-timeout",
+            "0.3",
+            "--stats-json",
+            srv_json.to_str().unwrap(),
+        ]);
+        let sim = Command::new(bin())
+            .args(["rsi-sim", "--connect", &addr, "--robot", urdf])
+            .arg(start_arg(&scenario))
+            .args(["--duration", "0.4", "--actual-offset-deg=0,-0.59,-0.9,0,0,0"])
+            .args(["--stats-json", sim_json.to_str().unwrap()])
+            .output()
+            .expect("runs pursuit rsi-sim");
+        let sim_err = String::from_utf8_lossy(&sim.stderr).to_string();
+        let status = wait(&mut server, "pursuit rsi", Duration::from_secs(10));
+        let server_err = server_err.join().unwrap();
+        println!("{sim_err}{server_err}");
+        assert!(sim.status.success(), "{sim_err}");
+        assert!(status.success(), "{server_err}");
+        let (s, r) = (json(&srv_json), json(&sim_json));
+        assert_eq!(s["cycles"].as_f64(), Some(100.0), "{s}");
+        assert_eq!(r["cycles"].as_f64(), Some(100.0), "{r}");
+        let latched: Vec<f64> = s["start_deg"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        for (a, b) in latched.iter().zip(start) {
+            assert!((a - b.to_degrees()).abs() < 1e-6, "{latched:?}");
+        }
+        // |e| at the start is the sag's (13.5 mm); the server's largest tracked |e| is no more.
+        let sagged: Vec<(f64, [f64; 6])> = vec![(
+            0.0,
+            [0.0, -0.59, -0.9, 0.0, 0.0, 0.0]
+                .iter()
+                .zip(start)
+                .map(|(o, q)| q.to_degrees() + o)
+                .collect::<Vec<_>>()
+                .try_into()
+                .unwrap(),
+        )];
+        let e0 = tool_errors(&scenario, &sagged)[0].1;
+        let e_max = s["error_max_m"].as_f64().unwrap();
+        println!("rsi --tip tool0, sagging servo: |e| at start {e0:.6} m, max {e_max:.6} m");
+        assert!(e0 > 0.005 && e_max <= e0 + 1e-6, "{e0} {e_max}");
+
+        let base = ["rsi", "--listen", "127.0.0.1:0", "--robot", urdf];
+        assert_bad_input(
+            &[base.as_slice(), &["--tip", "ee_link", "--scenario", sc]].concat(),
+            "--tip ee_link: ",
+        );
+        assert_bad_input(
+            &[base.as_slice(), &["--tip", "ee_link", "--scenario", sc]].concat(),
+            "ends the chain at 'tool0' ([robot] tip)",
+        );
+        assert_bad_input(
+            &[base.as_slice(), &["--tip", "no_link", "--scenario", sc]].concat(),
+            "unknown link 'no_link'",
+        );
+    }
+
     #[test]
     fn bad_rsi_arguments_give_one_line_and_exit_2() {
         let scen = scenario_path();
