@@ -71,7 +71,12 @@ pub struct RsiSimArgs {
     window_deg: String,
     /// A constant offset of the actual position (AIPos) from the commanded one, one value or
     /// six [deg]: a position servo's sag under gravity (e.g. 0,-0.6,-0.9,0,0,0).
-    #[arg(long, default_value = "0", value_name = "DEG[,..]", allow_hyphen_values = true)]
+    #[arg(
+        long,
+        default_value = "0",
+        value_name = "DEG[,..]",
+        allow_hyphen_values = true
+    )]
     actual_offset_deg: String,
     /// Late replies after which RSI stops (the ETHERNET object's Timeout).
     #[arg(long, default_value_t = 100)]

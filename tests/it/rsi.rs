@@ -390,7 +390,12 @@ mod server {
     /// The text of a UR5 position task over RSI (4 ms, delay 1, position hold, velocity by
     /// difference, λ = 12, servo T = 0.018 s, ζ = 0.55): the target stands still at `target`,
     /// the robot starts at `q0`; `controller` is added to `[controller]`.
-    pub fn ur5_scenario_text(q0: &[f64; 6], target: [f64; 3], controller: &str, dur: f64) -> String {
+    pub fn ur5_scenario_text(
+        q0: &[f64; 6],
+        target: [f64; 3],
+        controller: &str,
+        dur: f64,
+    ) -> String {
         let urdf = crate::common::data("pinocchio/ur5_robot.urdf");
         let list = |v: &[f64]| {
             v.iter()
@@ -453,7 +458,10 @@ mod server {
         let first = corrections[0].iter().fold(0.0f64, |m, c| m.max(c.abs()));
         let e0 = e[0].1;
         let e_max_01 = e[..=25].iter().fold(0.0f64, |m, x| m.max(x.1));
-        let worst_rise = e.windows(2).take(25).fold(0.0f64, |m, w| m.max(w[1].1 - w[0].1));
+        let worst_rise = e
+            .windows(2)
+            .take(25)
+            .fold(0.0f64, |m, w| m.max(w[1].1 - w[0].1));
         println!(
             "sagging servo (A2 -0.59°, A3 -0.90°): first correction max |AK| = {first:.6}° \
              ({:?}); |e| at t = 0: {:.3} mm, at 0.1 s: {:.3} mm, max over the first 0.1 s: \
@@ -472,7 +480,10 @@ mod server {
         assert!(first < 0.01, "first correction {:?}", corrections[0]);
         // The error never grows at the start: non-increasing cycle by cycle over 0.1 s, and
         // never above its initial value over the whole run.
-        assert!(worst_rise <= 1e-9, "|e| rose by {worst_rise} m within the first 0.1 s");
+        assert!(
+            worst_rise <= 1e-9,
+            "|e| rose by {worst_rise} m within the first 0.1 s"
+        );
         assert!(e.iter().all(|x| x.1 <= e0 + 1e-9), "|e| rose above {e0}");
         // And the loop removes the sag from the tool: the program ends offset by it.
         assert!(e.last().unwrap().1 < 0.1 * e0, "{:?}", e.last());
@@ -513,7 +524,12 @@ mod server {
         let rsi: Vec<[f64; 6]> = trace.iter().map(|a| a.map(f64::to_radians)).collect();
         let offline = offline_joints(&s);
         let (off_e, _) = offline_errors(&s);
-        (rsi, offline, server.stats().error_final_m, off_e.last().unwrap().1)
+        (
+            rsi,
+            offline,
+            server.stats().error_final_m,
+            off_e.last().unwrap().1,
+        )
     }
 
     /// Largest motion of the wrist joints (4, 5, 6) from the first row over a trace [deg].
@@ -1330,7 +1346,11 @@ mod live {
         let sim = Command::new(bin())
             .args(["rsi-sim", "--connect", &addr, "--robot", urdf])
             .arg(start_arg(&scenario))
-            .args(["--duration", "0.4", "--actual-offset-deg=0,-0.59,-0.9,0,0,0"])
+            .args([
+                "--duration",
+                "0.4",
+                "--actual-offset-deg=0,-0.59,-0.9,0,0,0",
+            ])
             .args(["--stats-json", sim_json.to_str().unwrap()])
             .output()
             .expect("runs pursuit rsi-sim");
@@ -1483,6 +1503,15 @@ mod live {
             "--cycle-ms: must be in 1..=1000",
         );
         assert_bad_input(&["rsi-sim", "--connect", "nowhere"], "--connect nowhere");
+        assert_bad_input(
+            &[
+                "rsi-sim",
+                "--connect",
+                "127.0.0.1:1",
+                "--actual-offset-deg=0,-0.6",
+            ],
+            "--actual-offset-deg: expected 1 or 6 values, got 2",
+        );
         assert_bad_input(
             &["rsi-sim", "--connect", "127.0.0.1:1", "--axis-tag", "1AK"],
             "--axis-tag '1AK': not a valid XML element name",

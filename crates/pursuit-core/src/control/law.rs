@@ -498,3 +498,87 @@ fn solve_rows<const M: usize>(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The KR 30-3 (six joints) on a position task (three spare joints), at rest at `q` with
+    /// the target at the tool of a fixed `q0`: `q̈` for a posture objective and |J·q̈| on the
+    /// task rows.
+    fn eval(posture: Posture, state: &mut LawState, q: &[f64; 6]) -> ([f64; MAX_DOF], f64) {
+        let model = Model::preset("kr30-3").unwrap();
+        let mut data = Data::new(&model);
+        let q0 = [0.3, -1.2, 1.5, 0.4, 0.9, -0.5];
+        crate::forward_kinematics(&model, &mut data, &q0).unwrap();
+        let target = TargetState::at_rest(data.world_from_tool().translation.vector);
+        let params = LawParams {
+            nullspace: Nullspace {
+                posture,
+                ..Nullspace::default()
+            },
+            ..LawParams::default()
+        };
+        let input = LawInput {
+            q,
+            qd: &[0.0; 6],
+            target: &target,
+            lambda: 12.0,
+        };
+        let out = evaluate(&params, &model, &mut data, state, &input).unwrap();
+        // J·q̈ on the task rows: the posture term must not disturb the task.
+        let (j, _) = data.jacobian_buf();
+        let qdd = SVector::<f64, MAX_DOF>::from_column_slice(&out.qdd);
+        let task = (j * qdd).fixed_rows::<3>(0).norm();
+        (out.qdd, task)
+    }
+
+    #[test]
+    fn hold_latches_the_first_posture_and_centre_aims_at_the_middle() {
+        let q0 = [0.3, -1.2, 1.5, 0.4, 0.9, -0.5];
+        let norm = |v: &[f64; MAX_DOF]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        // Hold: at the start posture with the task met, nothing moves; the posture is latched.
+        let mut st = LawState::default();
+        let (qdd, _) = eval(Posture::Hold, &mut st, &q0);
+        assert!(norm(&qdd) < 1e-12, "{qdd:?}");
+        assert_eq!(&st.posture().unwrap()[..6], &q0);
+        // Off: nothing either.
+        let (qdd, _) = eval(Posture::Off, &mut LawState::default(), &q0);
+        assert!(norm(&qdd) < 1e-12, "{qdd:?}");
+        // Centre: the joints away from the middle of their ranges move, in the null space only.
+        let (qdd, task) = eval(Posture::Centre, &mut LawState::default(), &q0);
+        assert!(norm(&qdd) > 0.1 && task < 1e-9, "{qdd:?} {task}");
+        // A posture set elsewhere (wrist A4 0.2 rad further) pulls A4 back, in the null space.
+        let mut st = LawState::default();
+        let mut p = q0;
+        p[3] += 0.2;
+        st.set_posture(&p);
+        let (qdd, task) = eval(Posture::Hold, &mut st, &q0);
+        assert!(qdd[3] > 0.0 && task < 1e-9, "{qdd:?} {task}");
+        // Weights: a zero weight frees a joint from the posture.
+        let model = Model::preset("kr30-3").unwrap();
+        let mut data = Data::new(&model);
+        crate::forward_kinematics(&model, &mut data, &q0).unwrap();
+        let target = TargetState::at_rest(data.world_from_tool().translation.vector);
+        let mut weights = [1.0; MAX_DOF];
+        weights[3] = 0.0;
+        let params = LawParams {
+            nullspace: Nullspace {
+                posture: Posture::Hold,
+                weights,
+                ..Nullspace::default()
+            },
+            ..LawParams::default()
+        };
+        let mut st = LawState::default();
+        st.set_posture(&p);
+        let input = LawInput {
+            q: &q0,
+            qd: &[0.0; 6],
+            target: &target,
+            lambda: 12.0,
+        };
+        let out = evaluate(&params, &model, &mut data, &mut st, &input).unwrap();
+        assert!(norm(&out.qdd) < 1e-12, "{:?}", out.qdd);
+    }
+}
