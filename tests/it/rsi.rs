@@ -415,6 +415,228 @@ mod server {
         assert!(st.measurements_used.unwrap() > 1000, "{st:?}");
     }
 
+    // -----------------------------------------------------------------------------------------
+    // A real servo: commanded (ASPos + AK) vs actual (AIPos), and the posture of the spare joints.
+
+    /// The UR5's start pose of these tests [rad]: elbow up, wrist 1 and 2 away from the middle
+    /// of their ranges (0).
+    pub const UR5_START: [f64; 6] = [0.3, -1.2, 1.6, -1.9, -1.57, 0.4];
+
+    /// The UR5 (URDF, tip tool0).
+    pub fn ur5() -> pursuit_core::Model {
+        crate::common::urdf_robot("pinocchio/ur5_robot.urdf", "tool0")
+    }
+
+    /// Tool position of the UR5 at `q` [m].
+    pub fn ur5_tool(q: &[f64; 6]) -> [f64; 3] {
+        let m = ur5();
+        let mut d = Data::new(&m);
+        forward_kinematics(&m, &mut d, q).unwrap();
+        let p = d.world_from_tool().translation.vector;
+        [p.x, p.y, p.z]
+    }
+
+    /// The text of a UR5 position task over RSI (4 ms, delay 1, position hold, velocity by
+    /// difference, λ = 12, servo T = 0.018 s, ζ = 0.55): the target stands still at `target`,
+    /// the robot starts at `q0`; `controller` is added to `[controller]`.
+    pub fn ur5_scenario_text(
+        q0: &[f64; 6],
+        target: [f64; 3],
+        controller: &str,
+        dur: f64,
+    ) -> String {
+        let urdf = crate::common::data("pinocchio/ur5_robot.urdf");
+        let list = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.12}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        format!(
+            "[robot]\nurdf = \"{}\"\ntip = \"tool0\"\n[target]\nposition = [\"{:.12}\", \
+             \"{:.12}\", \"{:.12}\"]\n[initial]\nq = [{}]\n[controller]\nxi = 0.8\nperiod = \
+             0.004\ndelay = 1\nhold = \"position\"\nvelocity = \"difference\"\nlambda = {{ mode \
+             = \"fixed\", value = 12.0 }}\n{controller}\n[drive]\nmodel = \"servo2\"\nT = \
+             0.018\nzeta = 0.55\n[sim]\nduration = {dur}\nstep = 0.0002\n",
+            urdf.display(),
+            target[0],
+            target[1],
+            target[2],
+            list(q0)
+        )
+    }
+
+    pub fn ur5_scenario(q0: &[f64; 6], target: [f64; 3], controller: &str, dur: f64) -> Scenario {
+        let opts = LoadOptions {
+            base_dir: PathBuf::from("."),
+        };
+        let text = ur5_scenario_text(q0, target, controller, dur);
+        Scenario::from_str(&text, "ur5.toml", "ur5", &opts).unwrap()
+    }
+
+    /// A servo under gravity: AIPos sits a constant 0.59° / 0.90° below the commanded angle
+    /// on joints 2 and 3 (what a physics-engine UR5 behind `pursuit rsi` showed), the target
+    /// stands still where the *commanded* start pose puts the tool. The program starts at the
+    /// commanded pose: the first correction is only the law's first step (not the sag), and the
+    /// tracking error falls from the first cycle on — it never grows.
+    #[test]
+    fn a_sagging_servo_starts_from_the_commanded_pose_and_the_error_never_grows() {
+        let start = UR5_START;
+        let s = ur5_scenario(&start, ur5_tool(&start), "", 1.0);
+        let sag = [0.0, -0.59, -0.90, 0.0, 0.0, 0.0];
+        let mut server = RsiServer::new(&s, &ServerOptions::default()).unwrap();
+        let mut sim = RobotControllerSim::new(SimConfig {
+            start_deg: start.map(f64::to_degrees),
+            drive: DriveParams::servo2_uniform(0.018, 0.55).unwrap(),
+            pipeline_delay: 1,
+            drive_substeps: 20,
+            actual_offset_deg: sag,
+            ..SimConfig::default()
+        })
+        .unwrap();
+        let (mut rob, mut corrections) = (DatagramBuf::<2048>::new(), Vec::new());
+        let mut trace = Vec::new();
+        for k in 0..250 {
+            trace.push((k as f64 * 0.004, sim.actual_deg()));
+            let bytes = rob.fill(|b| sim.write_datagram(b)).unwrap();
+            sim.on_reply(server.on_datagram(bytes).unwrap());
+            corrections.push(server.session().correction_deg());
+            assert_eq!(sim.end_cycle(), SimStatus::Running);
+        }
+        let e = tool_errors(&s, &trace);
+        let first = corrections[0].iter().fold(0.0f64, |m, c| m.max(c.abs()));
+        let e0 = e[0].1;
+        let e_max_01 = e[..=25].iter().fold(0.0f64, |m, x| m.max(x.1));
+        let worst_rise = e
+            .windows(2)
+            .take(25)
+            .fold(0.0f64, |m, w| m.max(w[1].1 - w[0].1));
+        println!(
+            "sagging servo (A2 -0.59°, A3 -0.90°): first correction max |AK| = {first:.6}° \
+             ({:?}); |e| at t = 0: {:.3} mm, at 0.1 s: {:.3} mm, max over the first 0.1 s: \
+             {:.3} mm, largest rise between cycles {worst_rise:.3e} m; max over 1 s {:.3} mm, \
+             final {:.3} mm",
+            corrections[0],
+            e0 * 1e3,
+            e[25].1 * 1e3,
+            e_max_01 * 1e3,
+            e.iter().fold(0.0f64, |m, x| m.max(x.1)) * 1e3,
+            e.last().unwrap().1 * 1e3
+        );
+        assert!(e0 > 0.005, "the sag moves the tool: {e0}");
+        // The first correction is the law's first step from the commanded pose, ½q̈h², not the
+        // sag (0.59° / 0.90° with a program started at AIPos).
+        assert!(first < 0.01, "first correction {:?}", corrections[0]);
+        // The error never grows at the start: non-increasing cycle by cycle over 0.1 s, and
+        // never above its initial value over the whole run.
+        assert!(
+            worst_rise <= 1e-9,
+            "|e| rose by {worst_rise} m within the first 0.1 s"
+        );
+        assert!(e.iter().all(|x| x.1 <= e0 + 1e-9), "|e| rose above {e0}");
+        // And the loop removes the sag from the tool: the program ends offset by it.
+        assert!(e.last().unwrap().1 < 0.1 * e0, "{:?}", e.last());
+    }
+
+    /// Joint positions of the offline simulation at each trace sample [rad].
+    pub fn offline_joints(s: &Scenario) -> Vec<[f64; 6]> {
+        struct Collect(Vec<[f64; 6]>);
+        impl TraceSink for Collect {
+            fn sample(&mut self, x: &Sample) -> std::io::Result<()> {
+                let mut q = [0.0; 6];
+                q.copy_from_slice(&x.q[..6]);
+                self.0.push(q);
+                Ok(())
+            }
+        }
+        let mut c = Collect(Vec::new());
+        let summary = sim::run(s, &mut c).unwrap();
+        assert!(!summary.diverged, "{summary:?}");
+        c.0
+    }
+
+    /// The UR5 position task with a static target 2.1 cm from the start tool, 2 s, over RSI
+    /// in-process and offline, with `controller` keys: the joint traces (RSI's AIPos and the
+    /// offline simulation's q) [rad] and the final |e| of each [m].
+    fn ur5_static_target(controller: &str) -> (Vec<[f64; 6]>, Vec<[f64; 6]>, f64, f64) {
+        let start = UR5_START;
+        let p = ur5_tool(&start);
+        let target = [p[0] + 0.01, p[1] - 0.01, p[2] + 0.015];
+        let s = ur5_scenario(&start, target, controller, 2.0);
+        let opts = ServerOptions {
+            window_deg: [180.0; 6],
+            ..ServerOptions::default()
+        };
+        let mut server = RsiServer::new(&s, &opts).unwrap();
+        let mut sim = robot(start.map(f64::to_degrees), 180.0);
+        let trace = run(&mut server, &mut sim, 500, |_, _| {});
+        let rsi: Vec<[f64; 6]> = trace.iter().map(|a| a.map(f64::to_radians)).collect();
+        let offline = offline_joints(&s);
+        let (off_e, _) = offline_errors(&s);
+        (
+            rsi,
+            offline,
+            server.stats().error_final_m,
+            off_e.last().unwrap().1,
+        )
+    }
+
+    /// Largest motion of the wrist joints (4, 5, 6) from the first row over a trace [deg].
+    fn wrist_motion_deg(trace: &[[f64; 6]]) -> [f64; 3] {
+        let mut m = [0.0f64; 3];
+        for q in trace {
+            for (i, v) in m.iter_mut().enumerate() {
+                *v = v.max((q[3 + i] - trace[0][3 + i]).abs().to_degrees());
+            }
+        }
+        m
+    }
+
+    /// A position task on six joints leaves three spare: by default (`null_space = "hold"`) they
+    /// hold the start posture — with a target held still the wrist moves less than 1°, over
+    /// RSI and in the offline simulation alike; `null_space = "centre"` (asked for) still
+    /// turns the wrist towards the middle of its ranges, and `"off"` leaves only the task.
+    #[test]
+    fn a_position_task_holds_the_wrist_still_unless_centring_is_asked_for() {
+        let (rsi, off, e_rsi, e_off) = ur5_static_target("");
+        let (w_rsi, w_off) = (wrist_motion_deg(&rsi), wrist_motion_deg(&off));
+        let (rsi_c, off_c, e_rsi_c, e_off_c) = ur5_static_target("null_space = \"centre\"");
+        let (wc_rsi, wc_off) = (wrist_motion_deg(&rsi_c), wrist_motion_deg(&off_c));
+        let (rsi_o, _, e_rsi_o, _) = ur5_static_target("null_space = \"off\"");
+        let wo_rsi = wrist_motion_deg(&rsi_o);
+        println!(
+            "UR5 position task, static target 2.1 cm away, 2 s: wrist motion (deg) hold: rsi \
+             {w_rsi:.4?} offline {w_off:.4?}, final |e| {e_rsi:.2e} / {e_off:.2e} m; centre: \
+             rsi {wc_rsi:.2?} offline {wc_off:.2?}, final |e| {e_rsi_c:.2e} / {e_off_c:.2e} m; \
+             off: rsi {wo_rsi:.4?}, final |e| {e_rsi_o:.2e} m"
+        );
+        for w in w_rsi.iter().chain(&w_off) {
+            assert!(*w < 1.0, "hold: wrist moved {w}°");
+        }
+        assert!(e_rsi < 1e-3 && e_off < 1e-3, "{e_rsi} {e_off}");
+        // Centring: wrist 1 (−1.9 rad) and wrist 2 (−1.57 rad) turn towards 0, the middle of
+        // their ±2π ranges, by far more than holding does, with the task still met.
+        for (rsi, off) in [(&rsi_c, &off_c)] {
+            for i in [3, 4] {
+                for tr in [rsi, off] {
+                    let (q0, q1) = (tr[0][i], tr.last().unwrap()[i]);
+                    assert!(q1.abs() < q0.abs() - 0.1, "joint {}: {q0} -> {q1}", i + 1);
+                }
+            }
+        }
+        assert!(e_rsi_c < 5e-3 && e_off_c < 5e-3, "{e_rsi_c} {e_off_c}");
+        assert!(e_rsi_o < 1e-3, "{e_rsi_o}");
+        // Per-joint weights: centring only wrist 3 (weight 0 frees the other joints).
+        let (rsi_w, _, _, _) = ur5_static_target(
+            "null_space = \"centre\"\nnull_space_weights = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]",
+        );
+        let ww = wrist_motion_deg(&rsi_w);
+        println!("centre, weights [0, 0, 0, 0, 0, 1]: rsi wrist motion {ww:.3?} deg");
+        assert!(ww[0] < 1.0 && ww[1] < 1.0, "{ww:?}");
+        let (q0, q1) = (rsi_w[0][5], rsi_w.last().unwrap()[5]);
+        assert!(q1.abs() < q0.abs() - 0.1, "wrist 3: {q0} -> {q1}");
+    }
+
     #[test]
     fn server_cycle_allocates_nothing() {
         let scenario = scenario_with(|t| t);
@@ -1220,6 +1442,95 @@ mod live {
         assert_eq!(got, 100);
     }
 
+    /// `pursuit rsi --robot URDF --tip LINK` against `pursuit rsi-sim` for 0.4 s with a
+    /// sagging servo (AIPos 0.59° / 0.90° below the command on A2 / A3): it serves every cycle
+    /// from the commanded start pose, and the error never rises above its start value; a tip
+    /// other than the scenario's is a one-line error, exit code 2.
+    #[test]
+    fn rsi_takes_the_tip_and_refuses_a_mismatch() {
+        use super::server::{ur5_scenario, ur5_scenario_text, ur5_tool, UR5_START};
+        let dir = temp_dir("tip");
+        let path = dir.join("ur5.toml");
+        let start = UR5_START;
+        std::fs::write(&path, ur5_scenario_text(&start, ur5_tool(&start), "", 5.0)).unwrap();
+        let scenario = ur5_scenario(&start, ur5_tool(&start), "", 5.0);
+        let urdf = crate::common::data("pinocchio/ur5_robot.urdf");
+        let (urdf, sc) = (urdf.to_str().unwrap(), path.to_str().unwrap());
+        let (srv_json, sim_json) = (dir.join("server.json"), dir.join("sim.json"));
+        let (mut server, addr, server_err) = spawn_server(&[
+            "--robot",
+            urdf,
+            "--tip",
+            "tool0",
+            "--scenario",
+            sc,
+            "--idle-timeout",
+            "2",
+            "--stats-json",
+            srv_json.to_str().unwrap(),
+        ]);
+        // Lock-step: the exchange does not depend on the machine's load.
+        let sim = Command::new(bin())
+            .args(["rsi-sim", "--connect", &addr, "--robot", urdf])
+            .args(["--lockstep", "--no-pacing"])
+            .arg(start_arg(&scenario))
+            .args([
+                "--duration",
+                "0.4",
+                "--actual-offset-deg=0,-0.59,-0.9,0,0,0",
+            ])
+            .args(["--stats-json", sim_json.to_str().unwrap()])
+            .output()
+            .expect("runs pursuit rsi-sim");
+        let sim_err = String::from_utf8_lossy(&sim.stderr).to_string();
+        let status = wait(&mut server, "pursuit rsi");
+        let server_err = server_err.join().unwrap();
+        println!("{sim_err}{server_err}");
+        assert!(sim.status.success(), "{sim_err}");
+        assert!(status.success(), "{server_err}");
+        let (s, r) = (json(&srv_json), json(&sim_json));
+        assert_eq!(s["cycles"].as_f64(), Some(100.0), "{s}");
+        assert_eq!(r["cycles"].as_f64(), Some(100.0), "{r}");
+        let latched: Vec<f64> = s["start_deg"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        for (a, b) in latched.iter().zip(start) {
+            assert!((a - b.to_degrees()).abs() < 1e-6, "{latched:?}");
+        }
+        // |e| at the start is the sag's (13.5 mm); the server's largest tracked |e| is no more.
+        let sagged: Vec<(f64, [f64; 6])> = vec![(
+            0.0,
+            [0.0, -0.59, -0.9, 0.0, 0.0, 0.0]
+                .iter()
+                .zip(start)
+                .map(|(o, q)| q.to_degrees() + o)
+                .collect::<Vec<_>>()
+                .try_into()
+                .unwrap(),
+        )];
+        let e0 = tool_errors(&scenario, &sagged)[0].1;
+        let e_max = s["error_max_m"].as_f64().unwrap();
+        println!("rsi --tip tool0, sagging servo: |e| at start {e0:.6} m, max {e_max:.6} m");
+        assert!(e0 > 0.005 && e_max <= e0 + 1e-6, "{e0} {e_max}");
+
+        let base = ["rsi", "--listen", "127.0.0.1:0", "--robot", urdf];
+        assert_bad_input(
+            &[base.as_slice(), &["--tip", "ee_link", "--scenario", sc]].concat(),
+            "--tip ee_link: ",
+        );
+        assert_bad_input(
+            &[base.as_slice(), &["--tip", "ee_link", "--scenario", sc]].concat(),
+            "ends the chain at 'tool0' ([robot] tip)",
+        );
+        assert_bad_input(
+            &[base.as_slice(), &["--tip", "no_link", "--scenario", sc]].concat(),
+            "unknown link 'no_link'",
+        );
+    }
+
     #[test]
     fn bad_rsi_arguments_give_one_line_and_exit_2() {
         let scen = scenario_path();
@@ -1320,6 +1631,15 @@ mod live {
             "--cycle-ms: must be in 1..=1000",
         );
         assert_bad_input(&["rsi-sim", "--connect", "nowhere"], "--connect nowhere");
+        assert_bad_input(
+            &[
+                "rsi-sim",
+                "--connect",
+                "127.0.0.1:1",
+                "--actual-offset-deg=0,-0.6",
+            ],
+            "--actual-offset-deg: expected 1 or 6 values, got 2",
+        );
         assert_bad_input(
             &["rsi-sim", "--connect", "127.0.0.1:1", "--axis-tag", "1AK"],
             "--axis-tag '1AK': not a valid XML element name",
