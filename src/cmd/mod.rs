@@ -4,6 +4,7 @@ mod bench;
 mod kinematics;
 mod live;
 mod paper;
+mod replay;
 mod robot;
 mod rsi;
 mod rsi_sim;
@@ -35,8 +36,10 @@ enum Command {
     Kinematics(kinematics::KinematicsArgs),
     /// Reproduce the paper's study (embedded defaults): report, plots, summary.
     Paper(paper::PaperArgs),
-    /// Simulate a scenario: trace.csv, summary.json and plots in --out.
+    /// Simulate a scenario: trace.csv, summary.json, plots and replay.gif in --out.
     Run(run::RunArgs),
+    /// Replay a recorded run (trace.csv or an rsi --log CSV) as an animated GIF.
+    Replay(replay::ReplayArgs),
     /// Time the kinematics (and the control tick) on seeded random configurations.
     Bench(bench::BenchArgs),
     /// The controller in real time on measurements received over UDP (docs/live.md).
@@ -151,6 +154,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Kinematics(a) => kinematics::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Run(a) => run::run(a),
+        Command::Replay(a) => replay::run(a),
         Command::Paper(a) => paper::run(a),
         Command::Live(a) => live::run(a),
         Command::LiveSend(a) => live::run_send(a),

@@ -6,6 +6,7 @@ mod common;
 mod estimation;
 mod kinematics;
 mod pose;
+mod replay;
 mod rsi;
 mod sim;
 mod stability;

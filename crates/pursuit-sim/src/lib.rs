@@ -1,7 +1,7 @@
 //! # pursuit-sim
 //!
 //! The simulator of the pursuit loop (the paper's Fig. 1), scenario files, target laws,
-//! measurement models, run outputs (trace, summary, plots) and the paper's study.
+//! measurement models, run outputs (trace, summary, plots, replays) and the paper's study.
 
 // Index loops over joints and matrix rows read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
@@ -12,6 +12,7 @@ pub mod output;
 pub mod paper;
 pub mod plot;
 pub mod plot_locus;
+pub mod replay;
 pub mod rsi_server;
 pub mod rt;
 pub mod scenario;

@@ -1,4 +1,5 @@
-//! Run outputs: the streamed trace CSV, decimated series for plots, summary.json and plots.
+//! Run outputs: the streamed trace CSV, decimated series for plots and the replay,
+//! summary.json, plots and the replay.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -7,6 +8,7 @@ use std::path::{Path, PathBuf};
 use pursuit_core::Model;
 
 use crate::plot::{write_line_chart, LineChart, PlotError, Series};
+use crate::replay::{Replay, ReplayError, ReplayOptions, ReplaySample, ReplayTrack, Written};
 use crate::sim::{Sample, Summary, TraceSink};
 
 /// Errors writing outputs.
@@ -94,6 +96,8 @@ pub struct CsvTrace {
     pose: bool,
     /// Series for the plots.
     pub series: PlotSeries,
+    /// Decimated joint positions and target for the replay.
+    pub replay: ReplayTrack,
 }
 
 impl CsvTrace {
@@ -106,6 +110,7 @@ impl CsvTrace {
             n: 0,
             pose: false,
             series: PlotSeries::new(2000),
+            replay: ReplayTrack::new(0, 2000),
         })
     }
 
@@ -124,6 +129,7 @@ impl TraceSink for CsvTrace {
     fn begin(&mut self, model: &Model, pose_task: bool) -> std::io::Result<()> {
         self.n = model.nq();
         self.pose = pose_task;
+        self.replay.reset(self.n);
         let mut cols: Vec<String> = ["t", "e_norm", "phi_deg", "lambda"]
             .iter()
             .map(|s| s.to_string())
@@ -152,6 +158,13 @@ impl TraceSink for CsvTrace {
 
     fn sample(&mut self, s: &Sample) -> std::io::Result<()> {
         self.series.push(s);
+        self.replay.push(ReplaySample {
+            t: s.t,
+            q: s.q,
+            target: Some(s.target),
+            target_orientation: self.pose.then_some(s.target_orientation),
+            e_norm: Some(s.e_norm),
+        });
         let o = &mut self.out;
         num(o, s.t)?;
         o.write_all(b",")?;
@@ -224,8 +237,48 @@ pub fn write_run_plots(dir: &Path, title: &str, s: &PlotSeries) -> Result<(), Ou
     Ok(())
 }
 
-/// Run a scenario into `dir`: trace.csv, summary.json, plots. Returns the summary.
+/// What a run writes besides trace.csv, summary.json and the plots.
+#[derive(Debug, Clone)]
+pub struct RunOutputs {
+    /// The replay (`replay.gif`), drawn after the run; `None`: no replay.
+    pub replay: Option<ReplayOptions>,
+    /// Also every frame of the replay as `replay_frames/frame_NNNN.png`.
+    pub frames: bool,
+    /// Also the frame at this time as `replay_t<T>.png` `[s]`.
+    pub still_at: Option<f64>,
+}
+
+impl Default for RunOutputs {
+    fn default() -> Self {
+        RunOutputs {
+            replay: Some(ReplayOptions::default()),
+            frames: false,
+            still_at: None,
+        }
+    }
+}
+
+/// Run a scenario into `dir`: trace.csv, summary.json, plots and `replay.gif`. Returns the
+/// summary.
 pub fn run_to_dir(scenario: &crate::scenario::Scenario, dir: &Path) -> Result<Summary, RunError> {
+    Ok(run_to_dir_with(scenario, dir, &RunOutputs::default())?.0)
+}
+
+/// [`run_to_dir`] with the replay's options; also says what the replay wrote (`replay.gif`,
+/// `replay_frames/`, `replay_t<T>.png`).
+pub fn run_to_dir_with(
+    scenario: &crate::scenario::Scenario,
+    dir: &Path,
+    outputs: &RunOutputs,
+) -> Result<(Summary, Option<Written>), RunError> {
+    if let Some(t) = outputs.still_at {
+        if !(t.is_finite() && (0.0..=scenario.duration).contains(&t)) {
+            return Err(RunError::Replay(ReplayError::Options(format!(
+                "--at {t}: outside the run (0 to {} s)",
+                scenario.duration
+            ))));
+        }
+    }
     std::fs::create_dir_all(dir).map_err(|e| OutputError::Io {
         path: dir.display().to_string(),
         source: e,
@@ -234,7 +287,20 @@ pub fn run_to_dir(scenario: &crate::scenario::Scenario, dir: &Path) -> Result<Su
     let summary = crate::sim::run(scenario, &mut trace)?;
     write_json(&dir.join("summary.json"), &summary)?;
     write_run_plots(dir, &scenario.name, &trace.series)?;
-    Ok(summary)
+    if let Some(opts) = &outputs.replay {
+        let opts = ReplayOptions {
+            title: if opts.title.is_empty() {
+                scenario.name.clone()
+            } else {
+                opts.title.clone()
+            },
+            ..opts.clone()
+        };
+        let replay = Replay::new(&scenario.model, &trace.replay.samples(), &opts)?;
+        let written = replay.write(&dir.join("replay.gif"), outputs.frames, outputs.still_at)?;
+        return Ok((summary, Some(written)));
+    }
+    Ok((summary, None))
 }
 
 /// Errors of a run with outputs.
@@ -247,4 +313,7 @@ pub enum RunError {
     /// The simulation.
     #[error(transparent)]
     Sim(#[from] crate::sim::SimError),
+    /// Drawing the replay.
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
 }

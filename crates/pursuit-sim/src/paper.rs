@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use crate::output::{write_json, CsvTrace, OutputError, PlotSeries, RunError};
 use crate::plot::{write_line_chart, write_two_panel, LineChart, Series};
+use crate::replay::{Replay, ReplayOptions};
 use crate::scenario::{LoadOptions, Scenario};
 use crate::sim::Summary;
 
@@ -255,6 +256,17 @@ impl From<OutputError> for PaperError {
     }
 }
 
+/// How the study's replays are drawn: small and at 12.5 frames per second, so that the nine
+/// replays add little to the study's time.
+pub fn paper_replay_options() -> ReplayOptions {
+    ReplayOptions {
+        width: 480,
+        height: 360,
+        fps: 12.5,
+        ..ReplayOptions::default()
+    }
+}
+
 fn run_case(case: &PaperCase, dir: &Path) -> Result<CaseResult, PaperError> {
     let text = case.scenario_toml();
     let scenario = Scenario::from_str(
@@ -281,6 +293,19 @@ fn run_case(case: &PaperCase, dir: &Path) -> Result<CaseResult, PaperError> {
     let mut trace = CsvTrace::create(&case_dir.join("trace.csv"))?;
     let summary = crate::sim::run(&scenario, &mut trace).map_err(RunError::from)?;
     write_json(&case_dir.join("summary.json"), &summary)?;
+    // The replay, beside the case's plot (drawn here, on the case's thread).
+    let plots = dir.join("plots");
+    std::fs::create_dir_all(&plots).map_err(|e| OutputError::Io {
+        path: plots.display().to_string(),
+        source: e,
+    })?;
+    let opts = ReplayOptions {
+        title: format!("{}, T = {} s", case.label(), case.drive_t),
+        ..paper_replay_options()
+    };
+    Replay::new(&scenario.model, &trace.replay.samples(), &opts)
+        .and_then(|r| r.write_gif(&plots.join(format!("{}_replay.gif", case.slug()))))
+        .map_err(RunError::from)?;
     Ok(CaseResult {
         case: case.clone(),
         summary,
@@ -670,5 +695,30 @@ pub fn report(results: &[CaseResult]) -> String {
     s.push_str(
         "\nPlots: `plots/` (per case |e| and φ as the paper's Figs. 2–9; overlays per drive).\n",
     );
+    s.push_str(&replay_section(results));
+    s
+}
+
+/// The report's links to each case's plot and replay.
+fn replay_section(results: &[CaseResult]) -> String {
+    let mut s = String::from("\n## Replays\n\n");
+    s.push_str("Each case's motion (`docs/replay.md`): the arm as a stick figure through its joint frames, the target (ring) and the tool's (blue) and target's (magenta) paths; a perspective view and the front, side and top views at fixed scale.\n\n");
+    if let Some(ad) = find(results, 0.018, "adaptive") {
+        s.push_str(&format!(
+            "![{}](plots/{}_replay.gif)\n\n",
+            ad.case.label(),
+            ad.case.slug()
+        ));
+    }
+    s.push_str("| case | plot | replay |\n|---|---|---|\n");
+    for r in results {
+        let slug = r.case.slug();
+        s.push_str(&format!(
+            "| T = {} s, {}{} | [{slug}.png](plots/{slug}.png) | [{slug}_replay.gif](plots/{slug}_replay.gif) |\n",
+            r.case.drive_t,
+            r.case.label(),
+            r.case.figure.map_or(String::new(), |f| format!(" (Fig. {f})")),
+        ));
+    }
     s
 }

@@ -12,7 +12,7 @@
 
 use std::time::Instant;
 
-use nalgebra::Vector3;
+use nalgebra::{Rotation3, Vector3};
 use pursuit_core::control::controller::{
     ControllerState, PursuitController, TickInput, TickStatus,
 };
@@ -46,6 +46,8 @@ pub struct Sample {
     pub qdd: [f64; MAX_DOF],
     /// Target position `[m]`.
     pub target: Vector3<f64>,
+    /// Target orientation `world_from_target` (the law's; meaningful for pose tasks).
+    pub target_orientation: Rotation3<f64>,
     /// Tool position `[m]`.
     pub tool: Vector3<f64>,
     /// Smallest singular value of the task Jacobian.
@@ -424,6 +426,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                 qd,
                 qdd: *qdd,
                 target: target.position,
+                target_orientation: target.orientation,
                 tool: obs.tool,
                 sigma_min: sigma,
             })?;
