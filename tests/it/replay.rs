@@ -176,6 +176,7 @@ fn a_long_run_is_sped_up_to_the_longest_replay() {
             target: None,
             target_orientation: None,
             e_norm: None,
+            sigma_min: None,
         });
     }
     let opts = ReplayOptions {
@@ -206,6 +207,7 @@ fn still_track(q: &[f64]) -> Vec<ReplaySample> {
             target: Some(Vector3::new(1.2, -0.6, 0.4)),
             target_orientation: Some(Rotation3::from_euler_angles(0.0, 1.5, 0.0)),
             e_norm: Some(0.05),
+            sigma_min: Some(0.3),
         })
         .collect()
 }

@@ -164,6 +164,7 @@ impl TraceSink for CsvTrace {
             target: Some(s.target),
             target_orientation: self.pose.then_some(s.target_orientation),
             e_norm: Some(s.e_norm),
+            sigma_min: Some(s.sigma_min),
         });
         let o = &mut self.out;
         num(o, s.t)?;

@@ -91,6 +91,8 @@ pub struct ReplaySample {
     pub target_orientation: Option<Rotation3<f64>>,
     /// Position error |e| `[m]`, if known.
     pub e_norm: Option<f64>,
+    /// Smallest singular value of the task Jacobian, if known.
+    pub sigma_min: Option<f64>,
 }
 
 /// A decimated series of [`ReplaySample`]s with bounded memory: every sample is kept until
@@ -183,6 +185,7 @@ impl ReplayTrack {
             .map(|s| s.trim().to_string())
             .collect();
         let col = |name: &str| header.iter().position(|h| h == name);
+        let sigma_col = col("sigma_min");
         let (time_col, q_cols, degrees, e_col, target_cols) = if col("ipoc").is_some()
             && col("t_s").is_some()
             && col("a1").is_some()
@@ -289,12 +292,17 @@ impl ReplayTrack {
                 Some(c) => number(c, false)?,
                 None => None,
             };
+            let sigma_min = match sigma_col {
+                Some(c) => number(c, false)?,
+                None => None,
+            };
             track.push(ReplaySample {
                 t,
                 q,
                 target,
                 target_orientation: None,
                 e_norm,
+                sigma_min,
             });
         }
         if track.count == 0 {
@@ -403,8 +411,10 @@ pub mod colors {
     pub const BASE: RGBColor = RGBColor(120, 120, 120);
     /// The tool's path.
     pub const TOOL_TRAIL: RGBColor = RGBColor(40, 110, 200);
-    /// The target's path and ring.
+    /// The target's ring.
     pub const TARGET: RGBColor = RGBColor(200, 30, 150);
+    /// The target's path.
+    pub const TARGET_TRAIL: RGBColor = RGBColor(240, 160, 215);
     /// x axes.
     pub const AXIS_X: RGBColor = RGBColor(220, 40, 30);
     /// y axes.
@@ -412,8 +422,19 @@ pub mod colors {
     /// z axes.
     pub const AXIS_Z: RGBColor = RGBColor(30, 60, 230);
     /// Every colour above.
-    pub const ALL: [RGBColor; 12] = [
-        BACKGROUND, BORDER, GRID, TEXT, LINK, JOINT, BASE, TOOL_TRAIL, TARGET, AXIS_X, AXIS_Y,
+    pub const ALL: [RGBColor; 13] = [
+        BACKGROUND,
+        BORDER,
+        GRID,
+        TEXT,
+        LINK,
+        JOINT,
+        BASE,
+        TOOL_TRAIL,
+        TARGET,
+        TARGET_TRAIL,
+        AXIS_X,
+        AXIS_Y,
         AXIS_Z,
     ];
 }
@@ -538,7 +559,6 @@ pub struct Replay {
     opts: ReplayOptions,
     axis_len: f64,
     speedup: f64,
-    pose: bool,
 }
 
 impl Replay {
@@ -587,7 +607,6 @@ impl Replay {
         let axis_len = 0.07 * extent;
         let pad = Vector3::repeat(0.06 * extent + axis_len);
         let (lo, hi) = (lo - pad, hi + pad);
-        let pose = kept.iter().any(|s| s.target_orientation.is_some());
         let duration = kept[kept.len() - 1].t - kept[0].t;
         let speedup = (duration / opts.max_seconds).max(1.0);
         let panels = layout(opts, &lo, &hi);
@@ -598,7 +617,6 @@ impl Replay {
             opts: opts.clone(),
             axis_len,
             speedup,
-            pose,
         })
     }
 
@@ -907,9 +925,10 @@ impl Replay {
         let f = &self.figures[k];
         let tool = f.points[f.points.len() - 1];
         for (p, last) in self.panels.iter().zip(last_px.iter_mut()) {
-            for (slot, point, color) in [
-                (0, self.samples[k].target, colors::TARGET),
-                (1, Some(tool), colors::TOOL_TRAIL),
+            // the target's path wide and light, the tool's thin on top of it
+            for (slot, point, style) in [
+                (0, self.samples[k].target, colors::TARGET_TRAIL.stroke_width(3)),
+                (1, Some(tool), colors::TOOL_TRAIL.stroke_width(1)),
             ] {
                 let Some(point) = point else {
                     last[slot] = None;
@@ -919,7 +938,7 @@ impl Replay {
                 match last[slot] {
                     Some(prev) if prev == px => {}
                     Some(prev) => {
-                        root.draw(&PathElement::new(vec![prev, px], color))
+                        root.draw(&PathElement::new(vec![prev, px], style))
                             .map_err(e)?;
                         last[slot] = Some(px);
                     }
@@ -976,8 +995,8 @@ impl Replay {
                 text.push_str(&format!("   |e| = {en:.3} m"));
             }
         }
-        if self.pose {
-            text.push_str("   (pose)");
+        if let Some(sv) = s.sigma_min.filter(|v| v.is_finite()) {
+            text.push_str(&format!("   σmin = {sv:.3}"));
         }
         let font = ("sans-serif", 12).into_font().color(&colors::TEXT);
         root.draw(&Text::new(text, (4, 3), font)).map_err(e)?;
@@ -1323,6 +1342,7 @@ mod tests {
                 target: None,
                 target_orientation: None,
                 e_norm: None,
+                sigma_min: None,
             });
         }
         let s = t.samples();
