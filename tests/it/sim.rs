@@ -225,6 +225,14 @@ fn paper_claims_hold() {
         dir.join("plots/T018_adaptive.png").exists()
             && dir.join("plots/overlay_T036_error.svg").exists()
     );
+    // a replay per case beside its plot, linked from the report
+    assert!(report.contains("## Replays"));
+    for c in &r {
+        let gif = format!("plots/{}_replay.gif", c.case.slug());
+        let bytes = std::fs::read(dir.join(&gif)).unwrap();
+        assert!(bytes.starts_with(b"GIF89a") && bytes.len() > 1000, "{gif}");
+        assert!(report.contains(&format!("]({gif})")), "{gif} not linked");
+    }
 }
 
 #[test]

@@ -848,7 +848,12 @@ impl Replay {
         } else {
             self.opts.title.clone()
         };
-        root.draw(&Text::new(title, (w as i32 / 2, 3), font.clone()))
+        // right-aligned: the time and |e| take the left
+        let tw = root
+            .estimate_text_size(&title, &font)
+            .map_or(0, |(tw, _)| tw as i32);
+        let x = (w as i32 - tw - 6).max(w as i32 / 2);
+        root.draw(&Text::new(title, (x, 3), font.clone()))
             .map_err(e)?;
         for p in &self.panels {
             root.draw(&Rectangle::new(
@@ -927,7 +932,11 @@ impl Replay {
         for (p, last) in self.panels.iter().zip(last_px.iter_mut()) {
             // the target's path wide and light, the tool's thin on top of it
             for (slot, point, style) in [
-                (0, self.samples[k].target, colors::TARGET_TRAIL.stroke_width(3)),
+                (
+                    0,
+                    self.samples[k].target,
+                    colors::TARGET_TRAIL.stroke_width(3),
+                ),
                 (1, Some(tool), colors::TOOL_TRAIL.stroke_width(1)),
             ] {
                 let Some(point) = point else {
@@ -1247,8 +1256,8 @@ impl Quantizer {
         if i != TRANSPARENT {
             return i;
         }
-        // the bin's first colour decides it: a drawing colour if one falls in the bin (they
-        // fall in distinct bins), else the nearest to the bin's centre
+        // a drawing colour if one falls in the bin (they fall in distinct bins, see the test),
+        // else the palette colour nearest to the bin's centre
         let exact = colors::ALL
             .iter()
             .position(|e| (e.0 >> 3, e.1 >> 3, e.2 >> 3) == (c[0] >> 3, c[1] >> 3, c[2] >> 3));
