@@ -407,6 +407,8 @@ pub mod colors {
     pub const LINK: RGBColor = RGBColor(70, 70, 70);
     /// Joint markers (one per joint frame origin).
     pub const JOINT: RGBColor = RGBColor(255, 140, 0);
+    /// Joint axes (through the markers).
+    pub const JOINT_AXIS: RGBColor = RGBColor(150, 80, 0);
     /// The robot's base.
     pub const BASE: RGBColor = RGBColor(120, 120, 120);
     /// The tool's path.
@@ -422,13 +424,14 @@ pub mod colors {
     /// z axes.
     pub const AXIS_Z: RGBColor = RGBColor(30, 60, 230);
     /// Every colour above.
-    pub const ALL: [RGBColor; 13] = [
+    pub const ALL: [RGBColor; 14] = [
         BACKGROUND,
         BORDER,
         GRID,
         TEXT,
         LINK,
         JOINT,
+        JOINT_AXIS,
         BASE,
         TOOL_TRAIL,
         TARGET,
@@ -534,6 +537,8 @@ pub fn stick_figure(
 struct Figure {
     /// Base, joints, tool.
     points: Vec<Vector3<f64>>,
+    /// Each joint's axis (unit, base frame).
+    joint_axes: Vec<Vector3<f64>>,
     tool_rot: Rotation3<f64>,
 }
 
@@ -580,7 +585,12 @@ impl Replay {
             }
             if let Some((points, tool_rot)) = stick_figure(model, &mut data, &s.q[..n]) {
                 kept.push(*s);
-                figures.push(Figure { points, tool_rot });
+                let joint_axes = (0..n).map(|i| *data.joint_axis_world(i)).collect();
+                figures.push(Figure {
+                    points,
+                    joint_axes,
+                    tool_rot,
+                });
             }
         }
         if kept.is_empty() {
@@ -988,6 +998,16 @@ impl Replay {
                 root.draw(&PathElement::new(
                     vec![c, p.project(&end)],
                     col.stroke_width(2),
+                ))
+                .map_err(e)?;
+            }
+            // each joint's axis through its marker: a wrist winding up shows as A5's axis
+            // swinging round while the tool's frame holds still
+            for (j, a) in f.points[1..=n].iter().zip(&f.joint_axes) {
+                let d = a * (0.8 * self.axis_len);
+                root.draw(&PathElement::new(
+                    vec![p.project(&(j - d)), p.project(&(j + d))],
+                    colors::JOINT_AXIS.stroke_width(2),
                 ))
                 .map_err(e)?;
             }
