@@ -89,6 +89,13 @@ impl RobotArgs {
             } else {
                 [0.0; 3]
             };
+            let turn = pursuit_core::model::MAX_ROTATIONAL_LIMIT;
+            let max = pursuit_sim::scenario::MAX_TOOL_OFFSET;
+            if v[..3].iter().any(|x| x.abs() > max) || rpy.iter().any(|x| x.abs() > turn) {
+                bail!(
+                    "--tool: {t}: offsets must be within ±{max} m and angles within ±{turn:.4} rad"
+                );
+            }
             spec.tip_from_tool = Some(iso_from_xyz_rpy([v[0], v[1], v[2]], rpy));
         }
         for l in &self.lock {

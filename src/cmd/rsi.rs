@@ -342,11 +342,12 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
     }
     let stats = server.stats();
     eprintln!(
-        "pursuit rsi: {exit}: {} cycles, {} late replies, {} malformed; reply latency p50 {:.0} \
-         us, p99 {:.0} us, max {:.0} us; robot Delay {}",
+        "pursuit rsi: {exit}: {} cycles, {} late replies, {} malformed, {} rejected (out of \
+         range); reply latency p50 {:.0} us, p99 {:.0} us, max {:.0} us; robot Delay {}",
         stats.cycles,
         stats.late_replies,
         stats.malformed,
+        stats.rejected_datagrams,
         stats.reply_latency_p50_us,
         stats.reply_latency_p99_us,
         stats.reply_latency_max_us,

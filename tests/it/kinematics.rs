@@ -235,7 +235,8 @@ fn bad_inputs_are_errors_not_panics() {
     )
     .unwrap_err();
     assert!(
-        err.to_string().starts_with("bad.urdf: malformed URDF"),
+        err.to_string()
+            .starts_with("bad.urdf:1: malformed URDF: <robot> is never closed"),
         "{err}"
     );
     let spec = ChainSpec {

@@ -20,6 +20,7 @@ pub mod model;
 pub mod rsi;
 pub mod stability;
 pub mod target;
+pub mod tomlx;
 
 pub use kinematics::{forward_kinematics, kinematics, Data, KinematicsError};
 pub use math::Iso;

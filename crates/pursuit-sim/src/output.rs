@@ -115,9 +115,15 @@ impl CsvTrace {
     }
 }
 
-/// Shortest round-trip formatting of an f64 (`ryu`-style via Rust's Display).
+/// Shortest round-trip formatting of an f64 (`ryu`-style via Rust's Display); a value that is
+/// not finite is written as an empty cell (undefined: φ while undefined, σ_min before a
+/// discrete run's first tick, anything after a non-finite divergence), never as `inf`/`NaN`.
 fn num(out: &mut impl Write, v: f64) -> std::io::Result<()> {
-    write!(out, "{v}")
+    if v.is_finite() {
+        write!(out, "{v}")
+    } else {
+        Ok(())
+    }
 }
 
 impl TraceSink for CsvTrace {
@@ -164,7 +170,9 @@ impl TraceSink for CsvTrace {
         num(o, s.lambda)?;
         if self.pose {
             o.write_all(b",")?;
-            num(o, s.e_rot.unwrap_or(f64::NAN))?;
+            if let Some(r) = s.e_rot {
+                num(o, r)?;
+            }
         }
         for v in s.q[..self.n]
             .iter()

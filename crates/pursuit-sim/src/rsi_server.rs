@@ -176,6 +176,10 @@ pub struct ServerStats {
     pub held: u64,
     /// Malformed datagrams without a readable IPOC (not answered).
     pub unanswered: u64,
+    /// Well-formed datagrams rejected because an axis value (`AIPos`, or `ASPos` at the
+    /// latch) is outside the joint's range: answered with the last correction, the controller
+    /// does not tick on them, the pursuit goes on.
+    pub rejected_datagrams: u64,
     /// Replies sent.
     pub replies: u64,
     /// Replies sent later than one cycle after the datagram was received.
@@ -712,6 +716,7 @@ impl<'s> RsiServer<'s> {
             malformed: s.malformed,
             held: s.held,
             unanswered: s.unanswered,
+            rejected_datagrams: s.rejected_datagrams,
             replies: self.latency.count(),
             late_replies: self.latency.late(),
             reply_latency_p50_us: self.latency.quantile_us(0.5),

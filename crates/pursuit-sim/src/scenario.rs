@@ -14,7 +14,8 @@ use pursuit_core::math::iso_from_xyz_rpy;
 use pursuit_core::stability::{
     recommend, LoopParams, Recommendation, Requirements, Sampling, Timing,
 };
-use pursuit_core::{ChainSpec, LockedJoint, Model, MAX_DOF};
+use pursuit_core::tomlx::{describe_path, num, Exact, TomlIndex};
+use pursuit_core::{ChainSpec, LockedJoint, Model, ModelError, MAX_DOF};
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -41,6 +42,66 @@ impl ScenarioError {
             format!("{}: {}", self.path, self.message)
         }
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Physical ranges of the keys (docs/scenario.md, "Ranges").
+
+/// Most integration steps (`duration / step`) or controller ticks (`duration / period`) of one
+/// run: 10⁸ (≈ 5.6 h at the default step of 0.2 ms; a run of 10⁸ RK4 steps takes minutes).
+pub const MAX_STEPS: f64 = 1e8;
+/// Longest simulated duration `[s]` (a day).
+pub const MAX_DURATION: f64 = 86_400.0;
+/// Largest ξ of the error dynamics: beyond 10 the reference dynamics is a first-order lag.
+pub const MAX_XI: f64 = 10.0;
+/// Largest λ `[1/s]` (fixed value, adaptive bounds, initial, preferred). λ is the natural
+/// frequency of the error dynamics `ë + 2ξλė + λ²e = 0`; at 1000 1/s the error settles in
+/// milliseconds, far faster than any arm's drives follow (their bandwidths are tens of rad/s;
+/// `docs/stability.md`), and λ² multiplies the error in the commanded acceleration.
+pub const MAX_LAMBDA: f64 = 1000.0;
+/// Largest λ rate `[1/s²]` of the adaptive tuner (λ may cross its whole range in 1 ms).
+pub const MAX_LAMBDA_RATE: f64 = 1e6;
+/// The drive's time constant must span at least this many integration steps.
+pub const DRIVE_T_STEPS: f64 = 10.0;
+/// Largest drive time constant `[s]`.
+pub const MAX_DRIVE_T: f64 = 10.0;
+/// Largest drive damping ratio.
+pub const MAX_DRIVE_ZETA: f64 = 10.0;
+/// Largest tool offset component `[m]`.
+pub const MAX_TOOL_OFFSET: f64 = 10.0;
+/// Farthest start of the target from the robot's base `[m]`.
+pub const MAX_TARGET_DISTANCE: f64 = 1e4;
+/// Largest initial offset component `[m]`.
+pub const MAX_OFFSET: f64 = 100.0;
+
+/// λ values within (0, [`MAX_LAMBDA`]], the rate within (0, [`MAX_LAMBDA_RATE`]].
+fn check_lambda_range(p: &LambdaPolicy) -> Result<(), String> {
+    let named: Vec<(&str, f64)> = match p {
+        LambdaPolicy::Fixed(v) => vec![("value", *v)],
+        LambdaPolicy::Adaptive(a) => vec![
+            ("min", a.min),
+            ("max", a.max),
+            ("initial", a.initial),
+            ("preferred", a.preferred),
+        ],
+    };
+    for (k, v) in named {
+        if !(v > 0.0 && v <= MAX_LAMBDA) {
+            return Err(format!(
+                "[controller] lambda.{k}: {} 1/s is outside (0, {MAX_LAMBDA}] 1/s",
+                num(v)
+            ));
+        }
+    }
+    if let LambdaPolicy::Adaptive(a) = p {
+        if !(a.rate > 0.0 && a.rate <= MAX_LAMBDA_RATE) {
+            return Err(format!(
+                "[controller] lambda.rate: {} 1/s² is outside (0, {MAX_LAMBDA_RATE:e}] 1/s²",
+                num(a.rate)
+            ));
+        }
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -73,7 +134,7 @@ struct LimitsSection {
     enforce: bool,
     speed: Option<Spanned<Vec<f64>>>,
     accel: Option<Spanned<Vec<f64>>>,
-    position: Option<Spanned<Vec<[f64; 2]>>>,
+    position: Option<Spanned<Vec<Exact<f64, 2>>>>,
 }
 
 fn yes() -> bool {
@@ -107,24 +168,24 @@ struct RobotSection {
 #[serde(deny_unknown_fields)]
 struct ToolSection {
     #[serde(default)]
-    xyz: [f64; 3],
+    xyz: Exact<f64, 3>,
     #[serde(default)]
-    rpy: [f64; 3],
+    rpy: Exact<f64, 3>,
 }
 
 #[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
 struct TargetSection {
-    position: Option<Spanned<[String; 3]>>,
-    rpy: Option<Spanned<[String; 3]>>,
+    position: Option<Spanned<Exact<String, 3>>>,
+    rpy: Option<Spanned<Exact<String, 3>>>,
     csv: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize, Debug, Clone, Default)]
 #[serde(deny_unknown_fields)]
 struct InitialSection {
-    offset: Option<[f64; 3]>,
-    rpy_offset: Option<[f64; 3]>,
+    offset: Option<Exact<f64, 3>>,
+    rpy_offset: Option<Exact<f64, 3>>,
     q: Option<Spanned<Vec<f64>>>,
     qd: Option<Spanned<Vec<f64>>>,
     guess: Option<Spanned<Vec<f64>>>,
@@ -688,13 +749,23 @@ impl Scenario {
                 message,
             }
         })?;
-        resolve(file, text, source, name, opts)
+        // No key takes inf or NaN (TOML's `nan`, `inf`, `-inf`): refused wherever they occur.
+        let index = TomlIndex::parse(text).unwrap_or_default();
+        if let Some((line, path, raw)) = index.first_non_finite(text) {
+            return Err(ScenarioError {
+                path: source.to_string(),
+                line,
+                message: format!("{}: {raw} is not a finite number", describe_path(&path)),
+            });
+        }
+        resolve(file, text, &index, source, name, opts)
     }
 }
 
 fn resolve(
     f: File,
     text: &str,
+    index: &TomlIndex,
     source: &str,
     name: &str,
     opts: &LoadOptions,
@@ -705,6 +776,36 @@ fn resolve(
         message,
     };
     let err = |message: String| err_at(None, message);
+    // An error at the key `path` (dotted, e.g. "drive.T"); the line is 0 if it is not written.
+    let at = |path: &str, message: String| ScenarioError {
+        path: source.to_string(),
+        line: index.line(text, path),
+        message,
+    };
+    // A value in [lo, hi] (both inclusive unless `open_lo`), naming the key and the range.
+    let in_range = |v: f64, lo: f64, hi: f64, open_lo: bool, path: &str, unit: &str| {
+        let ok = v.is_finite() && (if open_lo { v > lo } else { v >= lo }) && v <= hi;
+        if ok {
+            Ok(v)
+        } else {
+            Err(at(
+                path,
+                format!(
+                    "{}: {} is outside {}{}, {}]{}",
+                    describe_path(path),
+                    num(v),
+                    if open_lo { "(" } else { "[" },
+                    num(lo),
+                    num(hi),
+                    if unit.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" {unit}")
+                    }
+                ),
+            ))
+        }
+    };
     let resolve_path = |p: &str| -> PathBuf {
         let p = Path::new(p);
         if p.is_absolute() {
@@ -721,26 +822,71 @@ fn resolve(
         ..ChainSpec::default()
     };
     if let Some(t) = &r.tool {
-        spec.tip_from_tool = Some(iso_from_xyz_rpy(t.xyz, t.rpy));
+        for (i, v) in t.xyz.0.iter().enumerate() {
+            in_range(
+                *v,
+                -MAX_TOOL_OFFSET,
+                MAX_TOOL_OFFSET,
+                false,
+                &format!("robot.tool.xyz[{i}]"),
+                "m",
+            )?;
+        }
+        let turn = pursuit_core::model::MAX_ROTATIONAL_LIMIT;
+        for (i, v) in t.rpy.0.iter().enumerate() {
+            in_range(
+                *v,
+                -turn,
+                turn,
+                false,
+                &format!("robot.tool.rpy[{i}]"),
+                "rad",
+            )?;
+        }
+        spec.tip_from_tool = Some(iso_from_xyz_rpy(t.xyz.0, t.rpy.0));
     }
     for (k, v) in &r.lock {
         let value = v
             .as_float()
             .or_else(|| v.as_integer().map(|i| i as f64))
-            .ok_or_else(|| err(format!("[robot] lock.{k}: expected a number (rad or m)")))?;
+            .ok_or_else(|| {
+                at(
+                    &format!("robot.lock.{k}"),
+                    format!("[robot] lock.{k}: expected a number (rad or m)"),
+                )
+            })?;
         spec.locked.push(LockedJoint {
             name: k.clone(),
             value,
         });
     }
+    // A model error about a locked joint points at its `lock` key, others at the robot key.
+    let model_err = |key: &str, e: ModelError| {
+        let joint = match &e {
+            ModelError::InvalidJoint { joint, .. } | ModelError::UnknownJoint { joint, .. } => {
+                Some(joint.clone())
+            }
+            _ => None,
+        };
+        let lock = joint.filter(|j| r.lock.contains_key(j));
+        let path = match &lock {
+            Some(j) => format!("robot.lock.{j}"),
+            None => format!("robot.{key}"),
+        };
+        let what = match &lock {
+            Some(j) => format!("[robot] lock.{j}: {e}"),
+            None => format!("[robot] {key}: {e}"),
+        };
+        at(&path, what)
+    };
     let model = match (&r.preset, &r.urdf, &r.dh) {
         (Some(p), None, None) => {
-            Model::preset_with(p, &spec).map_err(|e| err(format!("[robot] preset: {e}")))?
+            Model::preset_with(p, &spec).map_err(|e| model_err("preset", e))?
         }
         (None, Some(u), None) => Model::from_urdf_file(resolve_path(u.get_ref()), &spec)
-            .map_err(|e| err_at(Some(u.span()), format!("[robot] urdf: {e}")))?,
+            .map_err(|e| model_err("urdf", e))?,
         (None, None, Some(d)) => Model::from_dh_toml_file(resolve_path(d.get_ref()), &spec)
-            .map_err(|e| err_at(Some(d.span()), format!("[robot] dh: {e}")))?,
+            .map_err(|e| model_err("dh", e))?,
         _ => return Err(err("[robot]: give exactly one of preset, urdf, dh".into())),
     };
     let n = model.nq();
@@ -760,11 +906,13 @@ fn resolve(
                     ),
                 ));
             }
-            if v.get_ref().iter().any(|x| x.is_nan() || *x <= 0.0) {
-                return Err(err_at(
-                    Some(v.span()),
-                    format!("[limits] {key}: values must be positive"),
-                ));
+            let max = if key == "speed" {
+                pursuit_core::model::MAX_JOINT_SPEED
+            } else {
+                pursuit_core::model::MAX_JOINT_ACCEL
+            };
+            for (i, x) in v.get_ref().iter().enumerate() {
+                in_range(*x, 0.0, max, true, &format!("limits.{key}[{i}]"), "")?;
             }
             Ok(Some(v.get_ref().clone()))
         };
@@ -782,16 +930,15 @@ fn resolve(
                     ),
                 ));
             }
-            if p.get_ref()
-                .iter()
-                .any(|[lo, hi]| !lo.is_finite() || !hi.is_finite() || lo >= hi)
-            {
-                return Err(err_at(
-                    Some(p.span()),
-                    "[limits] position: each pair must be finite with lower < upper".into(),
-                ));
+            for (i, (Exact([lo, hi]), j)) in p.get_ref().iter().zip(model.joints()).enumerate() {
+                pursuit_core::model::check_position_limits(j.kind, *lo, *hi).map_err(|m| {
+                    at(
+                        &format!("limits.position[{i}]"),
+                        format!("[limits] position[{i}] (joint {}): {m}", j.name),
+                    )
+                })?;
             }
-            Some(p.get_ref().clone())
+            Some(p.get_ref().iter().map(|e| e.0).collect::<Vec<_>>())
         }
     };
     let model = model.with_joint_limits(|i, j| {
@@ -810,8 +957,8 @@ fn resolve(
     let t = &f.target;
     let target_law = match (&t.position, &t.csv) {
         (Some(p), None) => {
-            let rpy = t.rpy.as_ref().map(|r| r.get_ref());
-            TargetLaw::from_expressions(p.get_ref(), rpy).map_err(|e| {
+            let rpy = t.rpy.as_ref().map(|r| &r.get_ref().0);
+            TargetLaw::from_expressions(&p.get_ref().0, rpy).map_err(|e| {
                 let span = if e.to_string().starts_with("rpy") {
                     t.rpy.as_ref().map(|r| r.span())
                 } else {
@@ -834,27 +981,106 @@ fn resolve(
         Task::Position
     };
     if task.rows() > n {
-        return Err(err(format!(
-            "[target] rpy: a 6-D task needs at least 6 joints; {} has {n}",
-            model.name
-        )));
+        let (path, what) = match (task, &t.csv) {
+            (Task::Pose, Some(_)) => (
+                "target.csv",
+                "[target] csv: roll, pitch, yaw make a 6-D task, which",
+            ),
+            (Task::Pose, None) => ("target.rpy", "[target] rpy: a 6-D task"),
+            (Task::Position, Some(_)) => ("target.csv", "[target] csv: a 3-D position task"),
+            (Task::Position, None) => ("target.position", "[target] position: a 3-D position task"),
+        };
+        return Err(at(
+            path,
+            format!(
+                "{what} needs at least {} joints; {} has {n}",
+                task.rows(),
+                model.name
+            ),
+        ));
+    }
+    // The law must be defined at the start, whether or not the start is given as q.
+    let t0 = target_law.sample(0.0);
+    if t0.is_finite() && t0.position.norm() > MAX_TARGET_DISTANCE {
+        return Err(at(
+            if t.csv.is_some() { "target.csv" } else { "target.position" },
+            format!(
+                "[target] {}: the target starts {} m from the base, more than {MAX_TARGET_DISTANCE} m",
+                if t.csv.is_some() { "csv" } else { "position" },
+                num(t0.position.norm())
+            ),
+        ));
+    }
+    if !t0.is_finite() {
+        let translational = t0
+            .position
+            .iter()
+            .chain(&t0.velocity)
+            .chain(&t0.acceleration)
+            .all(|v| v.is_finite());
+        let (path, key) = match (&t.csv, translational) {
+            (Some(_), _) => ("target.csv", "csv"),
+            (None, false) => ("target.position", "position"),
+            (None, true) => ("target.rpy", "rpy"),
+        };
+        return Err(at(
+            path,
+            format!(
+                "[target] {key}: the law is not finite at t = 0 (position, velocity or \
+                 acceleration, or the orientation's)"
+            ),
+        ));
     }
 
     // [controller]
     let c = &f.controller;
-    let positive = |v: f64, key: &str| -> Result<f64, ScenarioError> {
-        if v > 0.0 && v.is_finite() {
-            Ok(v)
-        } else {
-            Err(err(format!("{key}: must be positive and finite, got {v}")))
-        }
-    };
-    positive(c.xi, "[controller] xi")?;
+    in_range(c.xi, 0.0, MAX_XI, true, "controller.xi", "")?;
     if !(c.period >= 0.0 && c.period.is_finite()) {
-        return Err(err(format!(
-            "[controller] period: must be >= 0 (0 = continuous), got {}",
-            c.period
-        )));
+        return Err(at(
+            "controller.period",
+            format!(
+                "[controller] period: must be >= 0 (0 = continuous), got {}",
+                c.period
+            ),
+        ));
+    }
+    // The [sim] keys are checked below; the bounds that depend on them apply when they are
+    // valid (else [sim] reports its own error).
+    let sim_duration = Some(f.sim.duration).filter(|d| *d > 0.0 && *d <= MAX_DURATION);
+    let sim_step = Some(f.sim.step).filter(|h| *h > 0.0 && sim_duration.is_some_and(|d| *h <= d));
+    if c.period > 0.0 {
+        if let Some(duration) = sim_duration {
+            in_range(
+                c.period,
+                0.0,
+                duration,
+                true,
+                "controller.period",
+                "s (the duration)",
+            )?;
+            let ticks = duration / c.period;
+            if ticks > MAX_STEPS {
+                return Err(at(
+                    "controller.period",
+                    format!(
+                        "[controller] period: {} s over {duration} s is {ticks:.3e} ticks, more \
+                         than the {MAX_STEPS:e} a run may take",
+                        num(c.period)
+                    ),
+                ));
+            }
+        }
+    }
+    if c.delay > crate::sim::MAX_DELAY_TICKS {
+        return Err(at(
+            "controller.delay",
+            format!(
+                "[controller] delay: {} ticks, at most {} (the simulator's and the RSI server's \
+                 delay line)",
+                c.delay,
+                crate::sim::MAX_DELAY_TICKS
+            ),
+        ));
     }
     if c.period == 0.0 && c.velocity != Velocity::Measured {
         return Err(err(
@@ -896,6 +1122,7 @@ fn resolve(
         lambda
             .validate()
             .map_err(|e| lambda_err(format!("[controller] {e}")))?;
+        check_lambda_range(&lambda).map_err(&lambda_err)?;
     }
     let mut law = LawParams {
         xi: c.xi,
@@ -907,18 +1134,13 @@ fn resolve(
         OrientationErrorKey::VectorDifference => OrientationError::VectorDifference,
     };
     if let Some(s) = c.sigma_threshold {
-        if !(s >= 0.0 && s.is_finite()) {
-            return Err(err(format!(
-                "[controller] sigma_threshold: must be >= 0 (0 = never damp), got {s}"
-            )));
-        }
-        law.sigma_threshold = s;
+        law.sigma_threshold = in_range(s, 0.0, 10.0, false, "controller.sigma_threshold", "")?;
     }
     if let Some(e) = c.max_error {
-        law.max_error = positive(e, "[controller] max_error")?;
+        law.max_error = in_range(e, 0.0, 100.0, true, "controller.max_error", "m")?;
     }
     if let Some(d) = c.max_damping {
-        law.max_damping = positive(d, "[controller] max_damping")?;
+        law.max_damping = in_range(d, 0.0, 10.0, true, "controller.max_damping", "")?;
     }
     let phi_on = match c.phi_angular_weight {
         None => PhiOn::Twist {
@@ -926,7 +1148,14 @@ fn resolve(
         },
         Some(0.0) => PhiOn::Linear,
         Some(w) => PhiOn::Twist {
-            angular_weight: positive(w, "[controller] phi_angular_weight")?,
+            angular_weight: in_range(
+                w,
+                0.0,
+                100.0,
+                true,
+                "controller.phi_angular_weight",
+                "m/rad",
+            )?,
         },
     };
     let limits = f.limits.enforce.then(|| JointLimits::from_model(&model));
@@ -948,38 +1177,102 @@ fn resolve(
         DriveModelKey::Ideal => DriveParams::Ideal,
         DriveModelKey::Servo2 => {
             let list = |v: &Option<OneOrMany>, key: &str| -> Result<Vec<f64>, ScenarioError> {
+                let path = format!("drive.{key}");
                 match v {
-                    None => Err(err(format!(
-                        "[drive] {key}: required for model = \"servo2\""
-                    ))),
+                    None => Err(at(
+                        "drive.model",
+                        format!("[drive] {key}: required for model = \"servo2\""),
+                    )),
                     Some(OneOrMany::One(x)) => Ok(vec![*x; n]),
                     Some(OneOrMany::Many(xs)) if xs.len() == n => Ok(xs.clone()),
-                    Some(OneOrMany::Many(xs)) => Err(err(format!(
-                        "[drive] {key}: expected 1 or {n} values, got {}",
-                        xs.len()
-                    ))),
+                    Some(OneOrMany::Many(xs)) => Err(at(
+                        &path,
+                        format!("[drive] {key}: expected 1 or {n} values, got {}", xs.len()),
+                    )),
                 }
             };
             let ts = list(&d.t, "T")?;
             let zs = list(&d.zeta, "zeta")?;
+            // Physical ranges (docs/scenario.md): T from 10 integration steps (RK4 resolves
+            // the drive's dynamics, fastest pole 2ζ/T, accurately and stably) to 10 s; ζ in
+            // (0, 10] (a real drive is damped; beyond 10 it is a first-order lag of T·2ζ).
+            let step = sim_step.unwrap_or(0.0);
+            let t_min = DRIVE_T_STEPS * step;
+            let many = |v: &Option<OneOrMany>| matches!(v, Some(OneOrMany::Many(_)));
+            for i in 0..n {
+                let p = |key: &str, many: bool| {
+                    if many {
+                        format!("drive.{key}[{i}]")
+                    } else {
+                        format!("drive.{key}")
+                    }
+                };
+                let tp = p("T", many(&d.t));
+                let lo = t_min.max(f64::MIN_POSITIVE);
+                if !(ts[i].is_finite() && ts[i] >= lo && ts[i] <= MAX_DRIVE_T) {
+                    return Err(at(
+                        &tp,
+                        format!(
+                            "[drive] T: {} s is outside [{}, {MAX_DRIVE_T}] s (at least \
+                             {DRIVE_T_STEPS} integration steps of {step} s)",
+                            num(ts[i]),
+                            num(lo)
+                        ),
+                    ));
+                }
+                in_range(
+                    zs[i],
+                    0.0,
+                    MAX_DRIVE_ZETA,
+                    true,
+                    &p("zeta", many(&d.zeta)),
+                    "",
+                )?;
+            }
             let servos: Vec<Servo2> = ts
                 .iter()
                 .zip(&zs)
                 .map(|(&t, &zeta)| Servo2 { t, zeta })
                 .collect();
-            DriveParams::servo2_per_joint(&servos).map_err(|e| err(format!("[drive] {e}")))?
+            DriveParams::servo2_per_joint(&servos)
+                .map_err(|e| at("drive.model", format!("[drive] {e}")))?
         }
     };
 
     // [sim]
     let s = &f.sim;
-    let duration = positive(s.duration, "[sim] duration")?;
-    let step = positive(s.step, "[sim] step")?;
-    let trace_every = positive(
-        s.trace_every.unwrap_or(step.max(0.001)),
-        "[sim] trace_every",
+    let duration = in_range(s.duration, 0.0, MAX_DURATION, true, "sim.duration", "s")?;
+    let step = in_range(s.step, 0.0, duration, true, "sim.step", "s (the duration)")?;
+    if duration / step > MAX_STEPS {
+        return Err(at(
+            "sim.step",
+            format!(
+                "[sim] step: {} s over {duration} s is {:.3e} steps, more than the \
+                 {MAX_STEPS:e} a run may take",
+                num(step),
+                duration / step
+            ),
+        ));
+    }
+    let trace_every = match s.trace_every {
+        Some(v) => in_range(
+            v,
+            0.0,
+            duration,
+            true,
+            "sim.trace_every",
+            "s (the duration)",
+        )?,
+        None => step.max(0.001),
+    };
+    let settle_threshold = in_range(
+        s.settle_threshold,
+        0.0,
+        10.0,
+        true,
+        "sim.settle_threshold",
+        "m",
     )?;
-    let settle_threshold = positive(s.settle_threshold, "[sim] settle_threshold")?;
     let mode = if c.period > 0.0 {
         Mode::Discrete {
             period: c.period,
@@ -998,6 +1291,7 @@ fn resolve(
         policy
             .validate()
             .map_err(|e| lambda_err(format!("[controller] {e} (after resolving \"auto\")")))?;
+        check_lambda_range(&policy).map_err(&lambda_err)?;
         controller.lambda = policy;
         Some(bounds)
     } else {
@@ -1021,14 +1315,15 @@ fn resolve(
     )?;
     let rms_from = match s.rms_from {
         None => None,
-        Some(v) if v >= 0.0 && v.is_finite() => Some(v),
-        Some(v) => return Err(err(format!("[sim] rms_from: must be >= 0, got {v}"))),
+        Some(v) => Some(in_range(
+            v,
+            0.0,
+            duration,
+            false,
+            "sim.rms_from",
+            "s (the duration)",
+        )?),
     };
-    if duration / step > 1e9 {
-        return Err(err(format!(
-            "[sim] step: {step} s over {duration} s is more than 1e9 steps"
-        )));
-    }
 
     // [initial]
     let i = &f.initial;
@@ -1043,13 +1338,50 @@ fn resolve(
                 ),
             ));
         }
-        if v.get_ref().iter().any(|x| !x.is_finite()) {
-            return Err(err_at(
-                Some(v.span()),
-                format!("[initial] {key}: values must be finite"),
-            ));
+        for (i, (&x, j)) in v.get_ref().iter().zip(model.joints()).enumerate() {
+            let path = format!("initial.{key}[{i}]");
+            if !x.is_finite() {
+                return Err(at(
+                    &path,
+                    format!("[initial] {key}[{i}]: {x} is not finite"),
+                ));
+            }
+            // Positions (q, the IK guess) inside the joint's range, speeds within its limit.
+            let (range, unit) = if key == "qd" {
+                (j.max_velocity.map(|v| [-v, v]), "speed limit")
+            } else {
+                (j.position_limits, "limits")
+            };
+            if let Some([lo, hi]) = range {
+                if x < lo || x > hi {
+                    return Err(at(
+                        &path,
+                        format!(
+                            "[initial] {key}[{i}]: {x} is outside joint {}'s {unit} [{lo}, {hi}]",
+                            j.name
+                        ),
+                    ));
+                }
+            }
         }
         Ok(v.get_ref().clone())
+    };
+    // Checked whether or not they are used (with `q`, the IK keys are not).
+    let turn = pursuit_core::model::MAX_ROTATIONAL_LIMIT;
+    let rpy_offset = i.rpy_offset.map_or([0.0; 3], |r| r.0);
+    for (k, v) in rpy_offset.iter().enumerate() {
+        in_range(
+            *v,
+            -turn,
+            turn,
+            false,
+            &format!("initial.rpy_offset[{k}]"),
+            "rad",
+        )?;
+    }
+    let guess = match &i.guess {
+        Some(g) => joint_vec(g, "guess")?,
+        None => model.neutral_configuration(),
     };
     let qd0 = match &i.qd {
         Some(v) => joint_vec(v, "qd")?,
@@ -1058,20 +1390,21 @@ fn resolve(
     let q0 = match (&i.q, &i.offset) {
         (Some(q), None) => joint_vec(q, "q")?,
         (None, offset) => {
-            let t0 = target_law.sample(0.0);
-            if !t0.is_finite() {
-                return Err(err("[target]: the law is not finite at t = 0".into()));
+            let off = Vector3::from(offset.map_or([0.0; 3], |o| o.0));
+            for (i, v) in off.iter().enumerate() {
+                in_range(
+                    *v,
+                    -MAX_OFFSET,
+                    MAX_OFFSET,
+                    false,
+                    &format!("initial.offset[{i}]"),
+                    "m",
+                )?;
             }
-            let off = Vector3::from(offset.unwrap_or([0.0; 3]));
-            let guess = match &i.guess {
-                Some(g) => joint_vec(g, "guess")?,
-                None => model.neutral_configuration(),
-            };
             let goal = match task {
                 Task::Position => IkTarget::Position(t0.position + off),
                 Task::Pose => {
-                    let r_off =
-                        iso_from_xyz_rpy([0.0; 3], i.rpy_offset.unwrap_or([0.0; 3])).rotation;
+                    let r_off = iso_from_xyz_rpy([0.0; 3], rpy_offset).rotation;
                     IkTarget::Pose(pursuit_core::Iso::from_parts(
                         (t0.position + off).into(),
                         t0.orientation * r_off,
@@ -1079,12 +1412,22 @@ fn resolve(
                 }
             };
             solve_ik(&model, &goal, &guess, &IkOptions::default()).map_err(|e| {
-                err(format!(
-                    "[initial] offset: cannot place the tool at the start: {e}"
-                ))
+                at(
+                    if offset.is_some() {
+                        "initial.offset"
+                    } else {
+                        "target.position"
+                    },
+                    format!("[initial] offset: cannot place the tool at the start: {e}"),
+                )
             })?
         }
-        (Some(_), Some(_)) => return Err(err("[initial]: give q or offset, not both".into())),
+        (Some(_), Some(_)) => {
+            return Err(at(
+                "initial.offset",
+                "[initial]: give q or offset, not both".into(),
+            ))
+        }
     };
     debug_assert!(n <= MAX_DOF);
     Ok(Scenario {

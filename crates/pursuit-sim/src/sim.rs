@@ -25,6 +25,10 @@ use serde::Serialize;
 
 use crate::scenario::{Hold, LambdaBounds, Mode, Scenario, TargetSource, Velocity};
 
+/// Largest controller delay `[ticks]`: the length of the simulator's delay line (and the
+/// bound a scenario's `[controller] delay` is checked against when it loads).
+pub const MAX_DELAY_TICKS: usize = 15;
+
 /// One trace row.
 #[derive(Debug, Clone, Copy)]
 pub struct Sample {
@@ -168,7 +172,11 @@ fn observe(
     u.fixed_rows_mut::<3>(0).copy_from(&target.velocity);
     v.fixed_rows_mut::<3>(0)
         .copy_from(&twist.fixed_rows::<3>(0));
-    let e_rot = pose.then(|| (target.orientation * tool.rotation.inverse()).angle());
+    // The angle of R_d·R_fᵀ from its rotation vector: `Rotation3::angle` takes acos of the
+    // trace, which is NaN when rounding puts the trace just above 3.
+    let e_rot = pose.then(|| {
+        pursuit_core::math::so3_log(&(target.orientation * tool.rotation.inverse())).norm()
+    });
     Some(Observation {
         e_norm: e.norm(),
         e_rot,
@@ -292,7 +300,10 @@ impl Metrics {
         for &a in qdd {
             self.max_accel = self.max_accel.max(a.abs());
         }
-        self.min_sigma = self.min_sigma.min(sigma);
+        // σ_min is undefined (infinite) before a discrete run's first tick.
+        if sigma.is_finite() {
+            self.min_sigma = self.min_sigma.min(sigma);
+        }
         self.lambda_min = self.lambda_min.min(lambda);
         self.lambda_max = self.lambda_max.max(lambda);
     }
@@ -579,16 +590,17 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
             let ticks_total = (scenario.duration / period).round() as u64;
             // Delay line of measurements (ring buffer of d + 2 entries, allocation-free: the
             // measurement d ticks old and the one before it, for a differenced velocity).
-            let mut line = [([0.0; MAX_DOF], [0.0; MAX_DOF]); 17];
+            let mut line = [([0.0; MAX_DOF], [0.0; MAX_DOF]); MAX_DELAY_TICKS + 2];
             let cap = delay + 2;
             if cap > line.len() {
+                // Refused when the scenario loads; kept for scenarios built in code.
                 diverged = Some((
-                    format!("delay of {delay} ticks exceeds the supported 15"),
+                    format!("delay of {delay} ticks exceeds the supported {MAX_DELAY_TICKS}"),
                     0.0,
                 ));
             }
             let initial = actual(&ode);
-            for slot in line.iter_mut().take(cap.min(17)) {
+            for slot in line.iter_mut().take(cap.min(MAX_DELAY_TICKS + 2)) {
                 *slot = initial;
             }
             let mut lambda = state.lambda.lambda;

@@ -268,6 +268,42 @@ pub enum CsvProblem {
         /// `t` of this row.
         time: f64,
     },
+    /// A position farther than [`MAX_SAMPLE_POSITION`] from the base, or an angle larger than
+    /// [`MAX_SAMPLE_ANGLE`].
+    #[error("value {value:e} in column '{column}' is outside ±{limit:e}")]
+    OutOfRange {
+        /// The column.
+        column: &'static str,
+        /// The value.
+        value: f64,
+        /// The bound.
+        limit: f64,
+    },
+    /// Two rows closer in time than [`MIN_SAMPLE_SPACING`].
+    #[error(
+        "rows {spacing:e} s apart (t = {time} after t = {previous}): at least {min:e} s needed"
+    )]
+    TooClose {
+        /// `t` of the previous row.
+        previous: f64,
+        /// `t` of this row.
+        time: f64,
+        /// Their spacing `[s]`.
+        spacing: f64,
+        /// [`MIN_SAMPLE_SPACING`].
+        min: f64,
+    },
+    /// The spline through the samples moves faster than a target can (a jump between close
+    /// rows): its velocity or acceleration at this row exceeds the bound.
+    #[error("the spline's {what} at this row is {value:e}, more than {limit:e} (a jump between close rows?)")]
+    Derivative {
+        /// What (e.g. `velocity of x, m/s`).
+        what: &'static str,
+        /// The value.
+        value: f64,
+        /// The bound.
+        limit: f64,
+    },
     /// Fewer data rows than the spline needs (reported at the last line).
     #[error("{rows} data row(s), at least {min} needed")]
     TooFewRows {
@@ -286,6 +322,24 @@ pub enum CsvProblem {
 
 /// Minimum number of data rows of a sample file.
 pub const MIN_SAMPLES: usize = 4;
+
+/// Largest position coordinate of a sample `[m]` (10 km: anything beyond is not a target a
+/// robot pursues, but a unit or data error).
+pub const MAX_SAMPLE_POSITION: f64 = 1e4;
+/// Largest angle of a sample `[rad]` (before unwrapping: a thousand turns).
+pub const MAX_SAMPLE_ANGLE: f64 = 2e3 * std::f64::consts::PI;
+/// Largest time of a sample `[s]` (a year).
+pub const MAX_SAMPLE_TIME: f64 = 3.2e7;
+
+/// Least time between two rows of a sample file `[s]` (1 µs: a 1 MHz pose stream; no camera,
+/// tracker or log samples faster, and a spline through closer rows turns noise into huge
+/// derivatives).
+pub const MIN_SAMPLE_SPACING: f64 = 1e-6;
+
+/// Bounds of a sample law's derivatives at the samples: `|ṙ| ≤ 100 m/s`, `|r̈| ≤ 10⁵ m/s²`,
+/// angle rates `≤ 10³ rad/s`, angle accelerations `≤ 10⁶ rad/s²` (a target moving faster is a
+/// data error: a jump between rows, a wrong time column).
+pub const MAX_SAMPLE_DERIVATIVES: [f64; 4] = [100.0, 1e5, 1e3, 1e6];
 
 /// Maximum nesting depth of an expression.
 pub const MAX_EXPR_DEPTH: usize = 64;
@@ -1551,6 +1605,7 @@ fn parse_csv(text: &str) -> Result<SampleLaw, (usize, CsvProblem)> {
     }
 
     let mut columns: Vec<Vec<f64>> = vec![Vec::new(); wanted];
+    let mut row_lines: Vec<usize> = Vec::new();
     let mut last_line = header_line;
     for record in records {
         let record = record.map_err(|e| malformed(e, &mut lines))?;
@@ -1588,6 +1643,21 @@ fn parse_csv(text: &str) -> Result<SampleLaw, (usize, CsvProblem)> {
                     },
                 ));
             }
+            let limit = match k {
+                0 => MAX_SAMPLE_TIME,
+                1..=3 => MAX_SAMPLE_POSITION,
+                _ => MAX_SAMPLE_ANGLE,
+            };
+            if value.abs() > limit {
+                return Err((
+                    line,
+                    CsvProblem::OutOfRange {
+                        column: COLUMNS[k],
+                        value,
+                        limit,
+                    },
+                ));
+            }
             if k == 0 {
                 if let Some(&previous) = columns[0].last() {
                     if value <= previous {
@@ -1599,7 +1669,19 @@ fn parse_csv(text: &str) -> Result<SampleLaw, (usize, CsvProblem)> {
                             },
                         ));
                     }
+                    if value - previous < MIN_SAMPLE_SPACING {
+                        return Err((
+                            line,
+                            CsvProblem::TooClose {
+                                previous,
+                                time: value,
+                                spacing: value - previous,
+                                min: MIN_SAMPLE_SPACING,
+                            },
+                        ));
+                    }
                 }
+                row_lines.push(line);
             }
             columns[k].push(value);
         }
@@ -1633,6 +1715,44 @@ fn parse_csv(text: &str) -> Result<SampleLaw, (usize, CsvProblem)> {
     } else {
         None
     };
+    // The derivatives at every sample within physical bounds.
+    let [v_max, a_max, w_max, dw_max] = MAX_SAMPLE_DERIVATIVES;
+    const NAMES: [[&str; 2]; 6] = [
+        ["velocity of x, m/s", "acceleration of x, m/s²"],
+        ["velocity of y, m/s", "acceleration of y, m/s²"],
+        ["velocity of z, m/s", "acceleration of z, m/s²"],
+        ["rate of roll, rad/s", "acceleration of roll, rad/s²"],
+        ["rate of pitch, rad/s", "acceleration of pitch, rad/s²"],
+        ["rate of yaw, rad/s", "acceleration of yaw, rad/s²"],
+    ];
+    let splines = position.iter().chain(rpy.iter().flatten());
+    for (c, sp) in splines.enumerate() {
+        let (l1, l2) = if c < 3 {
+            (v_max, a_max)
+        } else {
+            (w_max, dw_max)
+        };
+        for (i, seg) in sp.segments.iter().enumerate() {
+            // At the segment's start and end (the last sample's end derivatives too).
+            let h = knots[i + 1] - knots[i];
+            let [_, b, c2, d] = *seg;
+            for (row, first, second) in [
+                (i, b, 2.0 * c2),
+                (
+                    i + 1,
+                    b + h * (2.0 * c2 + 3.0 * d * h),
+                    2.0 * c2 + 6.0 * d * h,
+                ),
+            ] {
+                let line = row_lines.get(row).copied().unwrap_or(last_line);
+                for (what, value, limit) in [(NAMES[c][0], first, l1), (NAMES[c][1], second, l2)] {
+                    if !(value.abs() <= limit) {
+                        return Err((line, CsvProblem::Derivative { what, value, limit }));
+                    }
+                }
+            }
+        }
+    }
     Ok(SampleLaw {
         knots,
         position,

@@ -24,6 +24,8 @@ struct DhFile {
     tool: Option<ToolOffset>,
 }
 
+use crate::tomlx::Exact;
+
 #[derive(Deserialize, Clone, Copy, PartialEq)]
 #[serde(rename_all = "lowercase")]
 enum Convention {
@@ -72,7 +74,7 @@ struct DhRow {
     alpha: f64,
     #[serde(default = "one")]
     sign: f64,
-    limits: Option<[f64; 2]>,
+    limits: Option<Exact<f64, 2>>,
     max_speed: Option<f64>,
     max_accel: Option<f64>,
 }
@@ -81,10 +83,13 @@ struct DhRow {
 #[serde(deny_unknown_fields)]
 struct ToolOffset {
     #[serde(default)]
-    xyz: [f64; 3],
+    xyz: Exact<f64, 3>,
     #[serde(default)]
-    rpy: [f64; 3],
+    rpy: Exact<f64, 3>,
 }
+
+/// Largest DH length (`d`, `a`) and tool offset component `[m]`.
+const MAX_LENGTH: f64 = 100.0;
 
 fn one() -> f64 {
     1.0
@@ -99,6 +104,15 @@ pub(super) fn build(text: &str, source: &str, spec: &ChainSpec) -> Result<Model,
             message,
         }
     })?;
+    // No key takes inf or NaN.
+    let index = crate::tomlx::TomlIndex::parse(text).unwrap_or_default();
+    if let Some((line, path, raw)) = index.first_non_finite(text) {
+        return Err(ModelError::Toml {
+            path: source.to_string(),
+            line,
+            message: format!("{path}: {raw} is not a finite number"),
+        });
+    }
     let ang = match file.angle_unit {
         AngleUnit::Rad => 1.0,
         AngleUnit::Deg => std::f64::consts::PI / 180.0,
@@ -110,20 +124,45 @@ pub(super) fn build(text: &str, source: &str, spec: &ChainSpec) -> Result<Model,
     let mut joints = Vec::new();
     let mut locked = Vec::new();
     let mut tail = Iso::identity(); // constant transform after the previous joint's motion
-    for row in &file.joints {
-        let bad = |message: String| ModelError::InvalidJoint {
-            path: source.to_string(),
-            joint: row.name.clone(),
-            message,
+    for (r, row) in file.joints.iter().enumerate() {
+        // The line of the row's `key` (or of its name).
+        let bad_key = |key: &str, message: String| {
+            let mut line = index.line(text, &format!("joint[{r}].{key}"));
+            if line == 0 {
+                line = index.line(text, &format!("joint[{r}].name"));
+            }
+            ModelError::InvalidJoint {
+                path: source.to_string(),
+                line,
+                joint: row.name.clone(),
+                message,
+            }
         };
+        let bad = |message: String| bad_key("name", message);
         let values = [row.theta, row.d, row.a, row.alpha, row.sign];
         if values.iter().any(|v| !v.is_finite()) {
             return Err(bad("a DH parameter is not finite".into()));
         }
         if row.sign != 1.0 && row.sign != -1.0 {
-            return Err(bad(format!("sign must be 1 or -1, got {}", row.sign)));
+            return Err(bad_key(
+                "sign",
+                format!("sign must be 1 or -1, got {}", crate::tomlx::num(row.sign)),
+            ));
         }
         let (theta, d, a, alpha) = (row.theta * ang, row.d * len, row.a * len, row.alpha * ang);
+        for (key, v, max) in [
+            ("theta", theta, super::MAX_ROTATIONAL_LIMIT),
+            ("alpha", alpha, super::MAX_ROTATIONAL_LIMIT),
+            ("d", d, MAX_LENGTH),
+            ("a", a, MAX_LENGTH),
+        ] {
+            if v.abs() > max {
+                return Err(bad_key(
+                    key,
+                    format!("{key} = {v} exceeds ±{max:.4} (rad or m)"),
+                ));
+            }
+        }
         let kind = match row.kind {
             RowKind::Revolute => JointKind::Revolute,
             RowKind::Continuous => JointKind::Continuous,
@@ -153,7 +192,16 @@ pub(super) fn build(text: &str, source: &str, spec: &ChainSpec) -> Result<Model,
             (Convention::Modified, _) => (tail * txrx * rz, tz),
         };
         let axis = Unit::new_unchecked(Vector3::new(0.0, 0.0, row.sign));
+        let position_limits = match (kind, row.limits) {
+            (JointKind::Continuous, _) | (_, None) => None,
+            (_, Some(Exact([lo, hi]))) => {
+                let (lo, hi) = (lo * unit, hi * unit);
+                super::check_position_limits(kind, lo, hi).map_err(|m| bad_key("limits", m))?;
+                Some([lo, hi])
+            }
+        };
         if let Some(l) = spec.locked.iter().find(|l| l.name == row.name) {
+            super::check_lock(l.value, position_limits).map_err(&bad)?;
             tail = origin * super::urdf::motion(kind, &axis, l.value) * after;
             locked.push(LockedJoint {
                 name: l.name.clone(),
@@ -161,21 +209,18 @@ pub(super) fn build(text: &str, source: &str, spec: &ChainSpec) -> Result<Model,
             });
             continue;
         }
-        let position_limits = match (kind, row.limits) {
-            (JointKind::Continuous, _) | (_, None) => None,
-            (_, Some([lo, hi])) => {
-                if lo.is_nan() || hi.is_nan() || lo > hi {
-                    return Err(bad(format!("limits [{lo}, {hi}] are not a range")));
-                }
-                Some([lo * unit, hi * unit])
-            }
-        };
         let positive = |v: Option<f64>, key: &str| -> Result<Option<f64>, ModelError> {
+            let max = if key == "max_speed" {
+                super::MAX_JOINT_SPEED
+            } else {
+                super::MAX_JOINT_ACCEL
+            };
             match v {
-                Some(s) if !(s > 0.0 && s.is_finite()) => {
-                    Err(bad(format!("{key} must be positive, got {s}")))
+                Some(s) => {
+                    let s = s * unit;
+                    super::check_rate_limit(key, s, max).map_err(|m| bad_key(key, m))?;
+                    Ok(Some(s))
                 }
-                Some(s) => Ok(Some(s * unit)),
                 None => Ok(None),
             }
         };
@@ -200,8 +245,29 @@ pub(super) fn build(text: &str, source: &str, spec: &ChainSpec) -> Result<Model,
             });
         }
     }
+    if let Some(t) = &file.tool {
+        let xyz = t.xyz.0.map(|v| v * len);
+        let rpy = t.rpy.0.map(|v| v * ang);
+        let far = xyz.iter().any(|v| v.abs() > MAX_LENGTH);
+        let turned = rpy.iter().any(|v| v.abs() > super::MAX_ROTATIONAL_LIMIT);
+        if far || turned {
+            let key = if far { "tool.xyz" } else { "tool.rpy" };
+            return Err(ModelError::Toml {
+                path: source.to_string(),
+                line: index.line(text, key),
+                message: if far {
+                    format!("[tool] xyz: {xyz:?} outside ±{MAX_LENGTH} m")
+                } else {
+                    format!(
+                        "[tool] rpy: {rpy:?} outside ±{:.4} rad",
+                        super::MAX_ROTATIONAL_LIMIT
+                    )
+                },
+            });
+        }
+    }
     let tool = file.tool.as_ref().map_or_else(Iso::identity, |t| {
-        iso_from_xyz_rpy(t.xyz.map(|v| v * len), t.rpy.map(|v| v * ang))
+        iso_from_xyz_rpy(t.xyz.0.map(|v| v * len), t.rpy.0.map(|v| v * ang))
     });
     let tip_from_tool = spec.tip_from_tool.unwrap_or_else(Iso::identity);
     let tip_link = format!("frame_{}", file.joints.len());

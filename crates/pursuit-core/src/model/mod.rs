@@ -12,6 +12,7 @@ mod urdf;
 use std::path::Path;
 
 use crate::math::Iso;
+use crate::tomlx::num;
 use nalgebra::{Unit, Vector3};
 
 pub use presets::{Preset, KR30_3_DH_MODIFIED, KR30_3_DH_STANDARD, KR30_3_URDF, PRESETS};
@@ -103,10 +104,12 @@ pub enum ModelError {
         source: std::io::Error,
     },
     /// The URDF could not be parsed.
-    #[error("{path}: malformed URDF: {message}")]
+    #[error("{}: malformed URDF: {message}", loc(.path, .line))]
     Urdf {
         /// File path (or `<preset name>`).
         path: String,
+        /// 1-based line (0 if unknown).
+        line: usize,
         /// Parser message.
         message: String,
     },
@@ -141,10 +144,12 @@ pub enum ModelError {
         tip: String,
     },
     /// A joint the kinematics cannot represent, or with invalid data.
-    #[error("{path}: joint '{joint}': {message}")]
+    #[error("{}: joint '{joint}': {message}", loc(.path, .line))]
     InvalidJoint {
         /// File path.
         path: String,
+        /// 1-based line of the joint (or of its offending element/key), 0 if unknown.
+        line: usize,
         /// Joint name.
         joint: String,
         /// What is wrong.
@@ -178,6 +183,96 @@ pub enum ModelError {
         /// Comma-separated preset names.
         known: String,
     },
+}
+
+/// `path:line`, or `path` when the line is unknown (0).
+fn loc(path: &str, line: &usize) -> String {
+    if *line > 0 {
+        format!("{path}:{line}")
+    } else {
+        path.to_string()
+    }
+}
+
+/// Largest position limit magnitude of a rotational joint `[rad]`: two turns each way. A
+/// larger value is a unit mistake (degrees) or a stand-in for "no limit" (use a continuous
+/// joint for that).
+pub const MAX_ROTATIONAL_LIMIT: f64 = 4.0 * std::f64::consts::PI;
+/// Largest position limit magnitude of a prismatic joint `[m]`.
+pub const MAX_PRISMATIC_LIMIT: f64 = 100.0;
+/// Largest joint speed a model or scenario may give `[rad/s]` or `[m/s]`: no arm joint comes
+/// near it; larger values are unit mistakes or stand-ins for "no limit" (omit the key).
+pub const MAX_JOINT_SPEED: f64 = 100.0;
+/// Largest joint acceleration a model or scenario may give `[rad/s²]` or `[m/s²]`.
+pub const MAX_JOINT_ACCEL: f64 = 1e4;
+
+/// Check a joint's position limits (`kind` decides the bound): finite, lower < upper, within
+/// [`MAX_ROTATIONAL_LIMIT`] / [`MAX_PRISMATIC_LIMIT`]. The message names what is wrong.
+pub fn check_position_limits(kind: JointKind, lo: f64, hi: f64) -> Result<(), String> {
+    let bound = if kind.is_rotational() {
+        MAX_ROTATIONAL_LIMIT
+    } else {
+        MAX_PRISMATIC_LIMIT
+    };
+    if !(lo.is_finite() && hi.is_finite()) {
+        return Err(format!(
+            "limits [{}, {}] are not finite (a joint without limits is type continuous)",
+            num(lo),
+            num(hi)
+        ));
+    }
+    if lo >= hi {
+        return Err(format!(
+            "limits [{}, {}] are not a range (lower < upper)",
+            num(lo),
+            num(hi)
+        ));
+    }
+    if lo.abs() > bound || hi.abs() > bound {
+        return Err(format!(
+            "limits [{}, {}] exceed ±{bound:.4} {}",
+            num(lo),
+            num(hi),
+            if kind.is_rotational() {
+                "rad (two turns)"
+            } else {
+                "m"
+            }
+        ));
+    }
+    Ok(())
+}
+
+/// Check a speed (`what` = "max speed", ...) or acceleration limit: finite, positive, at most
+/// `max`.
+pub fn check_rate_limit(what: &str, v: f64, max: f64) -> Result<(), String> {
+    if v.is_finite() && v > 0.0 && v <= max {
+        Ok(())
+    } else {
+        Err(format!(
+            "{what} = {}: must be positive, finite and at most {}",
+            num(v),
+            num(max)
+        ))
+    }
+}
+
+/// Check a locked joint's value against the joint's limits (`None`: unlimited).
+pub(crate) fn check_lock(value: f64, limits: Option<[f64; 2]>) -> Result<(), String> {
+    if !value.is_finite() {
+        return Err(format!("locked at {}: not a finite value", num(value)));
+    }
+    if let Some([lo, hi]) = limits {
+        if value < lo || value > hi {
+            return Err(format!(
+                "locked at {} outside its limits [{}, {}]",
+                num(value),
+                num(lo),
+                num(hi)
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// A serial kinematic chain, built once and never mutated by the algorithms.

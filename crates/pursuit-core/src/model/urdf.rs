@@ -8,11 +8,31 @@ use urdf_rs::JointType;
 use super::{ChainSpec, Joint, JointKind, LockedJoint, Model, ModelError, ModelHeader};
 use crate::math::{iso_from_xyz_rpy, Iso};
 
+/// Largest joint origin offset component `[m]`.
+const MAX_ORIGIN: f64 = 100.0;
+
 pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, ModelError> {
-    let robot = urdf_rs::read_from_string(xml).map_err(|e| ModelError::Urdf {
-        path: source.to_string(),
-        message: one_line(&e.to_string()),
+    let robot = urdf_rs::read_from_string(xml).map_err(|e| {
+        // The parser's messages carry no position: find the line ourselves (a numeric
+        // attribute that does not parse, or the first tag that breaks the nesting).
+        let message = one_line(&e.to_string());
+        let (line, message) = match bad_number(xml).or_else(|| bad_nesting(xml)) {
+            Some((line, what)) => (line, format!("{what} ({message})")),
+            None => (0, message),
+        };
+        ModelError::Urdf {
+            path: source.to_string(),
+            line,
+            message,
+        }
     })?;
+    if let Some((line, what)) = trailing_content(xml) {
+        return Err(ModelError::Urdf {
+            path: source.to_string(),
+            line,
+            message: format!("content after </robot>: '{what}'"),
+        });
+    }
     let structure = |message: String| ModelError::Structure {
         path: source.to_string(),
         message,
@@ -134,16 +154,38 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
     let mut acc = Iso::identity(); // pending fixed transform since the last movable joint
     for &ji in &chain {
         let j = &robot.joints[ji];
-        let bad = |message: String| ModelError::InvalidJoint {
+        // The line of the joint's element, or of `attr` on its `<element>` if given.
+        let bad_at = |element: &str, attr: &str, message: String| ModelError::InvalidJoint {
             path: source.to_string(),
+            line: attr_line(xml, &j.name, element, attr),
             joint: j.name.clone(),
             message,
         };
+        let bad = |message: String| bad_at("", "", message);
         let origin = iso_from_xyz_rpy(j.origin.xyz.0, j.origin.rpy.0);
         if origin.translation.vector.iter().any(|v| !v.is_finite())
             || j.origin.rpy.0.iter().any(|v| !v.is_finite())
         {
-            return Err(bad("origin has a non-finite value".into()));
+            return Err(bad_at("origin", "", "origin has a non-finite value".into()));
+        }
+        let far = j.origin.xyz.0.iter().any(|v| v.abs() > MAX_ORIGIN);
+        let turned = j
+            .origin
+            .rpy
+            .0
+            .iter()
+            .any(|v| v.abs() > super::MAX_ROTATIONAL_LIMIT);
+        if far || turned {
+            return Err(bad_at(
+                "origin",
+                if far { "xyz" } else { "rpy" },
+                format!(
+                    "origin xyz {:?} rpy {:?} outside ±{MAX_ORIGIN} m / ±{:.4} rad",
+                    j.origin.xyz.0,
+                    j.origin.rpy.0,
+                    super::MAX_ROTATIONAL_LIMIT
+                ),
+            ));
         }
         let kind = match j.joint_type {
             JointType::Fixed => {
@@ -164,36 +206,59 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
             return Err(bad("mimic joints are not supported on the chain".into()));
         }
         let a = Vector3::from(j.axis.xyz.0);
-        if a.iter().any(|v| !v.is_finite()) || a.norm() <= 1e-9 {
-            return Err(bad(format!("axis {:?} is not a direction", j.axis.xyz.0)));
+        // The norm must be finite too: `1e308 1e308 0` overflows to an infinite norm and would
+        // normalise to a zero axis.
+        let norm = a.norm();
+        if a.iter().any(|v| !v.is_finite()) || !norm.is_finite() || norm <= 1e-9 {
+            return Err(bad_at(
+                "axis",
+                "xyz",
+                format!("axis {:?} is not a direction", j.axis.xyz.0),
+            ));
         }
         let axis = Unit::new_normalize(a);
-        if let Some(l) = spec.locked.iter().find(|l| l.name == j.name) {
-            acc = acc * origin * motion(kind, &axis, l.value);
-            locked.push(l.clone());
-            continue;
-        }
         let position_limits = match kind {
             JointKind::Continuous => None,
             _ => {
                 let (lo, hi) = (j.limit.lower, j.limit.upper);
-                if lo.is_nan() || hi.is_nan() || lo > hi {
-                    return Err(bad(format!("limits lower={lo} upper={hi} are not a range")));
-                }
-                if lo == f64::NEG_INFINITY && hi == f64::INFINITY {
-                    None
-                } else if lo == 0.0 && hi == 0.0 && kind == JointKind::Revolute {
-                    // URDF < 1.2 defaults missing limits to 0: a revolute joint that cannot move.
-                    return Err(bad("revolute joint without <limit lower/upper> (use type continuous, or give limits)".into()));
+                let attr = if lo.is_finite() { "upper" } else { "lower" };
+                let is_locked = spec.locked.iter().any(|l| l.name == j.name);
+                if lo == 0.0 && hi == 0.0 && kind == JointKind::Revolute {
+                    if is_locked {
+                        None
+                    } else {
+                        // URDF < 1.2 defaults missing limits to 0: a revolute joint that
+                        // cannot move.
+                        return Err(bad_at("limit", "", "revolute joint without <limit lower/upper> (use type continuous, or give limits)".into()));
+                    }
                 } else {
+                    super::check_position_limits(kind, lo, hi)
+                        .map_err(|m| bad_at("limit", attr, m))?;
                     Some([lo, hi])
                 }
             }
         };
-        let max_velocity =
-            (j.limit.velocity.is_finite() && j.limit.velocity > 0.0).then_some(j.limit.velocity);
-        let max_acceleration = (j.limit.acceleration.is_finite() && j.limit.acceleration > 0.0)
-            .then_some(j.limit.acceleration);
+        if let Some(l) = spec.locked.iter().find(|l| l.name == j.name) {
+            super::check_lock(l.value, position_limits).map_err(&bad)?;
+            acc = acc * origin * motion(kind, &axis, l.value);
+            locked.push(l.clone());
+            continue;
+        }
+        // A `velocity` (or `acceleration`) attribute that is given must be a real limit: NaN,
+        // 0 or a negative value does not silently mean "no limit".
+        let rate = |attr: &str, v: f64, max: f64| -> Result<Option<f64>, ModelError> {
+            if !has_attr(xml, &j.name, "limit", attr) && !(v.is_finite() && v > 0.0) {
+                return Ok(None);
+            }
+            super::check_rate_limit(&format!("<limit {attr}>"), v, max)
+                .map_err(|m| bad_at("limit", attr, m))?;
+            Ok(Some(v))
+        };
+        let max_velocity = rate("velocity", j.limit.velocity, super::MAX_JOINT_SPEED)?;
+        // urdf-rs does not read `acceleration` from the attribute: take it from the text.
+        let accel = attr_value(xml, &j.name, "limit", "acceleration")
+            .map_or(f64::INFINITY, |v| v.trim().parse().unwrap_or(f64::NAN));
+        let max_acceleration = rate("acceleration", accel, super::MAX_JOINT_ACCEL)?;
         joints.push(Joint {
             name: j.name.clone(),
             child_link: j.child.link.clone(),
@@ -237,4 +302,235 @@ pub(crate) fn motion(kind: JointKind, axis: &Unit<Vector3<f64>>, q: f64) -> Iso 
 
 fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// Byte range of the `<joint ... name="NAME" ...>` element (to its `</joint>`), if found.
+fn joint_range(xml: &str, name: &str) -> Option<std::ops::Range<usize>> {
+    let mut from = 0;
+    while let Some(rel) = xml[from..].find("<joint") {
+        let start = from + rel;
+        from = start + 6;
+        let after = xml[from..].chars().next();
+        if !after.is_some_and(|c| c.is_whitespace()) {
+            continue;
+        }
+        let tag_end = xml[start..].find('>').map_or(xml.len(), |e| start + e + 1);
+        let tag = &xml[start..tag_end];
+        let named = |q: char| {
+            tag.split("name").skip(1).any(|rest| {
+                let rest = rest.trim_start();
+                rest.strip_prefix('=')
+                    .map(str::trim_start)
+                    .and_then(|r| r.strip_prefix(q))
+                    .is_some_and(|r| r.starts_with(name) && r[name.len()..].starts_with(q))
+            })
+        };
+        if named('"') || named('\'') {
+            let end = if tag.ends_with("/>") {
+                tag_end
+            } else {
+                xml[tag_end..]
+                    .find("</joint>")
+                    .map_or(xml.len(), |e| tag_end + e + 8)
+            };
+            return Some(start..end);
+        }
+    }
+    None
+}
+
+/// Byte offset of `attr=` on the joint's `<element>` (`""`: the element itself; both `""`:
+/// the joint).
+fn attr_offset(xml: &str, joint: &str, element: &str, attr: &str) -> Option<usize> {
+    let r = joint_range(xml, joint)?;
+    if element.is_empty() {
+        return Some(r.start);
+    }
+    let body = &xml[r.clone()];
+    let el = body.find(&format!("<{element}")).map(|e| r.start + e);
+    let Some(el) = el else {
+        return Some(r.start);
+    };
+    if attr.is_empty() {
+        return Some(el);
+    }
+    let tag_end = xml[el..].find('>').map_or(xml.len(), |e| el + e);
+    let tag = &xml[el..tag_end];
+    let mut from = 0;
+    while let Some(p) = tag[from..].find(attr) {
+        let at = from + p;
+        from = at + attr.len();
+        let before_ok = tag[..at].ends_with(|c: char| c.is_whitespace());
+        let after_ok = tag[from..].trim_start().starts_with('=');
+        if before_ok && after_ok {
+            return Some(el + at);
+        }
+    }
+    Some(el)
+}
+
+/// 1-based line of `attr` on the joint's `<element>` (see [`attr_offset`]), 0 if not found.
+fn attr_line(xml: &str, joint: &str, element: &str, attr: &str) -> usize {
+    attr_offset(xml, joint, element, attr).map_or(0, |o| crate::line_of(xml, o))
+}
+
+/// The joint's `<element>` carries `attr`.
+fn has_attr(xml: &str, joint: &str, element: &str, attr: &str) -> bool {
+    let Some(o) = attr_offset(xml, joint, element, attr) else {
+        return false;
+    };
+    xml[o..].starts_with(attr)
+}
+
+/// Anything but whitespace and comments after the closing `</robot>`: its line and the
+/// first characters.
+fn trailing_content(xml: &str) -> Option<(usize, String)> {
+    let end = xml.rfind("</robot>")? + "</robot>".len();
+    let mut rest = &xml[end..];
+    loop {
+        let trimmed = rest.trim_start();
+        if let Some(c) = trimmed.strip_prefix("<!--") {
+            match c.find("-->") {
+                Some(e) => rest = &c[e + 3..],
+                None => break,
+            }
+        } else {
+            rest = trimmed;
+            break;
+        }
+    }
+    if rest.is_empty() {
+        return None;
+    }
+    let offset = xml.len() - rest.len();
+    Some((
+        crate::line_of(xml, offset),
+        rest.chars().take(20).collect::<String>().replace('\n', " "),
+    ))
+}
+
+/// The value of `attr` on the joint's `<element>`, if written there.
+fn attr_value(xml: &str, joint: &str, element: &str, attr: &str) -> Option<String> {
+    let o = attr_offset(xml, joint, element, attr)?;
+    let rest = xml[o..]
+        .strip_prefix(attr)?
+        .trim_start()
+        .strip_prefix('=')?;
+    let rest = rest.trim_start();
+    let q = rest.chars().next().filter(|c| *c == '"' || *c == '\'')?;
+    let body = &rest[1..];
+    body.find(q).map(|e| body[..e].to_string())
+}
+
+/// Numeric attributes of URDF elements and how many numbers each holds.
+const NUMERIC_ATTRS: [(&str, usize); 14] = [
+    ("xyz", 3),
+    ("rpy", 3),
+    ("lower", 1),
+    ("upper", 1),
+    ("velocity", 1),
+    ("effort", 1),
+    ("acceleration", 1),
+    ("damping", 1),
+    ("friction", 1),
+    ("radius", 1),
+    ("length", 1),
+    ("size", 3),
+    ("scale", 3),
+    ("multiplier", 1),
+];
+
+/// The first numeric attribute (see [`NUMERIC_ATTRS`]) whose value is not that many numbers:
+/// its line and what is wrong.
+fn bad_number(xml: &str) -> Option<(usize, String)> {
+    for (name, count) in NUMERIC_ATTRS {
+        let mut from = 0;
+        while let Some(p) = xml[from..].find(name) {
+            let at = from + p;
+            from = at + name.len();
+            if !xml[..at].ends_with(|c: char| c.is_whitespace()) {
+                continue;
+            }
+            let Some(rest) = xml[from..].trim_start().strip_prefix('=') else {
+                continue;
+            };
+            let rest = rest.trim_start();
+            let Some(q) = rest.chars().next().filter(|c| *c == '"' || *c == '\'') else {
+                continue;
+            };
+            let Some(end) = rest[1..].find(q) else {
+                continue;
+            };
+            let value = &rest[1..1 + end];
+            let parts: Vec<&str> = value.split_whitespace().collect();
+            let ok = parts.len() == count && parts.iter().all(|v| v.parse::<f64>().is_ok());
+            if !ok {
+                return Some((
+                    crate::line_of(xml, at),
+                    format!("{name}=\"{value}\": expected {count} number(s)"),
+                ));
+            }
+        }
+    }
+    None
+}
+
+/// The first tag that breaks the element nesting (a closing tag that does not match, or an
+/// element never closed): its line and what is wrong.
+fn bad_nesting(xml: &str) -> Option<(usize, String)> {
+    let mut stack: Vec<(&str, usize)> = Vec::new();
+    let mut i = 0;
+    while let Some(p) = xml[i..].find('<') {
+        let start = i + p;
+        let rest = &xml[start..];
+        if rest.starts_with("<!--") {
+            i = rest.find("-->").map_or(xml.len(), |e| start + e + 3);
+            continue;
+        }
+        let end = rest.find('>').map_or(xml.len(), |e| start + e + 1);
+        let tag = &xml[start..end];
+        i = end;
+        if tag.starts_with("<?") || tag.starts_with("<!") {
+            continue;
+        }
+        if !tag.ends_with('>') {
+            return Some((crate::line_of(xml, start), "tag not closed".into()));
+        }
+        let name_of = |t: &'_ str| -> String {
+            t.split(|c: char| c.is_whitespace() || c == '>' || c == '/')
+                .find(|w| !w.is_empty())
+                .unwrap_or("")
+                .to_string()
+        };
+        if let Some(close) = tag.strip_prefix("</") {
+            let name = name_of(close);
+            match stack.pop() {
+                Some((open, _)) if open == name => {}
+                Some((open, _)) => {
+                    return Some((
+                        crate::line_of(xml, start),
+                        format!("</{name}> closes <{open}>"),
+                    ))
+                }
+                None => {
+                    return Some((
+                        crate::line_of(xml, start),
+                        format!("</{name}> without an open element"),
+                    ))
+                }
+            }
+        } else if !tag.ends_with("/>") {
+            let name = &tag[1..];
+            let len = name
+                .find(|c: char| c.is_whitespace() || c == '>' || c == '/')
+                .unwrap_or(name.len());
+            stack.push((&name[..len], start));
+        }
+    }
+    stack.last().map(|(name, at)| {
+        (
+            crate::line_of(xml, *at),
+            format!("<{name}> is never closed"),
+        )
+    })
 }

@@ -181,6 +181,17 @@ pub enum RsiError {
         /// The attribute.
         attribute: &'static str,
     },
+    /// An axis value is outside the joint's range (with [`SessionConfig::range_margin_deg`]) or
+    /// beyond any physical axis (|x| > [`MAX_AXIS_VALUE`]): the datagram is rejected.
+    ///
+    /// [`SessionConfig::range_margin_deg`]: crate::rsi::SessionConfig::range_margin_deg
+    #[error("<{element} {attribute}=..> is outside the joint's range")]
+    OutOfRange {
+        /// The element.
+        element: Element,
+        /// The attribute.
+        attribute: &'static str,
+    },
     /// A required element is missing.
     #[error("no <{element}> element")]
     MissingElement {
@@ -226,6 +237,10 @@ pub enum RsiError {
     #[error("RSI stopped")]
     Stopped,
 }
+
+/// Largest magnitude of an axis value a datagram may carry (degrees, or mm for linear axes):
+/// 10⁶ (a thousand metres of linear axis; far beyond any rotary axis).
+pub const MAX_AXIS_VALUE: f64 = 1e6;
 
 /// A short name (tag name or attribute value) stored inline: `Copy`, no heap.
 #[derive(Clone, Copy, PartialEq, Eq, Hash)]

@@ -11,6 +11,14 @@
 //! there is nothing to echo, so no reply is sent ([`Incoming::NoReply`]); the robot counts one late
 //! reply and, with `HOLDON="1"`, keeps the last correction.
 //!
+//! **Implausible values.** A well-formed datagram whose `AIPos` (or, when it latches the start
+//! pose, `ASPos`) puts an axis outside the joint's range by more than
+//! [`SessionConfig::range_margin_deg`], or beyond [`MAX_AXIS_VALUE`] on an unlimited axis, is
+//! rejected ([`RsiError::OutOfRange`], counted in [`SessionStats::rejected_datagrams`]) and
+//! answered like a malformed one with its IPOC: the last correction ([`Incoming::HoldOn`]).
+//! The last good frame stays the controller's measurement; the pursuit goes on at the next
+//! good datagram. (Parsing already refuses non-finite numbers.)
+//!
 //! **Correction window.** The correction `AK = q − ASPos` is clamped per axis to
 //! `[window_lower_deg, window_upper_deg]` (default ±90°, like the AXISCORR object's
 //! `LowerLimA*`/`UpperLimA*` in `kuka_rsi_hw_interface`'s context), after the commanded position
@@ -26,7 +34,7 @@
 
 use super::parse::{parse_rob, RobFrame, AXIS_ATTRS};
 use super::write::{write_reply, Reply};
-use super::{Element, RsiError, TagNames, DEFAULT_DECIMALS};
+use super::{Element, RsiError, TagNames, DEFAULT_DECIMALS, MAX_AXIS_VALUE};
 use crate::model::Model;
 
 /// Configuration of a session.
@@ -50,6 +58,10 @@ pub struct SessionConfig {
     /// An IPOC step larger than this (forward or back) starts a new run `[ms]` (0: never).
     /// Keep it above the controller's `Timeout` × cycle.
     pub new_run_gap_ms: u64,
+    /// An actual (`AIPos`) or start (`ASPos`) axis value more than this outside the joint
+    /// limits rejects the datagram `[deg]` (the robot's own limit switches sit a little beyond
+    /// the software limits a model gives).
+    pub range_margin_deg: f64,
 }
 
 impl Default for SessionConfig {
@@ -63,6 +75,7 @@ impl Default for SessionConfig {
             joint_upper_rad: [f64::INFINITY; 6],
             cycle_ms: 4,
             new_run_gap_ms: 500,
+            range_margin_deg: 1.0,
         }
     }
 }
@@ -92,6 +105,11 @@ impl SessionConfig {
         if self.decimals > 9 {
             return Err(RsiError::BadConfig {
                 what: "decimals must be at most 9",
+            });
+        }
+        if !(self.range_margin_deg >= 0.0 && self.range_margin_deg <= 360.0) {
+            return Err(RsiError::BadConfig {
+                what: "range margin must be in [0, 360] deg",
             });
         }
         if self.cycle_ms == 0 {
@@ -146,6 +164,9 @@ pub struct SessionStats {
     pub limit_clamped: u64,
     /// Commands rejected because not finite (the last correction was kept).
     pub rejected: u64,
+    /// Well-formed datagrams rejected because an axis value is outside the joint's range
+    /// (answered with the last correction; the controller does not tick on them).
+    pub rejected_datagrams: u64,
     /// RSI runs seen (start-pose latches).
     pub runs: u64,
 }
@@ -246,11 +267,35 @@ impl RsiSession {
             }
             Ok(())
         });
+        // Well-formed but implausible: an axis outside its range.
+        let range = match result {
+            Ok(()) => {
+                let aspos = (!latched).then_some((Element::ASPos, &self.scratch.aspos.v));
+                [Some((Element::AIPos, &self.scratch.aipos.v)), aspos]
+                    .into_iter()
+                    .flatten()
+                    .find_map(|(element, v)| {
+                        self.out_of_range(v).map(|i| RsiError::OutOfRange {
+                            element,
+                            attribute: AXIS_ATTRS[i],
+                        })
+                    })
+            }
+            Err(_) => None,
+        };
         let ipoc = self.scratch.ipoc;
         if let Some(i) = ipoc {
             self.track_ipoc(i);
         }
         self.reply_ipoc = ipoc;
+        if let Some(error) = range {
+            self.stats.rejected_datagrams += 1;
+            self.last_error = Some(error);
+            return match ipoc {
+                Some(ipoc) => Incoming::HoldOn { error, ipoc },
+                None => Incoming::NoReply { error },
+            };
+        }
         match result {
             Ok(()) => {
                 self.stats.frames += 1;
@@ -278,6 +323,18 @@ impl RsiSession {
                 }
             }
         }
+    }
+
+    /// The first axis of `deg` outside its joint range (with the margin) or beyond
+    /// [`MAX_AXIS_VALUE`].
+    fn out_of_range(&self, deg: &[f64; 6]) -> Option<usize> {
+        let m = self.cfg.range_margin_deg;
+        (0..6).find(|&i| {
+            let v = deg[i];
+            let lo = self.cfg.joint_lower_rad[i].to_degrees() - m;
+            let hi = self.cfg.joint_upper_rad[i].to_degrees() + m;
+            !(v.is_finite() && v.abs() <= MAX_AXIS_VALUE && v >= lo && v <= hi)
+        })
     }
 
     fn track_ipoc(&mut self, ipoc: u64) {
