@@ -565,6 +565,82 @@ mod server {
         assert!(v_end < 0.05, "not at rest: {v_end} deg/s");
     }
 
+    /// Replace the value of attribute `attr` of element `<element` in a datagram.
+    fn with_attr(bytes: &[u8], element: &str, attr: &str, value: &str) -> Vec<u8> {
+        let text = std::str::from_utf8(bytes).unwrap();
+        let el = text.find(&format!("<{element}")).unwrap();
+        let at = el + text[el..].find(&format!(" {attr}=\"")).unwrap() + attr.len() + 3;
+        let end = at + text[at..].find('"').unwrap();
+        format!("{}{value}{}", &text[..at], &text[end..]).into_bytes()
+    }
+
+    #[test]
+    fn a_datagram_out_of_the_joint_range_is_rejected_counted_and_the_pursuit_goes_on() {
+        let _cpu = crate::common::heavy();
+        let scenario = scenario_with(|t| t.replace("duration = 10.0", "duration = 4.0"));
+        let opts = ServerOptions {
+            window_deg: [120.0; 6],
+            ..ServerOptions::default()
+        };
+        // The same run without and with bad datagrams in the middle: A3 = 1e308 (a finite
+        // number the parser accepts), then A5 = 300° (outside ±119°).
+        let serve = |bad: &[(usize, &str, &str)]| {
+            let mut server = RsiServer::new(&scenario, &opts).unwrap();
+            let mut sim = robot(start_deg(&scenario), 120.0);
+            let mut rob = DatagramBuf::<2048>::new();
+            let mut trace = Vec::new();
+            let mut held = Vec::new();
+            for k in 0..1000 {
+                trace.push((k as f64 * 0.004, sim.actual_deg()));
+                let good = rob.fill(|b| sim.write_datagram(b)).unwrap().to_vec();
+                let bytes = match bad.iter().find(|(at, _, _)| *at == k) {
+                    Some((_, attr, v)) => with_attr(&good, "AIPos", attr, v),
+                    None => good,
+                };
+                let before = server.session().correction_deg();
+                let reply = server.on_datagram_at(&bytes, k as f64 * 0.004);
+                let reply = reply.expect("every datagram is answered").to_vec();
+                if bad.iter().any(|(at, _, _)| *at == k) {
+                    // Answered with the last correction and this cycle's IPOC.
+                    held.push((before, server.session().correction_deg()));
+                    let ipoc = format!("<IPOC>{}</IPOC>", sim.ipoc());
+                    assert!(String::from_utf8_lossy(&reply).contains(&ipoc));
+                }
+                sim.on_reply(&reply);
+                assert_eq!(sim.end_cycle(), SimStatus::Running);
+            }
+            (tool_errors(&scenario, &trace), server.stats(), held)
+        };
+        let (clean, clean_stats, _) = serve(&[]);
+        let (errors, st, held) = serve(&[
+            (400, "A3", "1e308"),
+            (401, "A3", "1e308"),
+            (600, "A5", "300.0"),
+        ]);
+        assert_eq!(st.rejected_datagrams, 3, "{st:?}");
+        assert_eq!(clean_stats.rejected_datagrams, 0);
+        assert_eq!((st.controller_faults, st.stop_cause), (0, None), "{st:?}");
+        assert_eq!(st.malformed, 0);
+        for (before, after) in &held {
+            assert_eq!(
+                before, after,
+                "the correction changed on a rejected datagram"
+            );
+        }
+        // The pursuit went on: the tool tracks the target as in the clean run.
+        let (rms_clean, rms, max_diff, n) = compare(&clean, &errors, 3.0);
+        assert!(n > 200, "{n}");
+        assert!(
+            rms < 2e-3 && (rms - rms_clean).abs() < 1e-3,
+            "{rms} vs {rms_clean}"
+        );
+        assert!(
+            max_diff < 1e-3,
+            "|e| differs by {max_diff} m after the bad datagrams"
+        );
+        assert!(st.tracked_cycles > 900, "{st:?}");
+    }
+
     #[test]
     fn window_clamp_holds_the_robot_inside_the_window() {
         let scenario = scenario_with(|t| t);

@@ -724,3 +724,64 @@ fn sim_pipeline_delay_applies_a_correction_cycles_later() {
     };
     assert!(RobotControllerSim::new(bad).is_err());
 }
+
+#[test]
+fn a_datagram_outside_the_joint_range_is_rejected_and_answered_with_the_last_correction() {
+    let mut lim = SessionConfig::default();
+    lim.joint_lower_rad = [-3.0; 6];
+    lim.joint_upper_rad = [3.0; 6];
+    let mut s = RsiSession::new(lim).unwrap();
+    let start = [0.0, -90.0, 90.0, 0.0, 45.0, 0.0];
+    assert!(matches!(
+        s.on_datagram(&rob_with(start, start, 4)),
+        Incoming::Frame { first: true }
+    ));
+    let mut q = start.map(f64::to_radians);
+    q[0] = 0.1;
+    s.set_target_rad(&q).unwrap();
+    let corr = s.correction_deg();
+    // 1e308 deg parses (a finite decimal) but is no joint position; 171.9° + 1° margin is
+    // the edge of the ±3 rad range.
+    for (k, (axis, v)) in [(2, 1e308), (4, 300.0), (0, -173.0)]
+        .into_iter()
+        .enumerate()
+    {
+        let ipoc = 8 + 4 * k as u64;
+        // Written as text: the datagram writer refuses |x| ≥ 1e9 itself.
+        let good = String::from_utf8(rob_with(start, start, ipoc)).unwrap();
+        let el = good.find("<AIPos").unwrap();
+        let attr = format!(" {}=\"", AXIS_ATTRS[axis]);
+        let at = el + good[el..].find(&attr).unwrap() + attr.len();
+        let end = at + good[at..].find('"').unwrap();
+        let bad = format!("{}{v:e}{}", &good[..at], &good[end..]);
+        match s.on_datagram(bad.as_bytes()) {
+            Incoming::HoldOn {
+                error: RsiError::OutOfRange { element, attribute },
+                ipoc: i,
+            } => {
+                assert_eq!(
+                    (element, attribute, i),
+                    (Element::AIPos, AXIS_ATTRS[axis], ipoc)
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(s.stats().rejected_datagrams, k as u64 + 1);
+        // The last good frame stays the measurement; the reply carries the last correction.
+        assert_eq!(s.frame().unwrap().aipos.v, start);
+        assert_eq!(s.correction_deg(), corr);
+        let mut out = [0u8; 512];
+        let n = s.write_reply(&mut out).unwrap();
+        let reply = sen(&out[..n], &tags()).unwrap();
+        assert_eq!(reply.ipoc, Some(ipoc));
+        assert!((reply.axis_corr.v[0] - corr[0]).abs() < 1e-6, "{reply:?}");
+    }
+    assert_eq!(s.stats().malformed, 0);
+    // A good datagram after them is a frame again.
+    let mut near = start;
+    near[0] = 171.0;
+    assert!(matches!(
+        s.on_datagram(&rob_with(near, start, 40)),
+        Incoming::Frame { first: false }
+    ));
+}
