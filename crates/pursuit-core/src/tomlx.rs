@@ -141,7 +141,10 @@ mod tests {
 
     #[test]
     fn exact_refuses_other_lengths() {
-        assert!(toml::from_str::<T>("a = [1, 2, 3]").is_ok());
+        assert_eq!(
+            toml::from_str::<T>("a = [1, 2, 3]").unwrap().a.0,
+            [1.0, 2.0, 3.0]
+        );
         for bad in ["a = [1, 2, 3, 4]", "a = [1, 2]"] {
             let e = toml::from_str::<T>(bad).unwrap_err();
             assert!(e.message().contains("exactly 3 values"), "{e}");

@@ -1746,7 +1746,7 @@ fn parse_csv(text: &str) -> Result<SampleLaw, (usize, CsvProblem)> {
             ] {
                 let line = row_lines.get(row).copied().unwrap_or(last_line);
                 for (what, value, limit) in [(NAMES[c][0], first, l1), (NAMES[c][1], second, l2)] {
-                    if !(value.abs() <= limit) {
+                    if value.is_nan() || value.abs() > limit {
                         return Err((line, CsvProblem::Derivative { what, value, limit }));
                     }
                 }

@@ -247,7 +247,8 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
         // A `velocity` (or `acceleration`) attribute that is given must be a real limit: NaN,
         // 0 or a negative value does not silently mean "no limit".
         let rate = |attr: &str, v: f64, max: f64| -> Result<Option<f64>, ModelError> {
-            if !has_attr(xml, &j.name, "limit", attr) && !(v.is_finite() && v > 0.0) {
+            let given = has_attr(xml, &j.name, "limit", attr);
+            if !(given || v.is_finite() && v > 0.0) {
                 return Ok(None);
             }
             super::check_rate_limit(&format!("<limit {attr}>"), v, max)

@@ -727,10 +727,12 @@ fn sim_pipeline_delay_applies_a_correction_cycles_later() {
 
 #[test]
 fn a_datagram_outside_the_joint_range_is_rejected_and_answered_with_the_last_correction() {
-    let mut lim = SessionConfig::default();
-    lim.joint_lower_rad = [-3.0; 6];
-    lim.joint_upper_rad = [3.0; 6];
-    let mut s = RsiSession::new(lim).unwrap();
+    let mut s = RsiSession::new(SessionConfig {
+        joint_lower_rad: [-3.0; 6],
+        joint_upper_rad: [3.0; 6],
+        ..SessionConfig::default()
+    })
+    .unwrap();
     let start = [0.0, -90.0, 90.0, 0.0, 45.0, 0.0];
     assert!(matches!(
         s.on_datagram(&rob_with(start, start, 4)),
