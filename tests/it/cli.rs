@@ -93,7 +93,7 @@ fn bad_robot_inputs_give_one_line_and_exit_2() {
     .unwrap();
     let (bu, bt) = (bad_urdf.to_str().unwrap(), bad_toml.to_str().unwrap());
     assert_bad_input(&["robot", "show", "kr99"], "unknown robot 'kr99'");
-    assert_bad_input(&["robot", "show", bu], "bad.urdf: malformed URDF");
+    assert_bad_input(&["robot", "show", bu], "bad.urdf:1: malformed URDF");
     assert_bad_input(&["robot", "show", bt], "bad.toml:4:");
     assert_bad_input(
         &["robot", "show", "/nonexistent/x.urdf"],

@@ -243,7 +243,7 @@ fn bad_scenarios_name_file_line_and_key() {
         (write("expr.toml", "[robot]\npreset = \"kr30-3-transport\"\n[target]\nposition = [\"1.2\", \"0.3*x\", \"0.5\"]\n"), "expr.toml:4: [target] position[1]"),
         (write("q.toml", &format!("{base}[initial]\nq = [0.0, 0.1]\n")), "q.toml:6: [initial] q: expected 3 values"),
         (write("lam.toml", &format!("{base}[controller]\nlambda = {{ mode = \"adaptive\", min = 5.0, max = 2.0, rate = 80.0 }}\n")), "lambda: need 0 < min"),
-        (write("drive.toml", &format!("{base}[drive]\nmodel = \"servo2\"\nT = -0.01\nzeta = 0.5\n")), "[drive] drive of joint 0: T = -0.01"),
+        (write("drive.toml", &format!("{base}[drive]\nmodel = \"servo2\"\nT = -0.01\nzeta = 0.5\n")), "drive.toml:7: [drive] T: -0.01 s is outside"),
         (write("far.toml", "[robot]\npreset = \"kr30-3-transport\"\n[target]\nposition = [\"9.0\", \"0\", \"0.5\"]\n"), "out of reach"),
         (write("preset.toml", "[robot]\npreset = \"kr99\"\n[target]\nposition = [\"1\", \"0\", \"0.5\"]\n"), "unknown robot 'kr99'"),
     ];

@@ -1315,14 +1315,8 @@ fn resolve(
     )?;
     let rms_from = match s.rms_from {
         None => None,
-        Some(v) => Some(in_range(
-            v,
-            0.0,
-            duration,
-            false,
-            "sim.rms_from",
-            "s (the duration)",
-        )?),
+        // (After the end it gives an empty window: `null` in summary.json.)
+        Some(v) => Some(in_range(v, 0.0, MAX_DURATION, false, "sim.rms_from", "s")?),
     };
 
     // [initial]

@@ -194,10 +194,10 @@ fn loc(path: &str, line: &usize) -> String {
     }
 }
 
-/// Largest position limit magnitude of a rotational joint `[rad]`: two turns each way. A
-/// larger value is a unit mistake (degrees) or a stand-in for "no limit" (use a continuous
-/// joint for that).
-pub const MAX_ROTATIONAL_LIMIT: f64 = 4.0 * std::f64::consts::PI;
+/// Largest position limit magnitude of a rotational joint `[rad]`, and of angles in model and
+/// scenario files: four turns each way (25.1 rad). A larger value is a unit mistake (limits in
+/// degrees: 185 rad) or a stand-in for "no limit" (use a continuous joint for that).
+pub const MAX_ROTATIONAL_LIMIT: f64 = 8.0 * std::f64::consts::PI;
 /// Largest position limit magnitude of a prismatic joint `[m]`.
 pub const MAX_PRISMATIC_LIMIT: f64 = 100.0;
 /// Largest joint speed a model or scenario may give `[rad/s]` or `[m/s]`: no arm joint comes
@@ -234,7 +234,7 @@ pub fn check_position_limits(kind: JointKind, lo: f64, hi: f64) -> Result<(), St
             num(lo),
             num(hi),
             if kind.is_rotational() {
-                "rad (two turns)"
+                "rad (four turns)"
             } else {
                 "m"
             }
