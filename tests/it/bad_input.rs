@@ -70,6 +70,65 @@ duration = 0.5
 step = 0.0005
 "#;
 
+/// Scenario C: the measured-target mode (camera measurements, Kalman estimator).
+const BASE_C: &str = r#"[robot]
+preset = "kr30-3-transport"
+[target]
+position = ["0.25*sin(0.5*t) + 1.25", "-0.3*t + 1.5", "0.3"]
+[measurement]
+rate = 30.0
+latency = 0.05
+jitter = 0.01
+noise_pos = 0.001
+noise_rot = 0.001
+seed = 1
+dropouts = [{ start = 0.2, duration = 0.1 }]
+drop_probability = 0.1
+start = 0.0
+[estimator]
+kind = "kalman"
+q = 0.001
+q_rot = 0.025
+gate_chi2 = 16.27
+timeout = 0.2
+hold = 0.8
+reinit_after = 5
+reacquire_blend = 0.5
+[initial]
+offset = [0.0, 0.0, 0.8]
+[controller]
+period = 0.004
+lambda = { mode = "fixed", value = 12.0 }
+stop_decel = 2.0
+[sim]
+duration = 0.5
+"#;
+
+/// Scenario D: the target on a conveyor belt.
+const BASE_D: &str = r#"[robot]
+preset = "kr30-3-transport"
+[target]
+position = ["1.3", "-0.4", "0.3"]
+[conveyor]
+direction = [0.0, 1.0, 0.0]
+speed = { mean = 0.25, amplitude = 0.05, frequency = 0.5 }
+encoder_resolution = 1e-5
+encoder_rate = 1000.0
+encoder_latency = 0.002
+trigger_time = 0.2
+camera_latency = 0.05
+noise_pos = 0.001
+seed = 7
+[initial]
+offset = [0.0, 0.0, 0.3]
+[controller]
+period = 0.004
+lambda = { mode = "fixed", value = 12.0 }
+[sim]
+duration = 0.5
+step = 0.0004
+"#;
+
 /// A DH table (standard convention).
 const BASE_DH: &str = r#"name = "dh3"
 convention = "standard"
@@ -293,9 +352,8 @@ fn toml_mutations(base: &str, kind: Kind, corpus: &mut Vec<Case>) {
         for r in numbers(line, eq + 1) {
             let sk = subkey(line, r.start);
             let mut values = vec!["nan", "inf", "-inf", "1e308", "\"x\""];
-            // 1e308 is a legal (if silly) DH sign? No: sign must be ±1; a theta of 1e308 is
-            // refused by the angle bound. Every key refuses it.
-            if POSITIVE.contains(&sk.as_str()) || POSITIVE.contains(&key.as_str()) {
+            // Every key refuses 1e308 (a bound on each, e.g. a DH theta by the angle bound).
+            if POSITIVE.contains(&sk.as_str()) {
                 values.extend(["0", "-1"]);
             } else if NON_NEGATIVE.contains(&sk.as_str()) {
                 values.push("-1");
@@ -769,6 +827,8 @@ fn corpus() -> (Vec<Case>, Vec<Case>) {
     let mut generated = Vec::new();
     toml_mutations(BASE_A, Kind::Scenario, &mut generated);
     toml_mutations(BASE_B, Kind::Scenario, &mut generated);
+    toml_mutations(BASE_C, Kind::Scenario, &mut generated);
+    toml_mutations(BASE_D, Kind::Scenario, &mut generated);
     toml_mutations(BASE_DH, Kind::Dh, &mut generated);
     urdf_mutations(&mut generated);
     csv_mutations(&mut generated);
@@ -784,7 +844,7 @@ fn the_base_inputs_load() {
     let opts = LoadOptions {
         base_dir: dir.clone(),
     };
-    for base in [BASE_A, BASE_B] {
+    for base in [BASE_A, BASE_B, BASE_C, BASE_D] {
         Scenario::from_str(base, "scenario.toml", "base", &opts).unwrap();
     }
     Model::from_dh_toml_str(BASE_DH, "robot.toml", &ChainSpec::default()).unwrap();

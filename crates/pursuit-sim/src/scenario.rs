@@ -74,6 +74,114 @@ pub const MAX_TARGET_DISTANCE: f64 = 1e4;
 /// Largest initial offset component `[m]`.
 pub const MAX_OFFSET: f64 = 100.0;
 
+/// Physical ranges of the measured-target keys, `(table, key, lower, upper, lower open)`;
+/// their own validation (`measurement.rs`, `measured.rs`) checks signs and consistency.
+const MEASURED_RANGES: &[(&str, &str, f64, f64, bool)] = &[
+    ("measurement", "rate", 0.0, 1e4, true),
+    ("measurement", "latency", 0.0, 10.0, false),
+    ("measurement", "jitter", 0.0, 10.0, false),
+    ("measurement", "noise_pos", 0.0, 1.0, false),
+    ("measurement", "noise_rot", 0.0, std::f64::consts::PI, false),
+    ("measurement", "start", 0.0, MAX_DURATION, false),
+    ("measurement.dropouts", "start", 0.0, MAX_DURATION, false),
+    ("measurement.dropouts", "duration", 0.0, MAX_DURATION, true),
+    ("estimator", "q", 0.0, 1e6, true),
+    ("estimator", "q_rot", 0.0, 1e6, true),
+    ("estimator", "noise_pos", 0.0, 1.0, false),
+    ("estimator", "noise_rot", 0.0, std::f64::consts::PI, false),
+    ("estimator", "gate_chi2", 0.0, 1e6, true),
+    ("estimator", "bandwidth", 0.0, 1e4, true),
+    ("estimator", "period", 0.0, 10.0, true),
+    ("estimator", "gate_sigmas", 0.0, 1e3, true),
+    ("estimator", "timeout", 0.0, 3600.0, true),
+    ("estimator", "hold", 0.0, 3600.0, false),
+    ("estimator", "reacquire_blend", 0.0, 60.0, false),
+    ("conveyor", "speed", -100.0, 100.0, false),
+    ("conveyor", "encoder_resolution", 0.0, 1.0, true),
+    ("conveyor", "encoder_rate", 0.0, 1e6, true),
+    ("conveyor", "encoder_latency", 0.0, 10.0, false),
+    ("conveyor", "trigger_time", 0.0, MAX_DURATION, false),
+    ("conveyor", "camera_latency", 0.0, 10.0, false),
+    ("conveyor", "noise_pos", 0.0, 1.0, false),
+    ("conveyor", "noise_rot", 0.0, std::f64::consts::PI, false),
+    ("conveyor.speed", "mean", -100.0, 100.0, false),
+    ("conveyor.speed", "amplitude", -100.0, 100.0, false),
+    ("conveyor.speed", "frequency", 0.0, 1e3, false),
+    (
+        "controller",
+        "stop_decel",
+        0.0,
+        pursuit_core::model::MAX_JOINT_ACCEL,
+        true,
+    ),
+    ("controller", "baseline_gain", 0.0, MAX_LAMBDA, true),
+];
+
+/// The keys of [`MEASURED_RANGES`] within their ranges, and `[conveyor] direction` of exactly
+/// three values.
+fn check_measured_ranges(
+    text: &str,
+    at: &dyn Fn(&str, String) -> ScenarioError,
+) -> Result<(), ScenarioError> {
+    let Ok(doc) = toml::from_str::<toml::Table>(text) else {
+        return Ok(());
+    };
+    let number = |v: &toml::Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
+    for &(table, key, lo, hi, open_lo) in MEASURED_RANGES {
+        // The table (or each table of an array of them, e.g. `dropouts`).
+        let mut parts = table.split('.');
+        let mut cur: Option<&toml::Value> = parts.next().and_then(|t| doc.get(t));
+        for p in parts {
+            cur = cur.and_then(|c| c.get(p));
+        }
+        let tables: Vec<(String, &toml::Value)> = match cur {
+            Some(toml::Value::Array(a)) => a
+                .iter()
+                .enumerate()
+                .map(|(i, t)| (format!("{table}[{i}]"), t))
+                .collect(),
+            Some(t) => vec![(table.to_string(), t)],
+            None => vec![],
+        };
+        for (path, t) in tables {
+            let Some(v) = t.get(key).and_then(number) else {
+                continue;
+            };
+            let ok = v.is_finite() && (if open_lo { v > lo } else { v >= lo }) && v <= hi;
+            if !ok {
+                let full = format!("{path}.{key}");
+                return Err(at(
+                    &full,
+                    format!(
+                        "{}: {} is outside {}{}, {}]",
+                        describe_path(&full),
+                        num(v),
+                        if open_lo { "(" } else { "[" },
+                        num(lo),
+                        num(hi)
+                    ),
+                ));
+            }
+        }
+    }
+    if let Some(d) = doc
+        .get("conveyor")
+        .and_then(|c| c.get("direction"))
+        .and_then(|d| d.as_array())
+    {
+        if d.len() != 3 {
+            return Err(at(
+                "conveyor.direction",
+                format!(
+                    "[conveyor] direction: invalid length {}, expected exactly 3 values",
+                    d.len()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// λ values within (0, [`MAX_LAMBDA`]], the rate within (0, [`MAX_LAMBDA_RATE`]].
 fn check_lambda_range(p: &LambdaPolicy) -> Result<(), String> {
     let named: Vec<(&str, f64)> = match p {
@@ -1298,6 +1406,7 @@ fn resolve(
         None
     };
 
+    check_measured_ranges(text, &at)?;
     let measured = crate::measured::resolve(
         text,
         source,
