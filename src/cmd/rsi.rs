@@ -137,9 +137,11 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
             a.first_timeout
         );
     }
-    if !(a.stop_decel > 0.0 && a.stop_decel.is_finite()) {
+    // At most the models' largest joint acceleration (10⁴ rad/s²), in deg/s².
+    let max_decel = pursuit_core::model::MAX_JOINT_ACCEL.to_degrees();
+    if !(a.stop_decel > 0.0 && a.stop_decel <= max_decel) {
         bail!(
-            "--stop-decel: must be positive and finite, got {}",
+            "--stop-decel: must be in (0, {max_decel:.0}] deg/s², got {}",
             a.stop_decel
         );
     }

@@ -726,6 +726,19 @@ fn issue_cases(corpus: &mut Vec<Case>) {
         "<limit lower=\"-2\" upper=\"2\" velocity=\"2\" effort=\"100\">\n  </joint>\n  <joint name=\"j3\"",
         &[&["robot.urdf:20:"], &["</joint>"]],
     ));
+    corpus.push(urdf(
+        "<parent link=\"l1\"/>",
+        "<parent link=\"nope\"/>",
+        &[
+            &["robot.urdf:15:"],
+            &["joint 'j2'", "undefined link 'nope'"],
+        ],
+    ));
+    corpus.push(urdf(
+        "<child link=\"tip\"/>",
+        "<child link=\"l2\"/>",
+        &[&["robot.urdf:23:"], &["joint 'j3'", "child of two joints"]],
+    ));
     // CSV: rows 1e-15 s apart.
     corpus.push(case(
         "CSV rows 1e-15 s apart".into(),
@@ -956,6 +969,27 @@ fn bad_cli_flags_exit_2_with_one_line() {
             "robot.urdf:14: joint 'j2': locked at 5 outside",
         ),
     ];
+    let scenario =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/rsi_kr30.toml");
+    let rsi = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = ["rsi", "--listen", "127.0.0.1:0", "--robot", "kr30-3"]
+            .map(String::from)
+            .to_vec();
+        v.push("--scenario".into());
+        v.push(scenario.to_str().unwrap().into());
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let mut cases = cases;
+    cases.extend([
+        (rsi(&["--stop-decel", "1e308"]), "--stop-decel: must be in"),
+        (rsi(&["--stop-decel", "NaN"]), "--stop-decel: must be in"),
+        (
+            rsi(&["--window-deg", "1,2,3"]),
+            "--window-deg: expected 1 or 6 values",
+        ),
+        (rsi(&["--window-deg", "inf"]), "--window-deg: value 1 'inf'"),
+    ]);
     for (args, needle) in &cases {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         assert_bad_input(&args, needle);

@@ -40,22 +40,31 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
 
     // child link -> index of the joint that moves it
     let mut parent_joint: HashMap<&str, usize> = HashMap::new();
+    // An error about joint `j`, at the line of its `<element>`.
+    let joint_err = |j: &urdf_rs::Joint, element: &str, message: String| ModelError::InvalidJoint {
+        path: source.to_string(),
+        line: attr_line(xml, &j.name, element, "link"),
+        joint: j.name.clone(),
+        message,
+    };
     for (i, j) in robot.joints.iter().enumerate() {
         if parent_joint.insert(j.child.link.as_str(), i).is_some() {
-            return Err(structure(format!(
-                "link '{}' is the child of two joints",
-                j.child.link
-            )));
+            return Err(joint_err(
+                j,
+                "child",
+                format!("link '{}' is the child of two joints", j.child.link),
+            ));
         }
     }
     let link_names: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
     for j in &robot.joints {
-        for l in [&j.parent.link, &j.child.link] {
+        for (element, l) in [("parent", &j.parent.link), ("child", &j.child.link)] {
             if !link_names.contains(&l.as_str()) {
-                return Err(structure(format!(
-                    "joint '{}' refers to undefined link '{l}'",
-                    j.name
-                )));
+                return Err(joint_err(
+                    j,
+                    element,
+                    format!("refers to undefined link '{l}'"),
+                ));
             }
         }
     }
