@@ -122,6 +122,7 @@ const MEASURED_RANGES: &[(&str, &str, f64, f64, bool)] = &[
 fn check_measured_ranges(
     text: &str,
     at: &dyn Fn(&str, String) -> ScenarioError,
+    upper_only: bool,
 ) -> Result<(), ScenarioError> {
     let Ok(doc) = toml::from_str::<toml::Table>(text) else {
         return Ok(());
@@ -147,7 +148,8 @@ fn check_measured_ranges(
             let Some(v) = t.get(key).and_then(number) else {
                 continue;
             };
-            let ok = v.is_finite() && (if open_lo { v > lo } else { v >= lo }) && v <= hi;
+            let above = if open_lo { v > lo } else { v >= lo };
+            let ok = v.is_finite() && (upper_only || above) && v <= hi;
             if !ok {
                 let full = format!("{path}.{key}");
                 return Err(at(
@@ -1406,7 +1408,10 @@ fn resolve(
         None
     };
 
-    check_measured_ranges(text, &at)?;
+    // Upper bounds first (a huge rate would otherwise be reported as too many samples in
+    // flight at the latency's line); the lower bounds after the mode's own, more specific
+    // checks of signs.
+    check_measured_ranges(text, &at, true)?;
     let measured = crate::measured::resolve(
         text,
         source,
@@ -1422,6 +1427,7 @@ fn resolve(
             stop_decel: c.stop_decel.as_ref(),
         },
     )?;
+    check_measured_ranges(text, &at, false)?;
     let rms_from = match s.rms_from {
         None => None,
         // (After the end it gives an empty window: `null` in summary.json.)
