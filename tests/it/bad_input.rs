@@ -996,3 +996,65 @@ fn bad_cli_flags_exit_2_with_one_line() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn outputs_never_carry_inf_or_nan() {
+    let _cpu = crate::common::heavy();
+    // The RSI soak scenario shortened: a discrete 6-D pose task (where row 0 had sigma_min =
+    // inf and e_rot could be NaN).
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/rsi_kr30_soak.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let text = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("duration") {
+                "duration = 0.5"
+            } else {
+                l
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let opts = LoadOptions {
+        base_dir: path.parent().unwrap().to_path_buf(),
+    };
+    let scenario = Scenario::from_str(&text, "soak.toml", "soak", &opts).unwrap();
+    let dir = temp_dir("outputs");
+    let summary = pursuit_sim::output::run_to_dir(&scenario, &dir).unwrap();
+    assert!(!summary.diverged, "{summary:?}");
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let header: Vec<&str> = trace.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    for (i, row) in trace.lines().skip(1).enumerate() {
+        for cell in row.split(',') {
+            let lower = cell.to_ascii_lowercase();
+            assert!(
+                !lower.contains("inf") && !lower.contains("nan"),
+                "row {i}: {row}"
+            );
+        }
+        let cells: Vec<&str> = row.split(',').collect();
+        // σ_min is undefined before the first tick (an empty cell), then a number; e_rot
+        // is always a number.
+        assert_eq!(cells[col("sigma_min")].is_empty(), i == 0, "row {i}: {row}");
+        cells[col("e_rot")].parse::<f64>().unwrap();
+    }
+    let json = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    for key in [
+        "final_error_m",
+        "min_singular_value",
+        "lambda_used_min",
+        "lambda_used_max",
+        "orientation_final_error_rad",
+        "max_joint_speed",
+    ] {
+        assert!(
+            v[key].as_f64().is_some_and(f64::is_finite),
+            "{key}: {}",
+            v[key]
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
