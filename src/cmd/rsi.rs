@@ -141,9 +141,11 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
             a.first_timeout
         );
     }
-    if !(a.stop_decel > 0.0 && a.stop_decel.is_finite()) {
+    // At most the models' largest joint acceleration (10⁴ rad/s²), in deg/s².
+    let max_decel = pursuit_core::model::MAX_JOINT_ACCEL.to_degrees();
+    if !(a.stop_decel > 0.0 && a.stop_decel <= max_decel) {
         bail!(
-            "--stop-decel: must be positive and finite, got {}",
+            "--stop-decel: must be in (0, {max_decel:.0}] deg/s², got {}",
             a.stop_decel
         );
     }
@@ -361,11 +363,12 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
     }
     let stats = server.stats();
     eprintln!(
-        "pursuit rsi: {exit}: {} cycles, {} late replies, {} malformed; reply latency p50 {:.0} \
-         us, p99 {:.0} us, max {:.0} us; robot Delay {}",
+        "pursuit rsi: {exit}: {} cycles, {} late replies, {} malformed, {} rejected (out of \
+         range); reply latency p50 {:.0} us, p99 {:.0} us, max {:.0} us; robot Delay {}",
         stats.cycles,
         stats.late_replies,
         stats.malformed,
+        stats.rejected_datagrams,
         stats.reply_latency_p50_us,
         stats.reply_latency_p99_us,
         stats.reply_latency_max_us,
