@@ -999,7 +999,6 @@ fn bad_cli_flags_exit_2_with_one_line() {
 
 #[test]
 fn outputs_never_carry_inf_or_nan() {
-    let _cpu = crate::common::heavy();
     // The RSI soak scenario shortened: a discrete 6-D pose task (where row 0 had sigma_min =
     // inf and e_rot could be NaN).
     let path =

@@ -890,7 +890,6 @@ mod server {
 
     #[test]
     fn a_datagram_out_of_the_joint_range_is_rejected_counted_and_the_pursuit_goes_on() {
-        let _cpu = crate::common::heavy();
         let scenario = scenario_with(|t| t.replace("duration = 10.0", "duration = 4.0"));
         let opts = ServerOptions {
             window_deg: [120.0; 6],
