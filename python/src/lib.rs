@@ -274,6 +274,13 @@ impl TraceSink for Columns {
         self.rows
             .extend(s.target.iter().chain(s.tool.iter()).copied());
         self.rows.push(s.sigma_min);
+        // As trace.csv: a value that is not finite is undefined (an empty cell there, NaN here).
+        let start = self.rows.len() - self.names.len();
+        for v in &mut self.rows[start..] {
+            if !v.is_finite() {
+                *v = f64::NAN;
+            }
+        }
         Ok(())
     }
 }
