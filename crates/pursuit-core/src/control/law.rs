@@ -8,10 +8,15 @@
 //! ```
 //!
 //! For a position task `J` is the 3 linear rows; for a pose task the orientation error is the
-//! rotation vector `log(R_d·R_fᵀ)` and `ė_θ = ω_d − ω_f`. `J⁺_μ = Jᵀ(JJᵀ + μ²I)⁻¹`: with `μ = 0`
-//! and a square `J` this is exactly `J⁻¹`; the damping `μ` rises smoothly from 0 as the smallest
-//! singular value `σ_min` of `J` falls below `sigma_threshold` (`μ² = μ²_max·(1 − (σ/σ₀)²)`),
-//! so `q̈` stays continuous through singular configurations.
+//! rotation vector `log(R_d·R_fᵀ)` and `ė_θ = ω_d − ω_f`. `J⁺_μ = Jᵀ(JJᵀ + μ²)⁻¹` acts per
+//! singular direction of `J`: away from singularities (every σᵢ ≥ `sigma_threshold`) and with a
+//! reachable error it is exactly `J⁻¹` (a Cholesky solve); along a direction whose singular value
+//! σᵢ falls below σ₀ the damping rises smoothly from 0 (`μᵢ² = μ²_max·(1 − (σᵢ/σ₀)²)`) and the
+//! Cartesian demand there fades as `(σᵢ/σ₀)²`, while the regular directions keep the full demand
+//! — so `q̈` stays continuous through singular configurations and an exactly singular start
+//! moves at once. An error that no bounded joint motion can remove along a direction (an
+//! unreachable target) is shortened there (see [`LawParams::reach_angle`]), so the arm comes to
+//! rest at the workspace boundary.
 
 use nalgebra::{Cholesky, SMatrix, SVector, Vector3, Vector6};
 
@@ -66,9 +71,25 @@ pub struct LawParams {
     /// Position error beyond which the target counts as out of reach `[m]`: the error is
     /// clamped to this length and the feed-forward dropped (∞ = never, the paper's law).
     pub max_error: f64,
-    /// Fade the Cartesian demand as `(σ_min/σ₀)²` below `σ₀` (MoveIt Servo's singularity
-    /// slowdown, at the acceleration level).
+    /// Fade the Cartesian demand along each singular direction whose singular value `σᵢ` is
+    /// below `σ₀` as `(σᵢ/σ₀)²` (MoveIt Servo's singularity slowdown, at the acceleration level,
+    /// in the weak directions only: the regular directions keep the full demand).
     pub singularity_slowdown: bool,
+    /// `δ` `[rad]`: along a singular direction `uᵢ` (singular value `σᵢ`) an error component
+    /// larger than `σᵢ·δ` — more than `δ` of joint motion by the linearised law — counts as
+    /// out of reach in that direction: the target's pull there (error, velocity, acceleration)
+    /// is scaled down to that size, so the arm comes to rest at the workspace boundary instead
+    /// of being driven ever harder (∞ = never, the paper's law). Default π.
+    pub reach_angle: f64,
+    /// `E₀` `[m, rad]`: once the target is out of reach in some direction (see `reach_angle`),
+    /// the error the law regulates is shortened towards this length (its direction kept), so
+    /// that a far target does not stiffen the loop. Default 0.05.
+    pub reach_error: f64,
+    /// `σ_r` `[m]`: below this singular value the joint motion the law may plan along a direction
+    /// shrinks as `δ·(σ/σ_r)²`: near a singularity only a higher-order piece of an error along
+    /// the weak direction is reachable (for a stretched elbow ≈ σ²/2κ, κ the curvature), and a
+    /// larger pull there throws the arm through the singular configuration. Default 0.3.
+    pub reach_sigma: f64,
 }
 
 /// The secondary task, projected into the null space of the task Jacobian (and, near a
@@ -103,6 +124,9 @@ impl Default for LawParams {
             nullspace: Nullspace::default(),
             singularity_slowdown: true,
             max_error: f64::INFINITY,
+            reach_angle: std::f64::consts::PI,
+            reach_error: 0.05,
+            reach_sigma: 0.3,
         }
     }
 }
@@ -296,16 +320,28 @@ pub fn finish(
     // the feed-forward dropped: the tool is regulated towards the target, with the tool velocity
     // damped, instead of being driven at an ever larger demand.
     let e_norm = p.error.fixed_rows::<3>(0).norm();
-    let commanded = if e_norm > params.max_error {
+    let mut damp = -p.tool_velocity * k1;
+    if m == 3 {
+        damp.fixed_rows_mut::<3>(3).fill(0.0);
+    }
+    let (commanded, pull, error) = if e_norm > params.max_error {
         let scale = params.max_error / e_norm;
         let tool_v = p.tool_velocity;
         let mut ed = -tool_v;
         if m == 3 {
             ed.fixed_rows_mut::<3>(3).fill(0.0);
         }
-        ed * k1 + p.error * (k2 * scale)
+        (
+            ed * k1 + p.error * (k2 * scale),
+            p.error * (k2 * scale),
+            p.error * scale,
+        )
     } else {
-        p.feed_forward + p.error_dot * k1 + p.error * k2
+        (
+            p.feed_forward + p.error_dot * k1 + p.error * k2,
+            p.feed_forward + p.target_velocity * k1 + p.error * k2,
+            p.error,
+        )
     };
     // Secondary acceleration z, projected: q̈ = z + J⁺(b − J z) = J⁺b + (I − J⁺J) z. For a
     // redundant task (I − J⁺J) is the null space; for a square task it vanishes while J is
@@ -324,22 +360,24 @@ pub fn finish(
         }
     }
     let z_vec = SVector::<f64, MAX_DOF>::from_column_slice(&z);
-    let mut b_drift = -p.jdot_qd - j * z_vec;
-    let mut b_task = commanded;
-    for r in m..6 {
-        b_drift[r] = 0.0;
-        b_task[r] = 0.0;
-    }
-    let (y, sigma_min, damping) =
-        solve_damped(j, m, &b_drift, &b_task, params, &mut state.sigma_vector)?;
-    // Singularity slowdown: below σ₀ the Cartesian demand fades as (σ_min/σ₀)², so the arm
-    // comes to rest at an unreachable boundary instead of being driven through it.
-    let s0 = params.sigma_threshold;
-    let slowdown = if params.singularity_slowdown && s0 > 0.0 && sigma_min < s0 {
-        (sigma_min / s0).powi(2)
-    } else {
-        1.0
+    let mut rhs = TaskRhs {
+        drift: -p.jdot_qd - j * z_vec,
+        commanded,
+        pull,
+        damp,
+        error,
+        attenuate: true,
     };
+    for r in m..6 {
+        rhs.drift[r] = 0.0;
+        rhs.commanded[r] = 0.0;
+        rhs.pull[r] = 0.0;
+        rhs.damp[r] = 0.0;
+        rhs.error[r] = 0.0;
+    }
+    // The singularity slowdown and the reach limit act per singular direction inside the solve
+    // (see `solve_rows`): the regular directions keep the full demand.
+    let (y, sigma_min, damping) = solve_task(j, m, &rhs, params, &mut state.sigma_vector)?;
     let mut qdd = [0.0; MAX_DOF];
     let mut qdd_drift = [0.0; MAX_DOF];
     let mut qdd_task = [0.0; MAX_DOF];
@@ -348,8 +386,8 @@ pub fn finish(
     for c in 0..n {
         let (d, t) = (z[c] + jty[(c, 0)], jty[(c, 1)]);
         qdd_drift[c] = d;
-        qdd_task[c] = t * slowdown;
-        qdd[c] = d + t * slowdown;
+        qdd_task[c] = t;
+        qdd[c] = d + t;
     }
     if qdd.iter().any(|v| !v.is_finite()) {
         return Err(LawError::Singular);
@@ -367,8 +405,9 @@ pub fn finish(
     })
 }
 
-/// Solve `(JJᵀ + μ²I) [y₀ y₁] = [b₀ b₁]` on the first `m` rows, choosing `μ` from `σ_min(J)`.
-/// Returns `([y₀ y₁], σ_min, μ)`.
+/// Solve `(JJᵀ + μ²I) [y₀ y₁] = [b₀ b₁]` on the first `m` rows, the damping `μ` chosen per
+/// singular direction from its singular value (regular directions undamped). Returns
+/// `([y₀ y₁], σ_min, μ at σ_min)`.
 pub(crate) fn solve_damped(
     j: &SMatrix<f64, 6, MAX_DOF>,
     m: usize,
@@ -377,78 +416,250 @@ pub(crate) fn solve_damped(
     params: &LawParams,
     warm: &mut Option<Vector6<f64>>,
 ) -> Result<(SMatrix<f64, 6, 2>, f64, f64), LawError> {
+    let rhs = TaskRhs {
+        drift: *b0,
+        commanded: *b1,
+        pull: *b1,
+        damp: Vector6::zeros(),
+        error: Vector6::zeros(),
+        attenuate: false,
+    };
     if m == 3 {
-        solve_rows::<3>(j, b0, b1, params, warm)
+        solve_rows::<3>(j, &rhs, params, warm)
     } else {
-        solve_rows::<6>(j, b0, b1, params, warm)
+        solve_rows::<6>(j, &rhs, params, warm)
     }
 }
 
+/// The right-hand sides of the law's solve: the drift `b₀ = −J̇q̇ − J·z` and the Cartesian
+/// demand `b₁ = commanded = pull + damp`, split into the target's pull
+/// (`r̈_d + k1·ṙ_d + k2·e`) and the tool-velocity damping (`−k1·ṙ_f`) for the per-direction
+/// treatment of weak directions.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct TaskRhs {
+    pub drift: Vector6<f64>,
+    pub commanded: Vector6<f64>,
+    pub pull: Vector6<f64>,
+    pub damp: Vector6<f64>,
+    pub error: Vector6<f64>,
+    /// Apply the singularity slowdown and the reach limit (the law); false: damped solve only
+    /// (the baseline servo).
+    pub attenuate: bool,
+}
+
+/// Solve with the law's rhs on `m` rows (see [`solve_rows`]).
+fn solve_task(
+    j: &SMatrix<f64, 6, MAX_DOF>,
+    m: usize,
+    rhs: &TaskRhs,
+    params: &LawParams,
+    warm: &mut Option<Vector6<f64>>,
+) -> Result<(SMatrix<f64, 6, 2>, f64, f64), LawError> {
+    if m == 3 {
+        solve_rows::<3>(j, rhs, params, warm)
+    } else {
+        solve_rows::<6>(j, rhs, params, warm)
+    }
+}
+
+/// The σ_min estimate may lie a little above the true value (a Rayleigh quotient): the regular
+/// (Cholesky) path is taken only this far above σ₀.
+const FAST_PATH_MARGIN: f64 = 1.05;
+
+/// `JJᵀ = U·diag(σᵢ²)·Uᵀ`; the solve is the spectral function
+/// `y = U·diag(wᵢ)·Uᵀ·b` with, per singular direction `uᵢ`:
+/// - damping `μᵢ² = μ²_max·(1 − (σᵢ/σ₀)²)` below `σ₀` (0 above): `wᵢ = 1/(σᵢ² + μᵢ²)`;
+/// - the Cartesian demand along `uᵢ` faded by `(σᵢ/σ₀)²` below `σ₀` (singularity slowdown in
+///   that direction only; the regular directions keep the full demand);
+/// - the reach limit: the target's pull along `uᵢ` (error, target velocity and acceleration)
+///   is scaled by `βᵢ = min(1, Rᵢ/|uᵢᵀe|)`, `Rᵢ = σᵢ·δ·min(1, σᵢ/σ_r)²` with `δ = reach_angle`,
+///   `σ_r = reach_sigma`: an error that would take more joint motion along that direction than
+///   the linearised law can plan counts as out of reach there, so the demand stays bounded
+///   however far the target is (the arm comes to rest at the boundary); and once any direction
+///   is out of reach the whole pull is shortened towards `reach_error` (direction kept).
+///
+/// Away from singularities and with reachable errors all `wᵢ = 1/σᵢ²`, `βᵢ = 1`: exactly
+/// `(JJᵀ)⁻¹`, solved by Cholesky (the eigen-decomposition only runs on the weak path).
 fn solve_rows<const M: usize>(
     j: &SMatrix<f64, 6, MAX_DOF>,
-    b0: &Vector6<f64>,
-    b1: &Vector6<f64>,
+    rhs: &TaskRhs,
     params: &LawParams,
     warm: &mut Option<Vector6<f64>>,
 ) -> Result<(SMatrix<f64, 6, 2>, f64, f64), LawError> {
     // JJᵀ as one static product: the buffer's columns beyond n are zero.
     let jm = j.fixed_rows::<M>(0);
-    let mut a: SMatrix<f64, M, M> = jm * jm.transpose();
-    let rhs = SMatrix::<f64, M, 2>::from_fn(|r, c| if c == 0 { b0[r] } else { b1[r] });
-    let widen = |y: SVector<f64, M>| {
-        let mut o = Vector6::zeros();
-        o.fixed_rows_mut::<M>(0).copy_from(&y);
-        o
-    };
+    let a: SMatrix<f64, M, M> = jm * jm.transpose();
+    if !a.iter().all(|v| v.is_finite()) {
+        return Err(LawError::Singular);
+    }
     let widen2 = |y: SMatrix<f64, M, 2>| {
         let mut o = SMatrix::<f64, 6, 2>::zeros();
         o.fixed_rows_mut::<M>(0).copy_from(&y);
         o
     };
+    let s0 = params.sigma_threshold;
+    let delta = params.reach_angle;
+    let e_norm = rhs.error.fixed_rows::<M>(0).norm();
     // σ_min² = smallest eigenvalue of JJᵀ by inverse iteration, warm-started from the last call
     // (one step when warm, four from scratch). An exactly singular JJᵀ (no Cholesky factor)
-    // counts as σ_min = 0.
-    let (chol, sigma_min) = match Cholesky::new(a) {
-        Some(chol) => {
-            let (mut x, iterations) = match warm {
-                Some(w)
-                    if w.iter().all(|v| v.is_finite()) && w.fixed_rows::<M>(0).norm() > 1e-6 =>
-                {
-                    (SVector::<f64, M>::from_fn(|r, _| w[r]), 1)
-                }
-                _ => (SVector::<f64, M>::from_element(1.0), 4),
-            };
-            x.normalize_mut();
-            let mut eig = f64::INFINITY;
-            for _ in 0..iterations {
-                let y = chol.solve(&x);
-                let norm = y.norm();
-                if !norm.is_finite() || norm <= 0.0 {
-                    eig = 0.0;
-                    break;
-                }
-                // Rayleigh quotient of JJᵀ at y: yᵀ(JJᵀ)y / yᵀy = yᵀx / yᵀy.
-                eig = x.dot(&y) / y.dot(&y);
-                x = y / norm;
+    // takes the spectral path.
+    if let Some(chol) = Cholesky::new(a) {
+        let (mut x, iterations) = match warm {
+            Some(w) if w.iter().all(|v| v.is_finite()) && w.fixed_rows::<M>(0).norm() > 1e-6 => {
+                (SVector::<f64, M>::from_fn(|r, _| w[r]), 1)
             }
-            *warm = Some(widen(x));
-            (Some(chol), eig.max(0.0).sqrt())
-        }
-        None => (None, 0.0),
-    };
-    let s0 = params.sigma_threshold;
-    match chol {
-        Some(chol) if !(s0 > 0.0 && sigma_min < s0) => {
-            Ok((widen2(chol.solve(&rhs)), sigma_min, 0.0))
-        }
-        _ => {
-            let ratio = if s0 > 0.0 { sigma_min / s0 } else { 0.0 };
-            let mu2 = params.max_damping * params.max_damping * (1.0 - ratio * ratio);
-            for r in 0..M {
-                a[(r, r)] += mu2;
+            _ => (SVector::<f64, M>::from_element(1.0), 4),
+        };
+        x.normalize_mut();
+        let mut eig = f64::INFINITY;
+        for _ in 0..iterations {
+            let y = chol.solve(&x);
+            let norm = y.norm();
+            if !norm.is_finite() || norm <= 0.0 {
+                eig = 0.0;
+                break;
             }
-            let chol = Cholesky::new(a).ok_or(LawError::Singular)?;
-            Ok((widen2(chol.solve(&rhs)), sigma_min, mu2.sqrt()))
+            // Rayleigh quotient of JJᵀ at y: yᵀ(JJᵀ)y / yᵀy = yᵀx / yᵀy.
+            eig = x.dot(&y) / y.dot(&y);
+            x = y / norm;
+        }
+        let mut w = Vector6::zeros();
+        w.fixed_rows_mut::<M>(0).copy_from(&x);
+        *warm = Some(w);
+        let sigma_est = eig.max(0.0).sqrt();
+        let regular = !(s0 > 0.0 && sigma_est < s0 * FAST_PATH_MARGIN);
+        let reachable = !rhs.attenuate || e_norm <= sigma_est * delta;
+        if regular && reachable {
+            let b = SMatrix::<f64, M, 2>::from_fn(|r, c| {
+                if c == 0 {
+                    rhs.drift[r]
+                } else {
+                    rhs.commanded[r]
+                }
+            });
+            return Ok((widen2(chol.solve(&b)), sigma_est, 0.0));
         }
     }
+    // Spectral path.
+    let (values, vectors) = symmetric_eigen::<M>(&a);
+    let sigma_of = |i: usize| values[i].max(0.0).sqrt();
+    let reach_ratio = |i: usize, scale: f64| {
+        let ce = scale * vectors.column(i).dot(&rhs.error.fixed_rows::<M>(0)).abs();
+        let sigma = sigma_of(i);
+        let reach = sigma * delta * (sigma / params.reach_sigma).min(1.0).powi(2);
+        if ce > reach {
+            reach / ce
+        } else {
+            1.0
+        }
+    };
+    // Out of reach: ρ = min βᵢ < 1. The whole pull is then scaled by g so that the error it
+    // regulates has length max(ρ·|e|, E₀) (but at most |e|): the direction towards the target
+    // is kept (the regular directions still bring the tool to the boundary point nearest the
+    // target) while the stiffness that a far target's error adds through the curvature of the
+    // workspace stays that of an error of E₀.
+    let g = if rhs.attenuate && e_norm > 0.0 {
+        let rho = (0..M).fold(1.0f64, |r, i| r.min(reach_ratio(i, 1.0)));
+        (rho.max(params.reach_error / e_norm)).min(1.0)
+    } else {
+        1.0
+    };
+    let mut y = SMatrix::<f64, M, 2>::zeros();
+    let mut sigma_min = f64::INFINITY;
+    let mut mu_at_min = 0.0;
+    let mut min_col = 0;
+    for i in 0..M {
+        let u = vectors.column(i);
+        let lam = values[i].max(0.0);
+        let sigma = sigma_of(i);
+        let weak = s0 > 0.0 && sigma < s0;
+        let mu2 = if weak {
+            let r = sigma / s0;
+            params.max_damping * params.max_damping * (1.0 - r * r)
+        } else {
+            0.0
+        };
+        let den = lam + mu2;
+        // exactly singular and undamped (σ₀ = 0): the direction is dropped (pseudo-inverse)
+        let w = if den > 1e-300 { 1.0 / den } else { 0.0 };
+        let cd = u.dot(&rhs.drift.fixed_rows::<M>(0));
+        let task = if rhs.attenuate {
+            let slow = if params.singularity_slowdown && weak {
+                (sigma / s0).powi(2)
+            } else {
+                1.0
+            };
+            let beta = g * reach_ratio(i, g);
+            let cp = u.dot(&rhs.pull.fixed_rows::<M>(0));
+            let cv = u.dot(&rhs.damp.fixed_rows::<M>(0));
+            slow * (beta * cp + cv)
+        } else {
+            u.dot(&rhs.commanded.fixed_rows::<M>(0))
+        };
+        for r in 0..M {
+            y[(r, 0)] += u[r] * w * cd;
+            y[(r, 1)] += u[r] * w * task;
+        }
+        if sigma < sigma_min {
+            sigma_min = sigma;
+            mu_at_min = mu2.sqrt();
+            min_col = i;
+        }
+    }
+    let mut wv = Vector6::zeros();
+    wv.fixed_rows_mut::<M>(0).copy_from(&vectors.column(min_col));
+    *warm = Some(wv);
+    if !y.iter().all(|v| v.is_finite()) {
+        return Err(LawError::Singular);
+    }
+    Ok((widen2(y), sigma_min, mu_at_min))
+}
+
+/// Eigen-decomposition of a symmetric `M × M` matrix by cyclic Jacobi rotations (stack only,
+/// deterministic): eigenvalues and the orthonormal eigenvectors as columns.
+fn symmetric_eigen<const M: usize>(a: &SMatrix<f64, M, M>) -> (SVector<f64, M>, SMatrix<f64, M, M>) {
+    let mut a = *a;
+    let mut v = SMatrix::<f64, M, M>::identity();
+    let scale = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    if scale > 0.0 {
+        for _sweep in 0..50 {
+            let mut off = 0.0;
+            for p in 0..M {
+                for q in (p + 1)..M {
+                    off += a[(p, q)] * a[(p, q)];
+                }
+            }
+            if off.sqrt() <= 1e-18 * scale {
+                break;
+            }
+            for p in 0..M {
+                for q in p + 1..M {
+                    let apq = a[(p, q)];
+                    if apq.abs() <= 1e-300 {
+                        continue;
+                    }
+                    let theta = (a[(q, q)] - a[(p, p)]) / (2.0 * apq);
+                    let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                    let c = 1.0 / (t * t + 1.0).sqrt();
+                    let s = t * c;
+                    for k in 0..M {
+                        let (akp, akq) = (a[(k, p)], a[(k, q)]);
+                        a[(k, p)] = c * akp - s * akq;
+                        a[(k, q)] = s * akp + c * akq;
+                    }
+                    for k in 0..M {
+                        let (apk, aqk) = (a[(p, k)], a[(q, k)]);
+                        a[(p, k)] = c * apk - s * aqk;
+                        a[(q, k)] = s * apk + c * aqk;
+                    }
+                    for k in 0..M {
+                        let (vkp, vkq) = (v[(k, p)], v[(k, q)]);
+                        v[(k, p)] = c * vkp - s * vkq;
+                        v[(k, q)] = s * vkp + c * vkq;
+                    }
+                }
+            }
+        }
+    }
+    (SVector::<f64, M>::from_fn(|i, _| a[(i, i)]), v)
 }
