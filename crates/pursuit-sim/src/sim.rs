@@ -19,7 +19,7 @@ use pursuit_core::control::controller::{
 use pursuit_core::control::drive::DriveParams;
 use pursuit_core::control::lambda::{angle_between, LambdaTuner};
 use pursuit_core::control::law::{finish, prepare, LawInput, LawState, Task};
-use pursuit_core::control::limits::{enforce, JointLimits};
+use pursuit_core::control::limits::{enforce, JointLimits, ProgramHold};
 use pursuit_core::{kinematics, Data, Model, TargetState, MAX_DOF};
 use serde::Serialize;
 
@@ -119,6 +119,9 @@ pub struct Summary {
     /// Ticks in which the program (position, velocity or acceleration) exceeded the model's
     /// limits (0 whenever limits are enforced).
     pub limit_violations: u64,
+    /// Observations (every step or tick) in which an *actual* joint position or speed (the
+    /// drive output) was outside the model's limits (relative tolerance 1e-9).
+    pub actual_limit_violations: u64,
     /// Range of λ used `[1/s]`.
     pub lambda_used_min: f64,
     /// Range of λ used `[1/s]`.
@@ -201,6 +204,7 @@ struct Metrics {
     e_rot: Option<f64>,
     saturated: u64,
     violations: u64,
+    actual_violations: u64,
 }
 
 impl Metrics {
@@ -228,6 +232,7 @@ impl Metrics {
             e_rot: None,
             saturated: 0,
             violations: 0,
+            actual_violations: 0,
         }
     }
 
@@ -350,7 +355,26 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
         .expect("[conveyor] validated at load");
     let target_at = |t: f64| truth.at(t);
     let pose = scenario.controller.law.task == Task::Pose;
-    let ctrl = PursuitController::new(model, scenario.controller);
+    // The program is held inside limits tightened by what the drives do beyond it (lag and
+    // overshoot), so that the *actual* joints stay inside the model's limits.
+    let mut cparams = scenario.controller;
+    if let Some(l) = cparams.limits.as_mut() {
+        let hold = match scenario.mode {
+            Mode::Continuous => ProgramHold::Continuous,
+            Mode::Discrete {
+                period,
+                hold: Hold::Acceleration,
+                ..
+            } => ProgramHold::Acceleration { period },
+            Mode::Discrete {
+                period,
+                hold: Hold::Position,
+                ..
+            } => ProgramHold::Position { period },
+        };
+        *l = l.for_drive(n, &scenario.drive, hold);
+    }
+    let ctrl = PursuitController::new(model, cparams);
     let servo = !matches!(scenario.drive, DriveParams::Ideal);
     let len = if servo { 4 * n } else { 2 * n };
 
@@ -413,6 +437,9 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
             return Ok(Some("non-finite value".into()));
         };
         metrics.record(t, &obs, &qd[..n], &qdd[..n], lambda, sigma);
+        if (0..n).any(|i| !limits_check.admits(i, q[i], qd[i], 0.0)) {
+            metrics.actual_violations += 1;
+        }
         if t + 1e-9 >= *next_trace {
             sink.sample(&Sample {
                 t,
@@ -465,7 +492,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                     lambda,
                 )
                 .map_err(|e| e.to_string())?;
-                let (qdd, saturated) = match &scenario.controller.limits {
+                let (qdd, saturated) = match &ctrl.params.limits {
                     Some(l) => {
                         let (mut pq, mut pqd) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
                         pq[..n].copy_from_slice(&o.x[..n]);
@@ -753,6 +780,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
         min_singular_value: metrics.min_sigma,
         saturated_ticks: metrics.saturated,
         limit_violations: metrics.violations,
+        actual_limit_violations: metrics.actual_violations,
         lambda_used_min: metrics.lambda_min,
         lambda_used_max: metrics.lambda_max,
         orientation_final_error_rad: metrics.e_rot,

@@ -14,6 +14,7 @@
 //! acceleration is kept. Only if no `s` works (the drift alone is inadmissible) is each joint
 //! clamped into its bounds.
 
+use super::drive::{DriveParams, DriveState};
 use crate::model::{Model, MAX_DOF};
 
 /// Which limit bound the acceleration.
@@ -150,7 +151,227 @@ fn bounds(
             );
         }
     }
+    // Past the braking curve (or a non-finite room): brake at full deceleration, never an
+    // infinite or NaN demand.
+    if a_max.is_finite() {
+        if !(hi.0 >= -a_max) {
+            hi.0 = -a_max;
+        }
+        if !(lo.0 <= a_max) {
+            lo.0 = a_max;
+        }
+    }
+    if hi.0.is_nan() {
+        hi.0 = 0.0;
+    }
+    if lo.0.is_nan() {
+        lo.0 = 0.0;
+    }
     (lo, hi)
+}
+
+/// How the program reaches the drives (for [`JointLimits::for_drive`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ProgramHold {
+    /// The drives follow the continuous program.
+    Continuous,
+    /// Discrete ticks, the program acceleration held over each (the setpoint is a parabola).
+    Acceleration {
+        /// Tick `[s]`.
+        period: f64,
+    },
+    /// Discrete ticks, the position setpoint at the end of each tick held over it.
+    Position {
+        /// Tick `[s]`.
+        period: f64,
+    },
+}
+
+impl ProgramHold {
+    fn period(self) -> f64 {
+        match self {
+            ProgramHold::Continuous => 0.0,
+            ProgramHold::Acceleration { period } | ProgramHold::Position { period } => period,
+        }
+    }
+}
+
+/// What the drive of one joint does, at most, beyond its program: the largest excursion of
+/// the actual position past a limit the program brakes to, and of the actual speed past the
+/// program's speed limit, measured by simulating the drive on the program the limits produce.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct DriveExcess {
+    position: f64,
+    speed: f64,
+}
+
+/// Simulate one joint's drive on the program of [`enforce`]: from rest, pushed at `a` towards
+/// (and into) an upper limit at `room`, then reversed; returns the actual position's largest
+/// excess over `limit_true` and the actual speed's largest excess over `v_true`.
+#[allow(clippy::too_many_arguments)]
+fn simulate_excess(
+    drive: &DriveParams,
+    joint: usize,
+    prog: &JointLimits,
+    hold: ProgramHold,
+    room: f64,
+    limit_true: f64,
+    v_true: f64,
+    push: f64,
+) -> DriveExcess {
+    let i = joint;
+    let mut l = JointLimits::unlimited();
+    l.lower[0] = prog.lower[i];
+    l.upper[0] = prog.upper[i];
+    l.velocity[0] = prog.velocity[i];
+    l.acceleration[0] = prog.acceleration[i];
+    let servo = match drive {
+        DriveParams::Ideal => return DriveExcess { position: 0.0, speed: 0.0 },
+        DriveParams::Servo2(s) => s[i],
+    };
+    let one = DriveParams::servo2_uniform(servo.t, servo.zeta).unwrap_or(DriveParams::Ideal);
+    let period = hold.period();
+    // the tick of the program: the controller's, or a fine one (continuous)
+    let tick = if period > 0.0 {
+        period
+    } else {
+        (servo.t / 20.0).min(1e-3)
+    };
+    let sub = ((tick / (servo.t / 20.0)).ceil() as usize).clamp(1, 1000);
+    let hs = tick / sub as f64;
+    let start = prog.upper[i] - room;
+    let (mut q, mut qd) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+    q[0] = start;
+    let mut ds = DriveState::default();
+    ds.y[0] = start;
+    let mut excess = DriveExcess {
+        position: f64::NEG_INFINITY,
+        speed: f64::NEG_INFINITY,
+    };
+    let horizon = 4.0 * (room / prog.velocity[i].min(1e3)).min(10.0) + 40.0 * servo.t + 1.0;
+    let ticks = ((horizon / tick).ceil() as usize).min(2_000_000);
+    for k in 0..ticks {
+        // push up for the first half, then down (a reversal at full demand)
+        let dir = if k < ticks / 2 { 1.0 } else { -1.0 };
+        let mut task = [0.0; MAX_DOF];
+        task[0] = dir * push;
+        let (qdd, _) = enforce(&l, 1, &q, &qd, tick, &[0.0; MAX_DOF], &task);
+        let (q0, qd0) = (q[0], qd[0]);
+        for s in 0..sub {
+            let tau = (s + 1) as f64 * hs;
+            let mut u = [0.0; MAX_DOF];
+            let mut ud = [0.0; MAX_DOF];
+            match hold {
+                ProgramHold::Position { .. } => {
+                    u[0] = q0 + qd0 * tick + 0.5 * qdd[0] * tick * tick;
+                }
+                _ => {
+                    let mid = tau - 0.5 * hs;
+                    u[0] = q0 + qd0 * mid + 0.5 * qdd[0] * mid * mid;
+                    ud[0] = qd0 + qdd[0] * mid;
+                }
+            }
+            one.step(&mut ds, &u, &ud, 1, hs);
+            excess.position = excess.position.max(ds.y[0] - limit_true);
+            excess.speed = excess.speed.max(ds.yd[0].abs() - v_true);
+        }
+        q[0] += qd[0] * tick + 0.5 * qdd[0] * tick * tick;
+        qd[0] += qdd[0] * tick;
+    }
+    excess
+}
+
+impl JointLimits {
+    /// The limits to enforce on the *program* so that the *actual* joints, which follow it
+    /// through `drive` (lag and overshoot of the second-order servo: `T`, `ζ`), stay inside
+    /// `self`: the position range shrunk and the speed limit lowered by what the drive, run on
+    /// the program these limits produce (full demand into a limit, braking, reversal), does
+    /// beyond it, with a safety factor of 1.5. A servo joint without an acceleration limit is
+    /// given `v_max/(4T)` (the program's speed changes no faster than the drive can follow).
+    /// Ideal drives: unchanged. Set-up time only (a few thousand simulated drive steps a joint).
+    pub fn for_drive(&self, n: usize, drive: &DriveParams, hold: ProgramHold) -> JointLimits {
+        let servos = match drive {
+            DriveParams::Ideal => return *self,
+            DriveParams::Servo2(s) => s,
+        };
+        let mut out = *self;
+        for i in 0..n.min(MAX_DOF) {
+            let s = servos[i];
+            if !(s.t > 0.0 && s.t.is_finite() && s.zeta > 0.0 && s.zeta.is_finite()) {
+                continue;
+            }
+            let v = self.velocity[i];
+            if v.is_finite() && !self.acceleration[i].is_finite() {
+                out.acceleration[i] = v / (4.0 * s.t);
+            }
+            let a = out.acceleration[i];
+            let push = if a.is_finite() { 10.0 * a } else { 1e3 };
+            let (lo, hi) = (self.lower[i], self.upper[i]);
+            let range = if lo.is_finite() && hi.is_finite() {
+                hi - lo
+            } else {
+                f64::INFINITY
+            };
+            // speed first (it sets the braking), then position, then both checked again
+            let mut pm = 0.0;
+            let mut vm = 0.0;
+            for _round in 0..3 {
+                let mut prog = out;
+                if v.is_finite() {
+                    prog.velocity[i] = (v - vm).max(0.1 * v);
+                }
+                let upper = if hi.is_finite() { hi } else { 0.0 };
+                let room_total = if range.is_finite() {
+                    (0.5 * range).min(2.0)
+                } else {
+                    2.0
+                };
+                prog.upper[i] = upper - pm;
+                prog.lower[i] = upper - room_total - 10.0;
+                let e = simulate_excess(
+                    drive,
+                    i,
+                    &prog,
+                    hold,
+                    room_total - pm,
+                    upper,
+                    if v.is_finite() { v } else { f64::INFINITY },
+                    push,
+                );
+                let (mut done, tol) = (true, 1e-9);
+                if hi.is_finite() || lo.is_finite() {
+                    let need = pm + 1.5 * e.position.max(0.0);
+                    if e.position > tol {
+                        pm = need;
+                        done = false;
+                    }
+                }
+                if v.is_finite() && e.speed > tol * v.max(1.0) {
+                    vm += 1.5 * e.speed;
+                    done = false;
+                }
+                if done {
+                    break;
+                }
+            }
+            if lo.is_finite() && hi.is_finite() {
+                let pm = pm.min(0.25 * range);
+                out.lower[i] = lo + pm;
+                out.upper[i] = hi - pm;
+            } else {
+                if lo.is_finite() {
+                    out.lower[i] = lo + pm;
+                }
+                if hi.is_finite() {
+                    out.upper[i] = hi - pm;
+                }
+            }
+            if v.is_finite() {
+                out.velocity[i] = (v - vm).max(0.1 * v);
+            }
+        }
+        out
+    }
 }
 
 /// Enforce the limits on `q̈ = drift + s·task` for the program state `(q, q̇)` over `dt`.
