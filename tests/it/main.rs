@@ -1,6 +1,7 @@
 //! The integration test binary: every cross-module test of pursuit lives under this one target.
 
 mod alloc_count;
+mod campaign;
 mod cli;
 mod common;
 mod estimation;

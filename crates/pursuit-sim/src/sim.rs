@@ -20,6 +20,7 @@ use pursuit_core::control::drive::DriveParams;
 use pursuit_core::control::lambda::{angle_between, LambdaTuner};
 use pursuit_core::control::law::{finish, prepare, LawInput, LawState, Task};
 use pursuit_core::control::limits::{enforce, JointLimits, ProgramHold};
+use pursuit_core::math::so3_log;
 use pursuit_core::{kinematics, Data, Model, TargetState, MAX_DOF};
 use serde::Serialize;
 
@@ -171,7 +172,8 @@ fn observe(
     u.fixed_rows_mut::<3>(0).copy_from(&target.velocity);
     v.fixed_rows_mut::<3>(0)
         .copy_from(&twist.fixed_rows::<3>(0));
-    let e_rot = pose.then(|| (target.orientation * tool.rotation.inverse()).angle());
+    // the angle from the rotation vector (accurate near 0 and π; `angle()`'s acos can be NaN)
+    let e_rot = pose.then(|| so3_log(&(target.orientation * tool.rotation.inverse())).norm());
     Some(Observation {
         e_norm: e.norm(),
         e_rot,
@@ -592,6 +594,22 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                 }
                 for i in 0..len {
                     ode.x[i] += h / 6.0 * (k1.x[i] + 2.0 * k2.x[i] + 2.0 * k3.x[i] + k4.x[i]);
+                }
+                // The limits bound each RK4 stage's acceleration, not the combination: project
+                // the program back into its position range and speed limit (an outward velocity
+                // at a position limit is dropped).
+                if let Some(l) = &ctrl.params.limits {
+                    for i in 0..n {
+                        let (q, qd) = (&mut ode.x[i], n + i);
+                        if *q > l.upper[i] {
+                            *q = l.upper[i];
+                            ode.x[qd] = ode.x[qd].min(0.0);
+                        } else if *q < l.lower[i] {
+                            *q = l.lower[i];
+                            ode.x[qd] = ode.x[qd].max(0.0);
+                        }
+                        ode.x[qd] = ode.x[qd].clamp(-l.velocity[i], l.velocity[i]);
+                    }
                 }
             }
         }

@@ -528,7 +528,8 @@ fn solve_rows<const M: usize>(
         *warm = Some(w);
         let sigma_est = eig.max(0.0).sqrt();
         let regular = !(s0 > 0.0 && sigma_est < s0 * FAST_PATH_MARGIN);
-        let reachable = !rhs.attenuate || e_norm <= sigma_est * delta;
+        let reachable = !rhs.attenuate
+            || e_norm <= sigma_est * delta * (sigma_est / params.reach_sigma).min(1.0).powi(2);
         if regular && reachable {
             let b = SMatrix::<f64, M, 2>::from_fn(|r, c| {
                 if c == 0 {
@@ -543,8 +544,8 @@ fn solve_rows<const M: usize>(
     // Spectral path.
     let (values, vectors) = symmetric_eigen::<M>(&a);
     let sigma_of = |i: usize| values[i].max(0.0).sqrt();
-    let reach_ratio = |i: usize, scale: f64| {
-        let ce = scale * vectors.column(i).dot(&rhs.error.fixed_rows::<M>(0)).abs();
+    let reach_ratio = |i: usize, error: &Vector6<f64>| {
+        let ce = vectors.column(i).dot(&error.fixed_rows::<M>(0)).abs();
         let sigma = sigma_of(i);
         let reach = sigma * delta * (sigma / params.reach_sigma).min(1.0).powi(2);
         if ce > reach {
@@ -553,17 +554,25 @@ fn solve_rows<const M: usize>(
             1.0
         }
     };
-    // Out of reach: ρ = min βᵢ < 1. The whole pull is then scaled by g so that the error it
-    // regulates has length max(ρ·|e|, E₀) (but at most |e|): the direction towards the target
-    // is kept (the regular directions still bring the tool to the boundary point nearest the
-    // target) while the stiffness that a far target's error adds through the curvature of the
-    // workspace stays that of an error of E₀.
-    let g = if rhs.attenuate && e_norm > 0.0 {
-        let rho = (0..M).fold(1.0f64, |r, i| r.min(reach_ratio(i, 1.0)));
-        (rho.max(params.reach_error / e_norm)).min(1.0)
+    // Out of reach: ρ = min βᵢ < 1. The position rows of the pull are then scaled by g so that
+    // the position error they regulate has length max(ρ·|e_p|, E₀) (at most |e_p|): the
+    // direction towards the target is kept (the regular directions still bring the tool to the
+    // boundary point nearest the target) while the stiffness that a far target's error adds
+    // through the curvature of the workspace stays that of an error of E₀. (The orientation
+    // rows are bounded by π and keep their pull, so the trade between position and
+    // orientation at the boundary does not drift as the target goes further.)
+    let ep_norm = rhs.error.fixed_rows::<3>(0).norm();
+    let g = if rhs.attenuate && ep_norm > 0.0 {
+        let rho = (0..M).fold(1.0f64, |r, i| r.min(reach_ratio(i, &rhs.error)));
+        (rho.max(params.reach_error / ep_norm)).min(1.0)
     } else {
         1.0
     };
+    let (mut pull, mut error) = (rhs.pull, rhs.error);
+    for r in 0..3 {
+        pull[r] *= g;
+        error[r] *= g;
+    }
     let mut y = SMatrix::<f64, M, 2>::zeros();
     let mut sigma_min = f64::INFINITY;
     let mut mu_at_min = 0.0;
@@ -589,10 +598,10 @@ fn solve_rows<const M: usize>(
             } else {
                 1.0
             };
-            let beta = g * reach_ratio(i, g);
-            let cp = u.dot(&rhs.pull.fixed_rows::<M>(0));
+            let beta = reach_ratio(i, &error);
+            let cp = u.dot(&pull.fixed_rows::<M>(0));
             let cv = u.dot(&rhs.damp.fixed_rows::<M>(0));
-            slow * (beta * cp + cv)
+            slow * beta * cp + cv
         } else {
             u.dot(&rhs.commanded.fixed_rows::<M>(0))
         };

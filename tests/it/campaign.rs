@@ -1,0 +1,492 @@
+//! Issue 12 (control half): singular starts move and converge, unreachable targets end at rest
+//! at the boundary, the *actual* joints (drive outputs) stay inside their limits — the four
+//! cases of the issue with default settings, and a seeded property campaign over random robots,
+//! start configurations (exactly singular ones included), targets, drives and modes.
+
+use nalgebra::Vector3;
+use pursuit_core::control::controller::ControllerParams;
+use pursuit_core::control::drive::DriveParams;
+use pursuit_core::control::law::Task;
+use pursuit_core::math::rpy_from_rotation;
+use pursuit_core::{forward_kinematics, kinematics, ChainSpec, Data, Model};
+use pursuit_sim::scenario::{Hold, LoadOptions, Mode, Scenario, TargetSource};
+use pursuit_sim::sim::{run, Sample, Summary, TraceSink};
+use pursuit_sim::target_law::TargetLaw;
+
+use crate::common::{data, urdf_robot};
+
+/// Largest actual joint speed from `from` on, and whether any value was not finite.
+struct Tail {
+    from: f64,
+    max_speed: f64,
+    non_finite: bool,
+    dump: bool,
+}
+
+impl TraceSink for Tail {
+    fn sample(&mut self, s: &Sample) -> std::io::Result<()> {
+        let finite = s.q.iter().chain(&s.qd).chain(&s.qdd).all(|v| v.is_finite())
+            && s.e_norm.is_finite();
+        self.non_finite |= !finite;
+        if self.dump && ((s.t * 100.0).round() as i64) % 25 == 0 {
+            eprintln!(
+                "t {:.2} e {:.4} σ {:.1e} λ {:.1} q {:.3?} q̇ {:.3?}",
+                s.t, s.e_norm, s.sigma_min, s.lambda, &s.q, &s.qd
+            );
+        }
+        if s.t >= self.from {
+            for v in &s.qd {
+                self.max_speed = self.max_speed.max(v.abs());
+            }
+        }
+        Ok(())
+    }
+}
+
+fn run_tail(sc: &Scenario) -> (Summary, Tail) {
+    let mut tail = Tail {
+        from: sc.duration - 1.5,
+        max_speed: 0.0,
+        non_finite: false,
+        dump: std::env::var_os("CAMPAIGN_DUMP").is_some(),
+    };
+    let s = run(sc, &mut tail).unwrap();
+    (s, tail)
+}
+
+fn scenario(text: &str) -> Scenario {
+    Scenario::from_str(text, "case.toml", "case", &LoadOptions { base_dir: data("") })
+        .unwrap_or_else(|e| panic!("{e}\n{text}"))
+}
+
+/// The issue's singular starts with defaults: the KR 30-3 from KUKA HOME (wrist singular) and
+/// the UR5 with the elbow stretched and the wrist singular (q3 = q5 = 0), each to a reachable
+/// 6-D target: they move at once and converge (≤ 5 mm, ≤ 0.01 rad).
+#[test]
+fn singular_starts_move_and_converge_with_defaults() {
+    let _cpu = crate::common::heavy();
+    for (name, robot, q0, target) in [
+        (
+            "KR 30-3 from HOME",
+            "preset = \"kr30-3\"",
+            "[0.0, -1.5707963267948966, 1.5707963267948966, 0.0, 0.0, 0.0]",
+            "position = [\"1.3\", \"0.3\", \"1.2\"]\nrpy = [\"3.0\", \"0.3\", \"0.2\"]",
+        ),
+        (
+            "UR5 stretched",
+            "urdf = \"pinocchio/ur5_robot.urdf\"\ntip = \"tool0\"",
+            "[0.0, -1.0, 0.0, -1.0, 0.0, 0.0]",
+            "position = [\"0.4\", \"0.2\", \"0.3\"]\nrpy = [\"1.0\", \"0.5\", \"0.3\"]",
+        ),
+    ] {
+        for drive in ["model = \"ideal\"", "model = \"servo2\"\nT = 0.018\nzeta = 0.55"] {
+            let sc = scenario(&format!(
+                "[robot]\n{robot}\n[target]\n{target}\n[initial]\nq = {q0}\n[drive]\n{drive}\n[sim]\nduration = 6.0\nstep = 0.001\n"
+            ));
+            let (s, tail) = run_tail(&sc);
+            assert!(s.min_singular_value < 1e-9, "{name}: the start is singular");
+            assert!(!s.diverged && !tail.non_finite, "{name}: {:?}", s.diverged_reason);
+            assert!(s.max_joint_speed > 0.1, "{name} ({drive}): never moved");
+            assert!(s.final_error_m <= 5e-3, "{name} ({drive}): |e| = {}", s.final_error_m);
+            let r = s.orientation_final_error_rad.unwrap();
+            assert!(r <= 0.01, "{name} ({drive}): orientation error {r}");
+            assert_eq!((s.limit_violations, s.actual_limit_violations), (0, 0), "{name}");
+        }
+    }
+}
+
+/// Targets that leave the workspace, defaults: the KR 30-3 six axes after `x = 1.5 + 0.8t`,
+/// the transport axes after `x = 1.4 + 0.5t, y = 0.3t`, and static unreachable targets with
+/// servo drives for 30 s: each ends at rest (|q̇| ≤ 0.05 rad/s over the last 1.5 s), the actual
+/// joints within their limits, not diverged.
+#[test]
+fn leaving_targets_end_at_rest_within_limits_with_defaults() {
+    let _cpu = crate::common::heavy();
+    let servo = "[drive]\nmodel = \"servo2\"\nT = 0.018\nzeta = 0.55\n";
+    for (name, text) in [
+        (
+            "KR 30-3 six axes, x = 1.5 + 0.8t",
+            "[robot]\npreset = \"kr30-3\"\n[target]\nposition = [\"1.5 + 0.8*t\", \"0.0\", \"1.0\"]\nrpy = [\"pi\", \"0.0\", \"0.0\"]\n[sim]\nduration = 12.0\nstep = 0.001\n".to_string(),
+        ),
+        (
+            "KR 30-3 six axes, x = 1.5 + 0.8t, servo",
+            format!("[robot]\npreset = \"kr30-3\"\n[target]\nposition = [\"1.5 + 0.8*t\", \"0.0\", \"1.0\"]\nrpy = [\"pi\", \"0.0\", \"0.0\"]\n{servo}[sim]\nduration = 12.0\nstep = 0.001\n"),
+        ),
+        (
+            "transport axes, x = 1.4 + 0.5t, y = 0.3t",
+            "[robot]\npreset = \"kr30-3-transport\"\n[target]\nposition = [\"1.4 + 0.5*t\", \"0.3*t\", \"0.9\"]\n[sim]\nduration = 10.0\nstep = 0.001\n".to_string(),
+        ),
+        (
+            "transport axes, x = 1.4 + 0.5t, y = 0.3t, servo, discrete",
+            format!("[robot]\npreset = \"kr30-3-transport\"\n[target]\nposition = [\"1.4 + 0.5*t\", \"0.3*t\", \"0.9\"]\n[controller]\nperiod = 0.004\ndelay = 1\nhold = \"position\"\n{servo}[sim]\nduration = 10.0\nstep = 0.001\n"),
+        ),
+        (
+            "KR 30-3 six axes, static unreachable, servo, 30 s",
+            format!("[robot]\npreset = \"kr30-3\"\n[target]\nposition = [\"3.0\", \"0.5\", \"1.0\"]\nrpy = [\"pi\", \"0.3\", \"0.0\"]\n[initial]\nq = [0.3, -1.2, 1.3, 0.2, 0.5, 0.1]\n{servo}[sim]\nduration = 30.0\nstep = 0.001\n"),
+        ),
+        (
+            "transport axes, static unreachable, servo, 30 s",
+            format!("[robot]\npreset = \"kr30-3-transport\"\n[target]\nposition = [\"3.0\", \"0.5\", \"1.0\"]\n[initial]\nq = [0.3, -1.2, 1.3]\n{servo}[sim]\nduration = 30.0\nstep = 0.001\n"),
+        ),
+    ] {
+        let sc = scenario(&text);
+        let (s, tail) = run_tail(&sc);
+        assert!(!s.diverged && !tail.non_finite, "{name}: {:?}", s.diverged_reason);
+        assert!(s.final_error_m > 0.3, "{name}: the target really is out of reach");
+        assert!(
+            tail.max_speed <= 0.05,
+            "{name}: max |q̇| over the last 1.5 s {} rad/s",
+            tail.max_speed
+        );
+        assert_eq!(
+            (s.limit_violations, s.actual_limit_violations),
+            (0, 0),
+            "{name}"
+        );
+    }
+}
+
+/// splitmix64: a seeded, dependency-free stream.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+    fn pick(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+}
+
+/// A random six-axis DH arm with a spherical wrist (q5 = 0 is exactly singular).
+fn random_dh(rng: &mut Rng) -> Model {
+    let (a1, d1, a2, a3, d4, d6) = (
+        rng.range(0.05, 0.4),
+        rng.range(0.3, 0.8),
+        rng.range(0.4, 1.0),
+        rng.range(0.0, 0.2),
+        rng.range(0.4, 1.0),
+        rng.range(0.05, 0.2),
+    );
+    let speed = rng.range(90.0, 200.0);
+    let accel = if rng.unit() < 0.5 {
+        format!("max_accel = {}\n", rng.range(200.0, 800.0))
+    } else {
+        String::new()
+    };
+    let rows = [
+        (0.0, d1, a1, -90.0, 170.0),
+        (-90.0, 0.0, a2, 0.0, 120.0),
+        (0.0, 0.0, a3, -90.0, 150.0),
+        (0.0, d4, 0.0, 90.0, 180.0),
+        (0.0, 0.0, 0.0, -90.0, 120.0),
+        (0.0, d6, 0.0, 0.0, 350.0),
+    ];
+    let mut text = String::from("name = \"random\"\nconvention = \"standard\"\nangle_unit = \"deg\"\n");
+    for (k, (theta, d, a, alpha, lim)) in rows.iter().enumerate() {
+        text.push_str(&format!(
+            "[[joint]]\nname = \"j{}\"\ntheta = {theta}\nd = {d}\na = {a}\nalpha = {alpha}\nlimits = [{}, {lim}]\nmax_speed = {speed}\n{accel}",
+            k + 1,
+            -lim
+        ));
+    }
+    Model::from_dh_toml_str(&text, "random_dh.toml", &ChainSpec::default()).unwrap()
+}
+
+/// Smallest singular value of the task Jacobian at `q`.
+fn sigma_min(model: &Model, d: &mut Data, q: &[f64], rows: usize) -> f64 {
+    kinematics(model, d, q, &vec![0.0; q.len()]).unwrap();
+    let j = d.jacobian();
+    let jt = j.rows(0, rows).into_owned();
+    let s = (&jt * jt.transpose()).symmetric_eigenvalues();
+    s.iter().fold(f64::INFINITY, |m, v| m.min(*v)).max(0.0).sqrt()
+}
+
+/// What one campaign run pursued.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    /// A reachable static pose near the start (the path may pass a singularity).
+    Reachable,
+    /// Leaves the workspace radially and stops outside it.
+    LeavesAndStops,
+    /// Leaves radially for good.
+    LeavesForGood,
+}
+
+/// Figures of a campaign.
+#[derive(Debug, Default)]
+struct Figures {
+    runs: usize,
+    singular_starts: usize,
+    reachable: usize,
+    unreachable: usize,
+    non_finite: usize,
+    actual_limit_violations: usize,
+    program_limit_violations: usize,
+    reachable_not_converged: usize,
+    unreachable_not_at_rest: usize,
+    singular_never_moved: usize,
+    diverged: usize,
+    failures: Vec<String>,
+}
+
+fn campaign_run(seed: u64, f: &mut Figures) {
+    let mut rng = Rng(seed);
+    let which = rng.pick(5);
+    let model = match which {
+        0 => Model::preset("kr30-3").unwrap(),
+        1 => Model::preset("kr30-3-transport").unwrap(),
+        2 => urdf_robot("pinocchio/ur5_robot.urdf", "tool0"),
+        3 => urdf_robot("pinocchio/panda.urdf", "panda_hand_tcp"),
+        _ => random_dh(&mut rng),
+    };
+    let n = model.nq();
+    let params = ControllerParams::default_for(&model);
+    let pose = params.law.task == Task::Pose;
+    let rows = params.law.task.rows();
+    let range = |i: usize| model.joints()[i].position_limits.unwrap_or([-3.0, 3.0]);
+    // start: random inside the limits (0.2 rad margin), a third exactly (or, for the
+    // transport axes' elbow, numerically) singular
+    let mut q0: Vec<f64> = (0..n)
+        .map(|i| {
+            let [lo, hi] = range(i);
+            rng.range(lo + 0.2, hi - 0.2).clamp(lo + 0.2, hi - 0.2)
+        })
+        .collect();
+    let singular = rng.unit() < 0.35;
+    let mut d = Data::new(&model);
+    if singular {
+        match which {
+            0 | 4 => q0[4] = 0.0,
+            2 => {
+                if rng.unit() < 0.5 {
+                    q0[2] = 0.0
+                } else {
+                    q0[4] = 0.0
+                }
+            }
+            3 => {
+                // Panda: the elbow stretched (q4 at the end of its range is not singular;
+                // q2 = q4 = 0 with q3 = 0 aligns the shoulder and the forearm axes)
+                q0[1] = 0.0;
+                q0[2] = 0.0;
+                q0[3] = range(3)[1] - 0.05;
+            }
+            _ => {
+                // transport axes: scan A3 for the stretched elbow
+                let [lo, hi] = range(2);
+                let mut best = (f64::INFINITY, q0[2]);
+                for k in 0..=4000 {
+                    let v = lo + 0.05 + (hi - lo - 0.1) * k as f64 / 4000.0;
+                    q0[2] = v;
+                    let s = sigma_min(&model, &mut d, &q0, rows);
+                    if s < best.0 {
+                        best = (s, v);
+                    }
+                }
+                q0[2] = best.1;
+            }
+        }
+    }
+    let s0 = sigma_min(&model, &mut d, &q0, rows);
+    let singular = s0 < 1e-3;
+    forward_kinematics(&model, &mut d, &q0).unwrap();
+    let p0 = d.tool_position();
+    let rpy0 = rpy_from_rotation(&d.world_from_tool().rotation);
+    let kind = [Kind::Reachable, Kind::LeavesAndStops, Kind::LeavesForGood][rng.pick(3)];
+    let (position, rpy, duration) = match kind {
+        Kind::Reachable => {
+            // a goal configuration near the start, inside the limits
+            let goal: Vec<f64> = (0..n)
+                .map(|i| {
+                    let [lo, hi] = range(i);
+                    (q0[i] + rng.range(-0.5, 0.5)).clamp(lo + 0.25, hi - 0.25)
+                })
+                .collect();
+            forward_kinematics(&model, &mut d, &goal).unwrap();
+            let p = d.tool_position();
+            let r = rpy_from_rotation(&d.world_from_tool().rotation);
+            (
+                [p.x, p.y, p.z].map(|v| format!("{v:?}")),
+                r.map(|v| format!("{v:?}")),
+                6.0,
+            )
+        }
+        Kind::LeavesAndStops | Kind::LeavesForGood => {
+            let mut dir = Vector3::new(p0.x, p0.y, 0.0);
+            if dir.norm() < 1e-3 {
+                dir = Vector3::x();
+            }
+            let dir = dir.normalize();
+            let speed = rng.range(0.2, 0.8);
+            let path = if kind == Kind::LeavesAndStops {
+                // out to 3 m further in about 4 s, then at rest
+                let dist = 3.0;
+                let tau = dist / speed;
+                format!("{dist}*tanh(t/{tau})")
+            } else {
+                format!("{speed}*t")
+            };
+            (
+                [0, 1, 2].map(|k| format!("{:?} + {:?}*{path}", p0[k], dir[k])),
+                rpy0.map(|v| format!("{v:?}")),
+                if kind == Kind::LeavesAndStops { 12.0 } else { 10.0 },
+            )
+        }
+    };
+    let law = TargetLaw::from_expressions(&position, pose.then_some(&rpy)).unwrap();
+    let drive = if rng.unit() < 0.6 {
+        DriveParams::servo2_uniform(rng.range(0.01, 0.03), rng.range(0.5, 0.9)).unwrap()
+    } else {
+        DriveParams::Ideal
+    };
+    let mode = if rng.unit() < 0.4 {
+        Mode::Continuous
+    } else {
+        Mode::Discrete {
+            period: 0.004,
+            delay: rng.pick(2),
+            hold: if rng.unit() < 0.5 {
+                Hold::Position
+            } else {
+                Hold::Acceleration
+            },
+            velocity: Default::default(),
+        }
+    };
+    let sc = Scenario {
+        name: "campaign".into(),
+        target: TargetSource::Law(law),
+        measured: None,
+        rms_from: None,
+        lambda_bounds: None,
+        qd0: vec![0.0; n],
+        q0: q0.clone(),
+        controller: params,
+        drive,
+        mode,
+        duration,
+        step: 0.002,
+        trace_every: 0.01,
+        settle_threshold: 0.01,
+        model: model.clone(),
+    };
+    let (s, tail) = run_tail(&sc);
+    let drive_text = match drive {
+        DriveParams::Ideal => "ideal".to_string(),
+        DriveParams::Servo2(s) => format!("servo T {:.3} zeta {:.2}", s[0].t, s[0].zeta),
+    };
+    let what = format!(
+        "seed {seed}: {} {kind:?} singular={singular} {drive_text} {:?} q0={q0:.3?}",
+        model.name, mode
+    );
+    f.runs += 1;
+    f.singular_starts += singular as usize;
+    let fail = |f: &mut Figures, why: String| f.failures.push(format!("{what}: {why}"));
+    if tail.non_finite || !s.max_joint_speed.is_finite() || !s.max_joint_accel.is_finite() {
+        f.non_finite += 1;
+        fail(f, "non-finite".into());
+    }
+    if s.diverged {
+        f.diverged += 1;
+        fail(f, format!("diverged: {:?}", s.diverged_reason));
+    }
+    if s.actual_limit_violations > 0 {
+        f.actual_limit_violations += 1;
+        fail(f, format!("actual limits: {}", s.actual_limit_violations));
+    }
+    if s.limit_violations > 0 {
+        f.program_limit_violations += 1;
+        fail(f, format!("program limits: {}", s.limit_violations));
+    }
+    if singular && s.max_joint_speed < 1e-3 {
+        f.singular_never_moved += 1;
+        fail(f, "singular start never moved".into());
+    }
+    match kind {
+        Kind::Reachable => {
+            f.reachable += 1;
+            let rot = s.orientation_final_error_rad.unwrap_or(0.0);
+            if !(s.final_error_m <= 5e-3 && rot <= 0.01) {
+                f.reachable_not_converged += 1;
+                fail(f, format!("not converged: {} m, {rot} rad", s.final_error_m));
+            }
+        }
+        _ => {
+            f.unreachable += 1;
+            if tail.max_speed > 0.05 {
+                f.unreachable_not_at_rest += 1;
+                fail(f, format!("not at rest: {} rad/s", tail.max_speed));
+            }
+        }
+    }
+}
+
+fn campaign(runs: u64, seed: u64) -> Figures {
+    let mut f = Figures::default();
+    for k in 0..runs {
+        campaign_run(seed.wrapping_mul(1_000_003).wrapping_add(k), &mut f);
+    }
+    f
+}
+
+fn report(f: &Figures) -> String {
+    format!(
+        "runs {} (singular starts {}, reachable {}, unreachable {}): non-finite {}, diverged {}, actual-limit violations {}, program-limit violations {}, reachable-not-converged {}, unreachable-not-at-rest {}, singular-start-never-moved {}\n{}",
+        f.runs,
+        f.singular_starts,
+        f.reachable,
+        f.unreachable,
+        f.non_finite,
+        f.diverged,
+        f.actual_limit_violations,
+        f.program_limit_violations,
+        f.reachable_not_converged,
+        f.unreachable_not_at_rest,
+        f.singular_never_moved,
+        f.failures.iter().take(200).cloned().collect::<Vec<_>>().join("\n")
+    )
+}
+
+fn assert_clean(f: &Figures) {
+    eprintln!("{}", report(f));
+    assert!(f.failures.is_empty(), "{}", report(f));
+}
+
+/// One campaign run by its seed, with its trace (`SEED=… cargo test … campaign::one -- --ignored`).
+#[test]
+#[ignore]
+fn one() {
+    let seed: u64 = std::env::var("SEED").unwrap().parse().unwrap();
+    let mut f = Figures::default();
+    campaign_run(seed, &mut f);
+    eprintln!("{}", report(&f));
+}
+
+/// The campaign: 500 seeded runs with default settings.
+#[test]
+fn property_campaign() {
+    let _cpu = crate::common::heavy();
+    let f = campaign(500, 12);
+    assert!(f.singular_starts >= 100 && f.reachable >= 100 && f.unreachable >= 200);
+    assert_clean(&f);
+}
+
+/// The long campaign (10⁵ runs; docs/control-robustness.md records its figures):
+/// `cargo test --release --test it campaign::long_property_campaign -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn long_property_campaign() {
+    let f = campaign(100_000, 1012);
+    assert_clean(&f);
+}
