@@ -616,7 +616,8 @@ fn solve_rows<const M: usize>(
         }
     }
     let mut wv = Vector6::zeros();
-    wv.fixed_rows_mut::<M>(0).copy_from(&vectors.column(min_col));
+    wv.fixed_rows_mut::<M>(0)
+        .copy_from(&vectors.column(min_col));
     *warm = Some(wv);
     if !y.iter().all(|v| v.is_finite()) {
         return Err(LawError::Singular);
@@ -626,7 +627,9 @@ fn solve_rows<const M: usize>(
 
 /// Eigen-decomposition of a symmetric `M × M` matrix by cyclic Jacobi rotations (stack only,
 /// deterministic): eigenvalues and the orthonormal eigenvectors as columns.
-fn symmetric_eigen<const M: usize>(a: &SMatrix<f64, M, M>) -> (SVector<f64, M>, SMatrix<f64, M, M>) {
+fn symmetric_eigen<const M: usize>(
+    a: &SMatrix<f64, M, M>,
+) -> (SVector<f64, M>, SMatrix<f64, M, M>) {
     let mut a = *a;
     let mut v = SMatrix::<f64, M, M>::identity();
     let scale = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));

@@ -154,10 +154,10 @@ fn bounds(
     // Past the braking curve (or a non-finite room): brake at full deceleration, never an
     // infinite or NaN demand.
     if a_max.is_finite() {
-        if !(hi.0 >= -a_max) {
+        if hi.0.is_nan() || hi.0 < -a_max {
             hi.0 = -a_max;
         }
-        if !(lo.0 <= a_max) {
+        if lo.0.is_nan() || lo.0 > a_max {
             lo.0 = a_max;
         }
     }
@@ -226,7 +226,12 @@ fn simulate_excess(
     l.velocity[0] = prog.velocity[i];
     l.acceleration[0] = prog.acceleration[i];
     let servo = match drive {
-        DriveParams::Ideal => return DriveExcess { position: 0.0, speed: 0.0 },
+        DriveParams::Ideal => {
+            return DriveExcess {
+                position: 0.0,
+                speed: 0.0,
+            }
+        }
         DriveParams::Servo2(s) => s[i],
     };
     let one = DriveParams::servo2_uniform(servo.t, servo.zeta).unwrap_or(DriveParams::Ideal);
