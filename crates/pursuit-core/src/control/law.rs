@@ -554,7 +554,7 @@ fn solve_rows<const M: usize>(
             1.0
         }
     };
-    // Out of reach: ρ = min βᵢ < 1. The position rows of the pull are then scaled by g so that
+    // Out of reach: ρ = min βᵢ < 1 (over the mostly positional directions). The position rows of the pull are then scaled by g so that
     // the position error they regulate has length max(ρ·|e_p|, E₀) (at most |e_p|): the
     // direction towards the target is kept (the regular directions still bring the tool to the
     // boundary point nearest the target) while the stiffness that a far target's error adds
@@ -563,7 +563,11 @@ fn solve_rows<const M: usize>(
     // orientation at the boundary does not drift as the target goes further.)
     let ep_norm = rhs.error.fixed_rows::<3>(0).norm();
     let g = if rhs.attenuate && ep_norm > 0.0 {
-        let rho = (0..M).fold(1.0f64, |r, i| r.min(reach_ratio(i, &rhs.error)));
+        // only directions that are mostly positional decide: an orientation axis lost (a wrist
+        // singularity) must not weaken the pull of a reachable position
+        let rho = (0..M)
+            .filter(|&i| vectors.column(i).fixed_rows::<3>(0).norm_squared() >= 0.5)
+            .fold(1.0f64, |r, i| r.min(reach_ratio(i, &rhs.error)));
         (rho.max(params.reach_error / ep_norm)).min(1.0)
     } else {
         1.0
