@@ -499,7 +499,6 @@ fn solve_rows<const M: usize>(
     };
     let s0 = params.sigma_threshold;
     let delta = params.reach_angle;
-    let e_norm = rhs.error.fixed_rows::<M>(0).norm();
     // σ_min² = smallest eigenvalue of JJᵀ by inverse iteration, warm-started from the last call
     // (one step when warm, four from scratch). An exactly singular JJᵀ (no Cholesky factor)
     // takes the spectral path.
@@ -528,8 +527,18 @@ fn solve_rows<const M: usize>(
         *warm = Some(w);
         let sigma_est = eig.max(0.0).sqrt();
         let regular = !(s0 > 0.0 && sigma_est < s0 * FAST_PATH_MARGIN);
-        let reachable = !rhs.attenuate
-            || e_norm <= sigma_est * delta * (sigma_est / params.reach_sigma).min(1.0).powi(2);
+        // Every direction within reach (βᵢ = 1 ⟺ |uᵢᵀe|/σᵢ ≤ δ·min(1, σᵢ/σ_r)²) if the whole
+        // joint motion the error asks for, eᵀ(JJᵀ)⁻¹e = Σ (uᵢᵀe/σᵢ)², is within the bound of
+        // the weakest direction (σ_est, an upper estimate of σ_min, taken with the margin).
+        let reachable = !rhs.attenuate || {
+            let e_m = SVector::<f64, M>::from_fn(|r, _| rhs.error[r]);
+            let dq2 = e_m.dot(&chol.solve(&e_m));
+            let bound = delta
+                * (sigma_est / (params.reach_sigma * FAST_PATH_MARGIN))
+                    .min(1.0)
+                    .powi(2);
+            dq2.is_finite() && dq2 <= bound * bound
+        };
         if regular && reachable {
             let b = SMatrix::<f64, M, 2>::from_fn(|r, c| {
                 if c == 0 {
