@@ -489,7 +489,19 @@ fn report(f: &Figures) -> String {
         f.unreachable_not_at_rest,
         f.unreachable_fast,
         f.singular_never_moved,
-        f.failures.iter().take(200).cloned().collect::<Vec<_>>().join("\n")
+        // the asserted properties first, then the open ones
+        f.failures
+            .iter()
+            .filter(|l| !l.contains("not at rest") && !l.contains("not converged"))
+            .chain(
+                f.failures
+                    .iter()
+                    .filter(|l| l.contains("not at rest") || l.contains("not converged"))
+            )
+            .take(200)
+            .cloned()
+            .collect::<Vec<_>>()
+            .join("\n")
     )
 }
 

@@ -688,3 +688,51 @@ fn symmetric_eigen<const M: usize>(
     }
     (SVector::<f64, M>::from_fn(|i, _| a[(i, i)]), v)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jacobi_eigen_decomposes_a_symmetric_matrix() {
+        let b = SMatrix::<f64, 6, 6>::from_fn(|r, c| {
+            ((r * 7 + c * 3) % 5) as f64 - 1.7 + 0.1 * r as f64
+        });
+        let a = b * b.transpose();
+        let (values, v) = symmetric_eigen::<6>(&a);
+        let back = v * SMatrix::<f64, 6, 6>::from_diagonal(&values) * v.transpose();
+        assert!(
+            (back - a).amax() < 1e-10 * a.amax(),
+            "{}",
+            (back - a).amax()
+        );
+        assert!((v.transpose() * v - SMatrix::<f64, 6, 6>::identity()).amax() < 1e-12);
+    }
+
+    /// An exactly singular J (one zero singular value): the regular directions get the full
+    /// demand, the singular one none.
+    #[test]
+    fn only_the_singular_direction_is_attenuated() {
+        let mut j = SMatrix::<f64, 6, MAX_DOF>::zeros();
+        for k in 0..5 {
+            j[(k, k)] = 1.0;
+        }
+        let b = Vector6::new(0.1, -0.2, 0.3, 0.05, -0.1, 0.2);
+        let rhs = TaskRhs {
+            drift: Vector6::zeros(),
+            commanded: b,
+            pull: b,
+            damp: Vector6::zeros(),
+            error: b * 0.01,
+            attenuate: true,
+        };
+        let (y, sigma_min, damping) =
+            solve_task(&j, 6, &rhs, &LawParams::default(), &mut None).unwrap();
+        assert_eq!(sigma_min, 0.0);
+        assert!((damping - 0.05).abs() < 1e-12);
+        for r in 0..5 {
+            assert!((y[(r, 1)] - b[r]).abs() < 1e-12, "row {r}: {}", y[(r, 1)]);
+        }
+        assert!(y[(5, 1)].abs() < 1e-12);
+    }
+}
