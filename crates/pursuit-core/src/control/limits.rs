@@ -286,6 +286,10 @@ fn simulate_excess(
     excess
 }
 
+/// Safety factor on the drive's excess found by [`simulate_excess`] (the task's demand can be
+/// harsher than the simulated push-brake-reverse profile, e.g. reversals near resonance).
+const SAFETY: f64 = 1.5;
+
 impl JointLimits {
     /// The limits to enforce on the *program* so that the *actual* joints, which follow it
     /// through `drive` (lag and overshoot of the second-order servo: `T`, `ζ`), stay inside
@@ -345,14 +349,14 @@ impl JointLimits {
                 );
                 let (mut done, tol) = (true, 1e-9);
                 if hi.is_finite() || lo.is_finite() {
-                    let need = pm + 1.5 * e.position.max(0.0);
+                    let need = pm + SAFETY * e.position.max(0.0);
                     if e.position > tol {
                         pm = need;
                         done = false;
                     }
                 }
                 if v.is_finite() && e.speed > tol * v.max(1.0) {
-                    vm += 1.5 * e.speed;
+                    vm += SAFETY * e.speed;
                     done = false;
                 }
                 if done {
