@@ -2,6 +2,7 @@
 
 mod alloc_count;
 mod bad_input;
+mod campaign;
 mod cli;
 mod common;
 mod estimation;

@@ -396,6 +396,7 @@ pub enum Velocity {
 #[derive(Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 enum NullSpaceKey {
+    Auto,
     Hold,
     Centre,
     Off,
@@ -1269,6 +1270,7 @@ fn resolve(
     }
     if let Some(k) = &c.null_space {
         law.nullspace.posture = match k.get_ref() {
+            NullSpaceKey::Auto => Posture::Auto,
             NullSpaceKey::Hold => Posture::Hold,
             NullSpaceKey::Centre => Posture::Centre,
             NullSpaceKey::Off => Posture::Off,

@@ -19,7 +19,7 @@ use pursuit_core::control::controller::{
 use pursuit_core::control::drive::DriveParams;
 use pursuit_core::control::lambda::{angle_between, LambdaTuner};
 use pursuit_core::control::law::{finish, prepare, LawInput, LawState, Task};
-use pursuit_core::control::limits::{enforce, JointLimits};
+use pursuit_core::control::limits::{enforce, JointLimits, ProgramHold};
 use pursuit_core::{kinematics, Data, Model, TargetState, MAX_DOF};
 use serde::Serialize;
 
@@ -125,6 +125,9 @@ pub struct Summary {
     /// Ticks in which the program (position, velocity or acceleration) exceeded the model's
     /// limits (0 whenever limits are enforced).
     pub limit_violations: u64,
+    /// Observations (every step or tick) in which an *actual* joint position or speed (the
+    /// drive output) was outside the model's limits (relative tolerance 1e-9).
+    pub actual_limit_violations: u64,
     /// Range of λ used `[1/s]`.
     pub lambda_used_min: f64,
     /// Range of λ used `[1/s]`.
@@ -211,6 +214,7 @@ struct Metrics {
     e_rot: Option<f64>,
     saturated: u64,
     violations: u64,
+    actual_violations: u64,
 }
 
 impl Metrics {
@@ -238,6 +242,7 @@ impl Metrics {
             e_rot: None,
             saturated: 0,
             violations: 0,
+            actual_violations: 0,
         }
     }
 
@@ -339,7 +344,7 @@ fn divergence(model: &Model, q: &[f64], qd: &[f64], e_norm: f64) -> Option<Strin
         if let Some([lo, hi]) = j.position_limits {
             if v < lo || v > hi {
                 return Some(format!(
-                    "left the workspace: joint {} at {:.1} deg outside [{:.1}, {:.1}]",
+                    "left the workspace: joint {} at {:.4} deg outside [{:.4}, {:.4}]",
                     j.name,
                     v.to_degrees(),
                     lo.to_degrees(),
@@ -363,7 +368,26 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
         .expect("[conveyor] validated at load");
     let target_at = |t: f64| truth.at(t);
     let pose = scenario.controller.law.task == Task::Pose;
-    let ctrl = PursuitController::new(model, scenario.controller);
+    // The program is held inside limits tightened by what the drives do beyond it (lag and
+    // overshoot), so that the *actual* joints stay inside the model's limits.
+    let mut cparams = scenario.controller;
+    if let Some(l) = cparams.limits.as_mut() {
+        let hold = match scenario.mode {
+            Mode::Continuous => ProgramHold::Continuous,
+            Mode::Discrete {
+                period,
+                hold: Hold::Acceleration,
+                ..
+            } => ProgramHold::Acceleration { period },
+            Mode::Discrete {
+                period,
+                hold: Hold::Position,
+                ..
+            } => ProgramHold::Position { period },
+        };
+        *l = l.for_drive(n, &scenario.drive, hold);
+    }
+    let ctrl = PursuitController::new(model, cparams);
     let servo = !matches!(scenario.drive, DriveParams::Ideal);
     let len = if servo { 4 * n } else { 2 * n };
 
@@ -426,6 +450,9 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
             return Ok(Some("non-finite value".into()));
         };
         metrics.record(t, &obs, &qd[..n], &qdd[..n], lambda, sigma);
+        if (0..n).any(|i| !limits_check.admits(i, q[i], qd[i], 0.0)) {
+            metrics.actual_violations += 1;
+        }
         if t + 1e-9 >= *next_trace {
             sink.sample(&Sample {
                 t,
@@ -479,7 +506,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                     lambda,
                 )
                 .map_err(|e| e.to_string())?;
-                let (qdd, saturated) = match &scenario.controller.limits {
+                let (qdd, saturated) = match &ctrl.params.limits {
                     Some(l) => {
                         let (mut pq, mut pqd) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
                         pq[..n].copy_from_slice(&o.x[..n]);
@@ -579,6 +606,22 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                 }
                 for i in 0..len {
                     ode.x[i] += h / 6.0 * (k1.x[i] + 2.0 * k2.x[i] + 2.0 * k3.x[i] + k4.x[i]);
+                }
+                // The limits bound each RK4 stage's acceleration, not the combination: project
+                // the program back into its position range and speed limit (an outward velocity
+                // at a position limit is dropped).
+                if let Some(l) = &ctrl.params.limits {
+                    for i in 0..n {
+                        let (q, qd) = (&mut ode.x[i], n + i);
+                        if *q > l.upper[i] {
+                            *q = l.upper[i];
+                            ode.x[qd] = ode.x[qd].min(0.0);
+                        } else if *q < l.lower[i] {
+                            *q = l.lower[i];
+                            ode.x[qd] = ode.x[qd].max(0.0);
+                        }
+                        ode.x[qd] = ode.x[qd].clamp(-l.velocity[i], l.velocity[i]);
+                    }
                 }
             }
         }
@@ -768,6 +811,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
         min_singular_value: metrics.min_sigma,
         saturated_ticks: metrics.saturated,
         limit_violations: metrics.violations,
+        actual_limit_violations: metrics.actual_violations,
         lambda_used_min: metrics.lambda_min,
         lambda_used_max: metrics.lambda_max,
         orientation_final_error_rad: metrics.e_rot,
