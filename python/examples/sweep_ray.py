@@ -15,6 +15,6 @@ import pursuit
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 ray.init(address=os.environ.get("RAY_ADDRESS"))
 res = pursuit.sweep(ROOT / "examples/sweeps/paper_lambda_T.toml", executor="ray")
-lam, T, settle = (res.columns[k] for k in ("controller.lambda.max", "drive.T", "settle_time_s"))
+lam, T, settle = (res.columns[k] for k in ("controller.lambda.initial", "drive.T", "settle_time_s"))
 for a, b, s in zip(lam, T, settle):
-    print(f"lambda_max = {a:5.1f}, T = {b:.3f} s: settles in {s} s")
+    print(f"lambda_0 = {a:5.1f}, T = {b:.3f} s: settles in {s} s")

@@ -508,3 +508,61 @@ fn a_trace_csv_replays_and_bad_logs_are_one_line_errors() {
         "--size 'big'",
     );
 }
+
+/// `pursuit replay` of `pursuit live`'s joint commands (JSON lines on stdout): the commanded
+/// motion is drawn; a bad line is a one-line error naming it.
+#[test]
+fn live_command_lines_replay_and_bad_lines_are_named() {
+    let dir = std::env::temp_dir().join(format!("pursuit-replay-live-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("commands.jsonl");
+    let mut text = String::new();
+    for k in 0..500 {
+        let t = k as f64 * 0.004;
+        text += &format!(
+            "{{\"tick\":{k},\"t\":{t:.6},\"q\":[{:.9},-1.2,1.3],\"qd\":[0,0,0],\"phase\":\"tracking\"}}\n",
+            0.3 * t
+        );
+    }
+    std::fs::write(&log, &text).unwrap();
+    let gif = dir.join("live.gif");
+    let out = crate::cli::pursuit(&[
+        "replay",
+        log.to_str().unwrap(),
+        "--robot",
+        "kr30-3-transport",
+        "--out",
+        gif.to_str().unwrap(),
+        "--fps",
+        "10",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("500 samples"), "{err}");
+    assert!(std::fs::metadata(&gif).unwrap().len() > 1000);
+    std::fs::write(&log, text.replace("[0.300000000,-1.2,1.3]", "[0.3,-1.2]")).unwrap();
+    let bad = dir.join("bad.jsonl");
+    let lines: Vec<&str> = text.lines().collect();
+    std::fs::write(
+        &bad,
+        format!(
+            "{}\n{}\n{{\"t\": 1.0, \"q\": [0, 1]}}\n",
+            lines[0], lines[1]
+        ),
+    )
+    .unwrap();
+    crate::cli::assert_bad_input(
+        &[
+            "replay",
+            bad.to_str().unwrap(),
+            "--robot",
+            "kr30-3-transport",
+        ],
+        "bad.jsonl:3: \"q\" has 2 values but the robot has 3 joints",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -159,8 +159,78 @@ impl ReplayTrack {
     /// degrees, `error_m`), told apart by the header. `nq` is the robot's joint count. Times
     /// that restart (a new RSI run in the same log) continue from the previous run's end.
     pub fn from_log_file(path: &Path, nq: usize) -> Result<ReplayTrack, ReplayError> {
-        let file = File::open(path).map_err(io_err(path))?;
-        ReplayTrack::from_log_reader(file, &path.display().to_string(), nq)
+        let text = std::fs::read(path).map_err(io_err(path))?;
+        let source = path.display().to_string();
+        if text.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{') {
+            return ReplayTrack::from_json_lines(&text, &source, nq);
+        }
+        ReplayTrack::from_log_reader(text.as_slice(), &source, nq)
+    }
+
+    /// The joint commands `pursuit live` writes (one JSON object a line, with `t` `[s]` and
+    /// `q` `[rad]`; docs/live.md): the commanded motion, without a target.
+    pub fn from_json_lines(
+        text: &[u8],
+        source: &str,
+        nq: usize,
+    ) -> Result<ReplayTrack, ReplayError> {
+        let err = |line: u64, message: String| ReplayError::Log {
+            path: source.to_string(),
+            line,
+            message,
+        };
+        let mut track = ReplayTrack::new(nq, 4000);
+        let mut last_t = f64::NEG_INFINITY;
+        for (k, raw) in text.split(|&b| b == b'\n').enumerate() {
+            let line = k as u64 + 1;
+            if raw.trim_ascii().is_empty() {
+                continue;
+            }
+            let v: serde_json::Value = serde_json::from_slice(raw)
+                .map_err(|e| err(line, format!("not a JSON line of pursuit live: {e}")))?;
+            let t = v["t"]
+                .as_f64()
+                .filter(|t| t.is_finite())
+                .ok_or_else(|| err(line, "no finite number \"t\"".into()))?;
+            if t < last_t {
+                return Err(err(
+                    line,
+                    format!("time {t} s is before the previous line's {last_t} s"),
+                ));
+            }
+            last_t = t;
+            let qs = v["q"]
+                .as_array()
+                .ok_or_else(|| err(line, "no array \"q\"".into()))?;
+            if qs.len() != nq {
+                return Err(err(
+                    line,
+                    format!(
+                        "\"q\" has {} values but the robot has {nq} joints",
+                        qs.len()
+                    ),
+                ));
+            }
+            let mut q = [0.0; MAX_DOF];
+            for (i, x) in qs.iter().enumerate() {
+                q[i] = x
+                    .as_f64()
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| err(line, format!("\"q\"[{i}]: not a finite number")))?;
+            }
+            track.push(ReplaySample {
+                t,
+                q,
+                target: None,
+                target_orientation: None,
+                e_norm: None,
+                sigma_min: None,
+            });
+        }
+        if track.count == 0 {
+            return Err(err(1, "no JSON lines".into()));
+        }
+        Ok(track)
     }
 
     /// [`ReplayTrack::from_log_file`] on any reader; `source` names it in errors.
