@@ -158,7 +158,33 @@ pub fn parse_joint_values(text: &str, option: &str, model: &Model) -> Result<Vec
     Ok(v)
 }
 
+/// A closed pipe ends an inspection command quietly, as it does `cat` or `head`: the default
+/// SIGPIPE action (Rust ignores the signal, so printing to a closed pipe would panic). The
+/// real-time commands (`live`, `rsi`, `rsi-sim`, `live-send`, `rt-check`) keep it ignored: a
+/// consumer that goes away must not kill a process that steers a robot; they handle the write
+/// error themselves.
+fn quiet_on_closed_pipe(command: &Command) {
+    let inspection = !matches!(
+        command,
+        Command::Live(_)
+            | Command::LiveSend(_)
+            | Command::Rsi(_)
+            | Command::RsiSim(_)
+            | Command::RtCheck(_)
+    );
+    #[cfg(unix)]
+    if inspection {
+        // SAFETY: setting a signal's disposition to its default, before any thread is started.
+        unsafe {
+            libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = inspection;
+}
+
 pub fn run(cli: Cli) -> Result<ExitCode> {
+    quiet_on_closed_pipe(&cli.command);
     match cli.command {
         Command::Robot(c) => robot::run(c),
         Command::Kinematics(a) => kinematics::run(a),

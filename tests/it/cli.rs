@@ -120,3 +120,41 @@ fn bad_robot_inputs_give_one_line_and_exit_2() {
         "joint 'a9' is not on the chain",
     );
 }
+
+/// A closed pipe (`pursuit robot show F | head -1`, `... --json | true`) ends the command
+/// quietly: no panic, no exit code 101.
+#[cfg(unix)]
+#[test]
+fn a_closed_pipe_is_a_quiet_exit() {
+    use std::io::Read;
+    use std::process::Stdio;
+    let ur5 = data("pinocchio/ur5_robot.urdf");
+    let cases: [Vec<&str>; 3] = [
+        vec!["robot", "show", ur5.to_str().unwrap()],
+        vec!["kinematics", "kr30-3", "--q", "0,0,0,0,0,0", "--json"],
+        vec!["tune", "--T", "0.018", "--zeta", "0.55", "--json"],
+    ];
+    for args in &cases {
+        let mut child = Command::new(bin())
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Close the reading end at once, as `| true` does.
+        drop(child.stdout.take());
+        let mut err = String::new();
+        child
+            .stderr
+            .take()
+            .unwrap()
+            .read_to_string(&mut err)
+            .unwrap();
+        let status = child.wait().unwrap();
+        assert!(
+            !err.contains("panicked") && !err.contains("Broken pipe"),
+            "{args:?}: {err}"
+        );
+        assert_ne!(status.code(), Some(101), "{args:?}: {err}");
+    }
+}
