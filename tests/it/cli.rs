@@ -158,3 +158,60 @@ fn a_closed_pipe_is_a_quiet_exit() {
         assert_ne!(status.code(), Some(101), "{args:?}: {err}");
     }
 }
+
+/// `--lock`: a joint locked twice, a fixed joint, a value beyond the limits: one line naming the
+/// joint and the fix.
+#[test]
+fn bad_locks_name_the_joint_and_the_fix() {
+    let ur5 = data("pinocchio/ur5_robot.urdf");
+    let ur5 = ur5.to_str().unwrap();
+    assert_bad_input(
+        &[
+            "robot", "show", "kr30-3", "--lock", "a4=0.1", "--lock", "a4=0.2",
+        ],
+        "joint 'a4': locked twice",
+    );
+    assert_bad_input(
+        &[
+            "robot",
+            "show",
+            ur5,
+            "--tip",
+            "tool0",
+            "--lock",
+            "wrist_3_link-tool0_fixed_joint=0",
+        ],
+        "is a fixed joint: there is nothing to lock",
+    );
+    assert_bad_input(
+        &["robot", "show", "kr30-3", "--lock", "a4=10"],
+        "joint 'a4': locked at 10 outside its limits",
+    );
+}
+
+/// A `<limit>` without `velocity` names the joint and the line; a `.xacro` path says to expand it.
+#[test]
+fn urdf_limit_without_velocity_and_xacro_are_explained() {
+    let dir = std::env::temp_dir().join(format!("pursuit-urdfmsg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let urdf = dir.join("novel.urdf");
+    std::fs::write(
+        &urdf,
+        "<?xml version=\"1.0\"?>\n<robot name=\"r\">\n<link name=\"a\"/><link name=\"b\"/>\n\
+         <joint name=\"j1\" type=\"revolute\"><parent link=\"a\"/><child link=\"b\"/>\
+         <axis xyz=\"0 0 1\"/><limit lower=\"-1\" upper=\"1\" effort=\"1\"/></joint>\n</robot>\n",
+    )
+    .unwrap();
+    let p = urdf.to_str().unwrap().to_string();
+    assert_bad_input(
+        &["robot", "show", &p],
+        &format!("{p}:4: malformed URDF: joint 'j1': <limit> has no velocity="),
+    );
+    let xacro = dir.join("arm.urdf.xacro");
+    std::fs::write(&xacro, "<robot/>").unwrap();
+    assert_bad_input(
+        &["robot", "show", xacro.to_str().unwrap()],
+        "a xacro file: expand it to URDF first",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

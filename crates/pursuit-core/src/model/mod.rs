@@ -381,10 +381,28 @@ impl Model {
     /// Load a robot by argument as the CLI takes it: a preset name, a `.urdf` file or a `.toml`
     /// DH table.
     pub fn load(arg: &str, spec: &ChainSpec) -> Result<Model, ModelError> {
+        for (k, l) in spec.locked.iter().enumerate() {
+            if spec.locked[..k].iter().any(|o| o.name == l.name) {
+                return Err(ModelError::InvalidJoint {
+                    path: arg.to_string(),
+                    line: 0,
+                    joint: l.name.clone(),
+                    message: "locked twice: give each joint one lock value".into(),
+                });
+            }
+        }
         if let Some(model) = presets::lookup(arg, spec)? {
             return Ok(model);
         }
         let lower = arg.to_ascii_lowercase();
+        if lower.ends_with(".xacro") {
+            return Err(ModelError::Structure {
+                path: arg.to_string(),
+                message: "a xacro file: expand it to URDF first (`xacro FILE.urdf.xacro > \
+                          robot.urdf`, or `ros2 run xacro xacro ...`), then load robot.urdf"
+                    .into(),
+            });
+        }
         if lower.ends_with(".urdf") || lower.ends_with(".xml") {
             Model::from_urdf_file(arg, spec)
         } else if lower.ends_with(".toml") {

@@ -16,7 +16,10 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
         // The parser's messages carry no position: find the line ourselves (a numeric
         // attribute that does not parse, or the first tag that breaks the nesting).
         let message = one_line(&e.to_string());
-        let (line, message) = match bad_number(xml).or_else(|| bad_nesting(xml)) {
+        let (line, message) = match missing_limit_attr(xml)
+            .or_else(|| bad_number(xml))
+            .or_else(|| bad_nesting(xml))
+        {
             Some((line, what)) => (line, format!("{what} ({message})")),
             None => (0, message),
         };
@@ -198,6 +201,11 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
         }
         let kind = match j.joint_type {
             JointType::Fixed => {
+                if spec.locked.iter().any(|l| l.name == j.name) {
+                    return Err(bad(
+                        "is a fixed joint: there is nothing to lock (drop this lock)".into(),
+                    ));
+                }
                 acc *= origin;
                 continue;
             }
@@ -390,6 +398,61 @@ fn has_attr(xml: &str, joint: &str, element: &str, attr: &str) -> bool {
         return false;
     };
     xml[o..].starts_with(attr)
+}
+
+/// A joint's `<limit>` without an attribute the parser requires there (`velocity`): its
+/// line and what to add, naming the joint (the parser only says "missing field").
+fn missing_limit_attr(xml: &str) -> Option<(usize, String)> {
+    let mut from = 0;
+    while let Some(k) = xml[from..].find("<joint") {
+        let start = from + k;
+        let end = xml[start..]
+            .find("</joint>")
+            .map_or(xml.len(), |e| start + e);
+        from = start + "<joint".len();
+        let body = &xml[start..end];
+        let tag_end = body.find('>').unwrap_or(body.len());
+        let name = tag_attr(&body[..tag_end], "name").unwrap_or("?");
+        let Some(l) = body.find("<limit") else {
+            continue;
+        };
+        let limit_end = body[l..].find('>').map_or(body.len(), |e| l + e);
+        let tag = &body[l..limit_end];
+        // (`effort` is required by the URDF spec too, but the parser takes 0 without it.)
+        for (attr, what) in [("velocity", "the joint's maximum speed, rad/s or m/s")] {
+            if tag_attr(tag, attr).is_none() {
+                return Some((
+                    crate::line_of(xml, start + l),
+                    format!(
+                        "joint '{name}': <limit> has no {attr}=\"...\" (URDF requires it: {what})"
+                    ),
+                ));
+            }
+        }
+    }
+    None
+}
+
+/// The value of `attr="..."` (or `'...'`) in the text of one tag.
+fn tag_attr<'a>(tag: &'a str, attr: &str) -> Option<&'a str> {
+    let mut from = 0;
+    while let Some(k) = tag[from..].find(attr) {
+        let at = from + k;
+        from = at + attr.len();
+        let before_ok = at == 0 || tag.as_bytes()[at - 1].is_ascii_whitespace();
+        let rest = tag[from..].trim_start();
+        if !before_ok || !rest.starts_with('=') {
+            continue;
+        }
+        let rest = rest[1..].trim_start();
+        let quote = rest.chars().next()?;
+        if quote != '"' && quote != '\'' {
+            return None;
+        }
+        let inner = &rest[1..];
+        return inner.find(quote).map(|e| &inner[..e]);
+    }
+    None
 }
 
 /// Anything but whitespace and comments after the closing `</robot>`: its line and the
