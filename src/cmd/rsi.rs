@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
-use pursuit_core::rsi::TagNames;
+use pursuit_core::rsi::{StartSource, TagNames};
 use pursuit_core::{ChainSpec, Model};
 use pursuit_sim::live::{unix_now, MeasurementReceiver};
 use pursuit_sim::rsi_server::{RsiServer, ServerOptions};
@@ -260,6 +260,7 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
     let mut stop_seen = false;
     let mut announced = 0u64;
     let mut announced_stop = false;
+    let mut warned_unusable = false;
     let exit = loop {
         let sigints = interrupts.load(Ordering::Relaxed);
         if sigints >= 1 && !stop_seen {
@@ -316,12 +317,35 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
                         } else {
                             String::new()
                         };
+                        let source = match server.session().start_source() {
+                            Some(StartSource::AIPos) => {
+                                " from AIPos (the datagrams carry no ASPos: corrections are \
+                                 relative to the measured pose)"
+                            }
+                            _ => " from ASPos",
+                        };
                         eprintln!(
-                            "pursuit rsi: robot {from}: {which}start pose latched [{}] deg",
+                            "pursuit rsi: robot {from}: {which}start pose latched{source} [{}] deg",
                             fmt_deg(&s)
                         );
                         announced_stop = false;
                     }
+                }
+                // Datagrams arrive but none is usable: say so at once, not at exit.
+                let st = server.session().stats();
+                if !warned_unusable && st.runs == 0 && st.datagrams >= UNUSABLE_WARN_AFTER {
+                    warned_unusable = true;
+                    eprintln!(
+                        "pursuit rsi: WARNING: {} datagrams from {from} and none usable (the \
+                         last: {}); the robot is held with zero correction. Check the \
+                         ETHERNET configuration's names (--tags, --axis-tag, --sen-type) and \
+                         that it sends AIPos",
+                        st.datagrams,
+                        server
+                            .session()
+                            .last_error()
+                            .map_or("?".to_string(), |e| e.to_string())
+                    );
                 }
                 if !announced_stop {
                     if let Some(cause) = server.stop_cause() {
@@ -440,8 +464,19 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
         }
         write_json(path, &v)?;
     }
+    // A run that never started is a failure, whatever ended the wait.
+    if server.session().stats().runs == 0 {
+        eprintln!(
+            "pursuit rsi: no RSI run started ({exit}; {} datagrams, none usable)",
+            server.session().stats().datagrams
+        );
+        return Ok(ExitCode::from(1));
+    }
     Ok(ExitCode::SUCCESS)
 }
+
+/// Unusable datagrams (no run started) before the loud warning: 25 cycles, 0.1 s at 4 ms.
+const UNUSABLE_WARN_AFTER: u64 = 25;
 
 /// One cycle of `--log`.
 struct LogRecord {

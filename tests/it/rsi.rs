@@ -1486,6 +1486,59 @@ mod live {
         assert!((a1 - tr.last().unwrap().1[0]).abs() < 0.01, "{a1}");
     }
 
+    /// A run that never starts is a failure with a clear line: no datagram at all within
+    /// `--first-timeout`, or datagrams none of which is usable (a loud warning within the first
+    /// cycles, not only at exit).
+    #[test]
+    fn a_run_that_never_starts_exits_non_zero_with_a_clear_line() {
+        let path = scenario_path();
+        let sc = path.to_str().unwrap();
+        let (mut server, _addr, err) = spawn_server(&[
+            "--robot",
+            "kr30-3",
+            "--scenario",
+            sc,
+            "--first-timeout",
+            "0.3",
+        ]);
+        let status = wait(&mut server, "pursuit rsi");
+        let err = err.join().unwrap();
+        assert_eq!(status.code(), Some(1), "{err}");
+        assert!(
+            err.contains("no RSI run started (no datagram within --first-timeout"),
+            "{err}"
+        );
+
+        // Datagrams with the wrong names (no AIPos the server knows): 40 of them.
+        let (mut server, addr, err) = spawn_server(&[
+            "--robot",
+            "kr30-3",
+            "--scenario",
+            sc,
+            "--idle-timeout",
+            "0.5",
+        ]);
+        let robot = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        robot.connect(&addr).unwrap();
+        for k in 0..40u64 {
+            let d = format!(
+                "<Rob Type=\"KUKA\"><Joints A1=\"0\" A2=\"-90\" A3=\"90\" A4=\"0\" A5=\"90\" \
+                 A6=\"0\"/><IPOC>{}</IPOC></Rob>",
+                1000 + 4 * k
+            );
+            robot.send(d.as_bytes()).unwrap();
+        }
+        let status = wait(&mut server, "pursuit rsi");
+        let err = err.join().unwrap();
+        assert_eq!(status.code(), Some(1), "{err}");
+        assert!(err.contains("WARNING: 25 datagrams from"), "{err}");
+        assert!(err.contains("none usable"), "{err}");
+        assert!(
+            err.contains("no RSI run started (the robot stopped sending; 40 datagrams"),
+            "{err}"
+        );
+    }
+
     /// The simulated controller counts a cycle without a reply as late and stops RSI after
     /// `--max-late` of them, as a real one does (cycles are counted, not seconds).
     #[test]

@@ -44,7 +44,7 @@ mod write;
 mod tests;
 
 pub use parse::{parse_rob, parse_sen, RobFrame, SenFrame, Values6, AXIS_ATTRS, POSE_ATTRS};
-pub use session::{Clamped, Incoming, RsiSession, SessionConfig, SessionStats};
+pub use session::{Clamped, Incoming, RsiSession, SessionConfig, SessionStats, StartSource};
 pub use sim::{
     LateCounting, ReplyOutcome, RobotControllerSim, SimConfig, SimStats, SimStatus, StopReason,
     MAX_PIPELINE_DELAY,

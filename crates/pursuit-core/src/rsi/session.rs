@@ -28,8 +28,8 @@
 //! **A new RSI run.** The robot stops RSI after `Timeout` (100) cycles without a reply, so an
 //! IPOC that jumps forward by more than [`SessionConfig::new_run_gap_ms`] (500 ms by default,
 //! above 100 cycles of 4 ms), or back by more than it, cannot belong to the same run: the session
-//! starts over — the datagram must carry `ASPos`, which is latched as the new start pose, and the
-//! correction restarts from zero ([`Incoming::Frame`] with `first`). Without this the new run
+//! starts over — the datagram's `ASPos` (or, when the configuration sends none, its `AIPos`) is
+//! latched as the new start pose, and the correction restarts from zero ([`Incoming::Frame`] with `first`). Without this the new run
 //! would be answered with the old run's correction, relative to a start pose it no longer has.
 
 use super::parse::{parse_rob, RobFrame, AXIS_ATTRS};
@@ -210,6 +210,27 @@ pub enum Incoming {
     },
 }
 
+/// Where a run's start pose (the reference of the corrections) came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StartSource {
+    /// The commanded pose `ASPos` of the run's first datagram.
+    ASPos,
+    /// Its measured pose `AIPos`: the datagrams carry no `ASPos` (the correction is then
+    /// relative to where the robot actually was; under a sagging servo that differs from the
+    /// commanded pose by the sag).
+    AIPos,
+}
+
+impl StartSource {
+    /// The element's name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StartSource::ASPos => "ASPos",
+            StartSource::AIPos => "AIPos",
+        }
+    }
+}
+
 /// The server side of one RSI run (see the module documentation).
 #[derive(Debug, Clone)]
 pub struct RsiSession {
@@ -217,6 +238,7 @@ pub struct RsiSession {
     scratch: RobFrame,
     frame: Option<RobFrame>,
     start_deg: Option<[f64; 6]>,
+    start_source: Option<StartSource>,
     correction_deg: [f64; 6],
     reply_ipoc: Option<u64>,
     last_ipoc: Option<u64>,
@@ -233,6 +255,7 @@ impl RsiSession {
             scratch: RobFrame::default(),
             frame: None,
             start_deg: None,
+            start_source: None,
             correction_deg: [0.0; 6],
             reply_ipoc: None,
             last_ipoc: None,
@@ -260,17 +283,21 @@ impl RsiSession {
             }
         }
         let latched = self.start_deg.is_some();
-        let result = parsed.and_then(|()| {
-            self.scratch.aipos.require(Element::AIPos, &AXIS_ATTRS)?;
-            if !latched {
-                self.scratch.aspos.require(Element::ASPos, &AXIS_ATTRS)?;
-            }
-            Ok(())
-        });
+        let result = parsed
+            .and_then(|()| self.scratch.aipos.require(Element::AIPos, &AXIS_ATTRS))
+            .map(|_| ());
+        // The start pose: the commanded one (`ASPos`) when the datagram has it, else the
+        // measured one (`AIPos`: several public ETHERNET configurations send no ASPos).
+        let has_aspos = self
+            .scratch
+            .aspos
+            .require(Element::ASPos, &AXIS_ATTRS)
+            .is_ok();
         // Well-formed but implausible: an axis outside its range.
         let range = match result {
             Ok(()) => {
-                let aspos = (!latched).then_some((Element::ASPos, &self.scratch.aspos.v));
+                let aspos =
+                    (!latched && has_aspos).then_some((Element::ASPos, &self.scratch.aspos.v));
                 [Some((Element::AIPos, &self.scratch.aipos.v)), aspos]
                     .into_iter()
                     .flatten()
@@ -301,7 +328,13 @@ impl RsiSession {
                 self.stats.frames += 1;
                 self.stats.robot_delay = self.scratch.delay.unwrap_or(self.stats.robot_delay);
                 if !latched {
-                    self.start_deg = Some(self.scratch.aspos.v);
+                    let (start, source) = if has_aspos {
+                        (self.scratch.aspos.v, StartSource::ASPos)
+                    } else {
+                        (self.scratch.aipos.v, StartSource::AIPos)
+                    };
+                    self.start_deg = Some(start);
+                    self.start_source = Some(source);
                     self.correction_deg = [0.0; 6];
                     self.stats.runs += 1;
                 }
@@ -442,7 +475,13 @@ impl RsiSession {
         self.frame.as_ref()
     }
 
-    /// The latched start pose (`ASPos` of the first well-formed datagram) `[deg]`.
+    /// Where the latched start pose came from (`None` before the first well-formed datagram).
+    pub fn start_source(&self) -> Option<StartSource> {
+        self.start_source
+    }
+
+    /// The latched start pose (`ASPos` of the first well-formed datagram, or its `AIPos` when
+    /// it has no `ASPos`) `[deg]`.
     pub fn start_deg(&self) -> Option<[f64; 6]> {
         self.start_deg
     }

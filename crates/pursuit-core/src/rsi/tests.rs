@@ -292,6 +292,33 @@ fn session_latches_aspos_and_turns_targets_into_corrections() {
     assert_eq!(s.stats().runs, 1);
 }
 
+/// Public ETHERNET configurations that send no `ASPos` (kroshu's: `RIst`, `AIPos`, `EIPos`,
+/// `Delay`): the start pose is latched from the first `AIPos`, and the session says so.
+#[test]
+fn without_aspos_the_start_pose_is_the_first_aipos() {
+    let mut s = RsiSession::new(SessionConfig::default()).unwrap();
+    let a = [5.0, -80.0, 95.0, 1.0, 40.0, -3.0];
+    let d = format!(
+        "<Rob Type=\"KUKA\"><RIst X=\"1\" Y=\"2\" Z=\"3\" A=\"0\" B=\"0\" C=\"0\"/>\
+         <AIPos A1=\"{}\" A2=\"{}\" A3=\"{}\" A4=\"{}\" A5=\"{}\" A6=\"{}\"/>\
+         <EIPos E1=\"0\" E2=\"0\" E3=\"0\" E4=\"0\" E5=\"0\" E6=\"0\"/><Delay D=\"0\"/>\
+         <IPOC>123456</IPOC></Rob>",
+        a[0], a[1], a[2], a[3], a[4], a[5]
+    );
+    assert_eq!(s.on_datagram(d.as_bytes()), Incoming::Frame { first: true });
+    assert_eq!(s.start_deg(), Some(a));
+    assert_eq!(s.start_source(), Some(StartSource::AIPos));
+    // With ASPos, the commanded pose is the reference.
+    let mut s = RsiSession::new(SessionConfig::default()).unwrap();
+    let cmd = [5.0, -79.5, 95.5, 1.0, 40.0, -3.0];
+    assert_eq!(
+        s.on_datagram(&rob_with(a, cmd, 1000)),
+        Incoming::Frame { first: true }
+    );
+    assert_eq!(s.start_deg(), Some(cmd));
+    assert_eq!(s.start_source(), Some(StartSource::ASPos));
+}
+
 #[test]
 fn a_far_ipoc_starts_a_new_run_with_its_own_start_pose() {
     let mut s = RsiSession::new(SessionConfig::default()).unwrap();
