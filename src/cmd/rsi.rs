@@ -261,6 +261,7 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
     let mut announced = 0u64;
     let mut announced_stop = false;
     let mut warned_unusable = false;
+    let mut announced_step = false;
     let exit = loop {
         let sigints = interrupts.load(Ordering::Relaxed);
         if sigints >= 1 && !stop_seen {
@@ -333,6 +334,25 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
                 }
                 // Datagrams arrive but none is usable: say so at once, not at exit.
                 let st = server.session().stats();
+                if !announced_step && st.ipoc_units_per_cycle > 0 {
+                    announced_step = true;
+                    let cycle_ms = (period_s(&scenario) * 1e3).round() as u64;
+                    let u = st.ipoc_units_per_cycle;
+                    if u == 1 && cycle_ms > 1 {
+                        eprintln!(
+                            "pursuit rsi: IPOC steps by 1 per cycle (a cycle counter, as on a KR C2 \
+                             and the public simulators): timing the law at {cycle_ms} ms per step"
+                        );
+                    } else if st.ipoc_step_mismatch {
+                        eprintln!(
+                            "pursuit rsi: WARNING: IPOC steps by {u} ms but the scenario's period \
+                             (--cycle) is {cycle_ms} ms: the robot's interpolation cycle is {u} ms; \
+                             the law is timed by the IPOC, the controller gains assume {cycle_ms} ms \
+                             (set [controller] period = {:.3})",
+                            u as f64 * 1e-3
+                        );
+                    }
+                }
                 if !warned_unusable && st.runs == 0 && st.datagrams >= UNUSABLE_WARN_AFTER {
                     warned_unusable = true;
                     eprintln!(

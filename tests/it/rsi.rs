@@ -666,6 +666,48 @@ mod server {
         assert_eq!(server.stats().malformed, 1000);
     }
 
+    /// The IPOC step is detected: a robot whose IPOC counts cycles (1 per cycle: KR C2, the
+    /// public simulators) is served exactly as one whose IPOC counts ms; a robot on a 12 ms
+    /// cycle with a 4 ms scenario is flagged, not counted as two missed cycles per datagram.
+    #[test]
+    fn the_ipoc_step_is_detected_and_times_the_law() {
+        let scenario = scenario_with(|t| t);
+        let serve = |cycle_ms: u64, ipoc_step: u64, cycles: usize| {
+            let opts = ServerOptions {
+                window_deg: [120.0; 6],
+                ..ServerOptions::default()
+            };
+            let mut server = RsiServer::new(&scenario, &opts).unwrap();
+            let mut sim = RobotControllerSim::new(SimConfig {
+                start_deg: start_deg(&scenario),
+                drive: DriveParams::servo2_uniform(0.018, 0.55).unwrap(),
+                window_lower_deg: [-120.0; 6],
+                window_upper_deg: [120.0; 6],
+                pipeline_delay: 1,
+                drive_substeps: 20,
+                cycle_ms,
+                ipoc_step,
+                ..SimConfig::default()
+            })
+            .unwrap();
+            let trace = run(&mut server, &mut sim, cycles, |_, _| {});
+            (trace, server.stats())
+        };
+        let (ms, st_ms) = serve(4, 0, 1500);
+        let (counter, st_counter) = serve(4, 1, 1500);
+        assert_eq!(st_ms.ipoc_units_per_cycle, 4, "{st_ms:?}");
+        assert_eq!(st_counter.ipoc_units_per_cycle, 1, "{st_counter:?}");
+        assert_eq!(ms, counter, "the same law timing whatever the IPOC counts");
+        for st in [&st_ms, &st_counter] {
+            assert_eq!((st.ipoc_jumps, st.missed_cycles), (0, 0), "{st:?}");
+            assert!(!st.ipoc_step_mismatch);
+        }
+        let (_, st12) = serve(12, 0, 300);
+        assert!(st12.ipoc_step_mismatch, "{st12:?}");
+        assert_eq!(st12.ipoc_units_per_cycle, 12);
+        assert_eq!((st12.ipoc_jumps, st12.missed_cycles), (0, 0), "{st12:?}");
+    }
+
     /// Replies the test delays on purpose are counted late, on both sides: the server's
     /// statistics from the latencies it is given (an injected clock: no real waiting), the
     /// robot's from a reply that arrives after its cycle ended; the counts add up.

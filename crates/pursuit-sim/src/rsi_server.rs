@@ -207,6 +207,10 @@ pub struct ServerStats {
     pub rsi_runs: u64,
     /// Duplicate or reordered datagrams.
     pub ipoc_not_increasing: u64,
+    /// IPOC units per cycle as detected (1: a cycle counter; the cycle in ms; 0: unknown).
+    pub ipoc_units_per_cycle: u64,
+    /// The IPOC steps by a number of ms other than the scenario's period.
+    pub ipoc_step_mismatch: bool,
     /// Commands clamped to the correction window.
     pub window_clamped: u64,
     /// Commands clamped to the joint limits.
@@ -490,7 +494,7 @@ impl<'s> RsiServer<'s> {
         (self.tracking.n > 0 && self.tracking.last_t == self.last_t).then_some(self.tracking.last)
     }
 
-    /// Time of the last well-formed datagram, `(IPOC − IPOC₀)/1000` `[s]`.
+    /// Time of the last well-formed datagram from the IPOC (in ms, or 1 per cycle) `[s]`.
     pub fn last_t(&self) -> f64 {
         self.last_t
     }
@@ -533,10 +537,12 @@ impl<'s> RsiServer<'s> {
             }
             // A missed datagram makes the step longer; a robot that paused should not make the
             // program jump.
-            ((ipoc - self.last_ipoc) as f64 * 1e-3).min(25.0 * self.period)
+            self.session
+                .ipoc_seconds(self.last_ipoc, ipoc)
+                .min(25.0 * self.period)
         };
         self.last_ipoc = ipoc;
-        let t = (ipoc - self.ipoc0) as f64 * 1e-3;
+        let t = self.session.ipoc_seconds(self.ipoc0, ipoc);
         self.last_t = t;
         let mut qd = [0.0; MAX_DOF];
         match self.velocity {
@@ -737,6 +743,8 @@ impl<'s> RsiServer<'s> {
             missed_cycles: s.missed_cycles,
             rsi_runs: s.runs,
             ipoc_not_increasing: s.ipoc_not_increasing,
+            ipoc_units_per_cycle: s.ipoc_units_per_cycle,
+            ipoc_step_mismatch: s.ipoc_step_mismatch,
             window_clamped: s.window_clamped,
             limit_clamped: s.limit_clamped,
             controller_faults: self.controller_faults,

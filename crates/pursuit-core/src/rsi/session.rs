@@ -167,6 +167,12 @@ pub struct SessionStats {
     /// Well-formed datagrams rejected because an axis value is outside the joint's range
     /// (answered with the last correction; the controller does not tick on them).
     pub rejected_datagrams: u64,
+    /// IPOC units per interpolation cycle as detected from the first run (0: not yet): 1 (a
+    /// cycle counter) or the cycle in ms.
+    pub ipoc_units_per_cycle: u64,
+    /// The IPOC steps by a number of ms other than the configured cycle (`cycle_ms`): the
+    /// robot's interpolation cycle differs from the scenario's period.
+    pub ipoc_step_mismatch: bool,
     /// RSI runs seen (start-pose latches).
     pub runs: u64,
 }
@@ -210,6 +216,9 @@ pub enum Incoming {
     },
 }
 
+/// The longest interpolation cycle an IPOC step is taken for `[ms]` (RSI runs at 4 or 12 ms).
+pub const MAX_IPOC_CYCLE_MS: u64 = 100;
+
 /// Where a run's start pose (the reference of the corrections) came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StartSource {
@@ -239,6 +248,7 @@ pub struct RsiSession {
     frame: Option<RobFrame>,
     start_deg: Option<[f64; 6]>,
     start_source: Option<StartSource>,
+    first_ipoc_gap: Option<u64>,
     correction_deg: [f64; 6],
     reply_ipoc: Option<u64>,
     last_ipoc: Option<u64>,
@@ -256,6 +266,7 @@ impl RsiSession {
             frame: None,
             start_deg: None,
             start_source: None,
+            first_ipoc_gap: None,
             correction_deg: [0.0; 6],
             reply_ipoc: None,
             last_ipoc: None,
@@ -275,7 +286,9 @@ impl RsiSession {
         // A well-formed datagram far from the last IPOC belongs to a new RSI run.
         if let (Ok(()), Some(ipoc), Some(last)) = (&parsed, self.scratch.ipoc, self.last_ipoc) {
             let gap = self.cfg.new_run_gap_ms;
-            if self.start_deg.is_some() && gap > 0 && ipoc.abs_diff(last) > gap {
+            let step_s = self.ipoc_seconds(0, 1);
+            let apart_ms = ipoc.abs_diff(last) as f64 * step_s * 1e3;
+            if self.start_deg.is_some() && gap > 0 && apart_ms > gap as f64 {
                 self.start_deg = None;
                 self.last_ipoc = None;
                 // Until the new start pose is latched, any reply holds the robot where it is.
@@ -377,14 +390,65 @@ impl RsiSession {
                 return;
             }
             let gap = ipoc - prev;
-            let c = self.cfg.cycle_ms;
-            if gap > c.saturating_add(c / 2) {
+            // A first step that was neither 1 nor the cycle is held for the step's detection,
+            // not judged a jump.
+            let deciding = self.detect_ipoc_step(gap);
+            let c = self.units_per_cycle();
+            if !deciding && gap > c.saturating_add(c / 2) {
                 self.stats.ipoc_jumps += 1;
                 let missed = gap.saturating_add(c / 2) / c - 1;
                 self.stats.missed_cycles = self.stats.missed_cycles.saturating_add(missed);
             }
         }
         self.last_ipoc = Some(ipoc);
+    }
+
+    /// The IPOC step, from the first steps of the first run: 1 per cycle (KR C2 on RSI 2.3, the
+    /// public simulators) or the cycle in ms (KR C4 on RSI 3.x). A first step that is neither
+    /// (a missed cycle) waits for the next one; the smaller of the two decides. A step in ms
+    /// other than `cycle_ms` is the robot's cycle ([`SessionStats::ipoc_step_mismatch`]).
+    ///
+    /// Returns whether `gap` was held to decide (it is then not judged a jump). Steps over
+    /// [`MAX_IPOC_CYCLE_MS`] are jumps, never the cycle.
+    fn detect_ipoc_step(&mut self, gap: u64) -> bool {
+        if self.stats.ipoc_units_per_cycle != 0 || self.start_deg.is_none() {
+            return false;
+        }
+        let c = self.cfg.cycle_ms;
+        let decided = match self.first_ipoc_gap {
+            _ if gap == 1 || gap == c => Some(gap),
+            _ if gap > MAX_IPOC_CYCLE_MS => None,
+            None => {
+                self.first_ipoc_gap = Some(gap);
+                return true;
+            }
+            Some(first) => Some(first.min(gap)),
+        };
+        if let Some(step) = decided {
+            self.stats.ipoc_units_per_cycle = step;
+            if step != 1 && step != c {
+                self.stats.ipoc_step_mismatch = true;
+            }
+        }
+        false
+    }
+
+    /// IPOC units per interpolation cycle: 1, or the cycle in ms (`cycle_ms` until detected).
+    pub fn units_per_cycle(&self) -> u64 {
+        match self.stats.ipoc_units_per_cycle {
+            0 => self.cfg.cycle_ms,
+            u => u,
+        }
+    }
+
+    /// Robot time between two IPOCs `[s]`: the IPOC in ms, or 1 per cycle of `cycle_ms`.
+    pub fn ipoc_seconds(&self, from: u64, to: u64) -> f64 {
+        let ms_per_unit = if self.stats.ipoc_units_per_cycle == 1 && self.cfg.cycle_ms > 1 {
+            self.cfg.cycle_ms as f64
+        } else {
+            1.0
+        };
+        to.saturating_sub(from) as f64 * ms_per_unit * 1e-3
     }
 
     /// Command the absolute joint position `q_rad` (first six axes, rad): clamps it to the

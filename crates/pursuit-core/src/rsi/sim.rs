@@ -45,6 +45,9 @@ pub struct SimConfig {
     pub cycle_ms: u64,
     /// IPOC of the first datagram.
     pub ipoc_start: u64,
+    /// IPOC increment per cycle (0: `cycle_ms`, as a KR C4 on RSI 3.x; 1: a cycle counter, as a
+    /// KR C2 on RSI 2.3 and the public simulators).
+    pub ipoc_step: u64,
     /// Start pose `[deg]` (= `ASPos`, and the initial `AIPos`).
     pub start_deg: [f64; 6],
     /// Drive model of the six axes.
@@ -84,6 +87,7 @@ impl Default for SimConfig {
             decimals: DEFAULT_DECIMALS,
             cycle_ms: 4,
             ipoc_start: 1_000_000,
+            ipoc_step: 0,
             start_deg: [0.0, -90.0, 90.0, 0.0, 90.0, 0.0],
             drive: DriveParams::Ideal,
             window_lower_deg: [-90.0; 6],
@@ -323,7 +327,12 @@ impl RobotControllerSim {
                 .drive
                 .step(&mut self.drive, &u, &[0.0; MAX_DOF], 6, dt);
         }
-        self.ipoc = self.ipoc.wrapping_add(self.cfg.cycle_ms);
+        let step = if self.cfg.ipoc_step == 0 {
+            self.cfg.cycle_ms
+        } else {
+            self.cfg.ipoc_step
+        };
+        self.ipoc = self.ipoc.wrapping_add(step);
         self.stats.cycles += 1;
         self.status
     }

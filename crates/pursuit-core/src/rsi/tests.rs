@@ -366,14 +366,15 @@ fn a_far_ipoc_starts_a_new_run_with_its_own_start_pose() {
     );
     assert_eq!(s.start_deg(), Some(a));
     assert_eq!(s.stats().runs, 3);
-    // A new run whose first datagram lacks ASPos cannot latch: held at zero correction.
+    // A new run whose first datagram lacks ASPos latches its AIPos (zero correction).
     let no_aspos = "<Rob TYPE=\"KUKA\"><AIPos A1=\"1\" A2=\"2\" A3=\"3\" A4=\"4\" A5=\"5\" \
                     A6=\"6\"/><IPOC>90000</IPOC></Rob>";
-    assert!(matches!(
+    assert_eq!(
         s.on_datagram(no_aspos.as_bytes()),
-        Incoming::HoldOn { ipoc: 90000, .. }
-    ));
-    assert_eq!(s.start_deg(), None);
+        Incoming::Frame { first: true }
+    );
+    assert_eq!(s.start_deg(), Some([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]));
+    assert_eq!(s.start_source(), Some(StartSource::AIPos));
     let n = s.write_reply(&mut out).unwrap();
     let r = sen(&out[..n], &tags()).unwrap();
     assert!(r.axis_corr.v.iter().all(|c| *c == 0.0));
