@@ -1090,9 +1090,20 @@ mod live {
             .spawn()
             .expect("runs pursuit rsi");
         let mut err = BufReader::new(child.stderr.take().unwrap());
+        // Lines before the one naming the addresses (e.g. what the scenario was given) are
+        // kept for the collected stderr.
         let mut first = String::new();
-        err.read_line(&mut first).unwrap();
-        let line = first.clone();
+        let mut line = String::new();
+        loop {
+            let before = first.len();
+            if err.read_line(&mut first).unwrap() == 0 {
+                break;
+            }
+            line = first[before..].to_string();
+            if line.contains("listening on udp") {
+                break;
+            }
+        }
         let (tx, rx) = std::sync::mpsc::channel();
         let rest = std::thread::spawn(move || {
             let mut s = first;
@@ -1526,6 +1537,62 @@ mod live {
         let last = rows.last().unwrap();
         let a1: f64 = last[3].parse().unwrap();
         assert!((a1 - tr.last().unwrap().1[0]).abs() < 0.01, "{a1}");
+    }
+
+    /// `pursuit rsi` fills in what RSI implies where the scenario does not say it (period =
+    /// the 4 ms cycle, position hold, differenced q̇), says so, and serves; an error later in
+    /// such a file still names its own line.
+    #[test]
+    fn rsi_fills_in_what_rsi_implies() {
+        let dir = temp_dir("implies");
+        let text = std::fs::read_to_string(scenario_path()).unwrap();
+        let bare: String = text
+            .lines()
+            .filter(|l| {
+                let l = l.trim_start();
+                !(l.starts_with("period") || l.starts_with("hold") || l.starts_with("velocity"))
+            })
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let path = dir.join("bare.toml");
+        std::fs::write(&path, &bare).unwrap();
+        let scenario = Scenario::from_file(&scenario_path()).unwrap();
+        let (mut server, addr, err) = spawn_server(&[
+            "--robot",
+            "kr30-3",
+            "--scenario",
+            path.to_str().unwrap(),
+            "--window-deg",
+            "120",
+        ]);
+        let sim = rsi_sim(&addr, &scenario, &["--no-pacing", "--duration", "0.4"])
+            .args(["--window-deg", "120"])
+            .output()
+            .unwrap();
+        let status = wait(&mut server, "pursuit rsi");
+        let err = err.join().unwrap();
+        assert!(sim.status.success() && status.success(), "{err}");
+        assert!(
+            err.contains("RSI implies [controller] period = 0.004, hold = \"position\", velocity = \"difference\""),
+            "{err}"
+        );
+        // A bad key after [controller]: its line in the file as written.
+        let bad = bare.replace("[drive]", "[drive]\nbogus = 1");
+        let line = bad.lines().position(|l| l == "bogus = 1").unwrap() + 1;
+        let bad_path = dir.join("bad.toml");
+        std::fs::write(&bad_path, &bad).unwrap();
+        assert_bad_input(
+            &[
+                "rsi",
+                "--listen",
+                "127.0.0.1:0",
+                "--robot",
+                "kr30-3",
+                "--scenario",
+                bad_path.to_str().unwrap(),
+            ],
+            &format!("bad.toml:{line}:"),
+        );
     }
 
     /// A run that never starts is a failure with a clear line: no datagram at all within
