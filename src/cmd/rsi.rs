@@ -575,6 +575,15 @@ fn load_for_rsi(path: &std::path::Path) -> Result<Scenario> {
         return Ok(Scenario::from_file(path)?);
     };
     let given = table.get("controller").and_then(|c| c.as_table());
+    // A continuous controller (period = 0) contradicts RSI: nothing to fill in, the server says
+    // what to set.
+    let continuous = given
+        .and_then(|c| c.get("period"))
+        .and_then(|p| p.as_float().or(p.as_integer().map(|i| i as f64)))
+        .is_some_and(|p| p <= 0.0);
+    if continuous {
+        return Ok(Scenario::from_file(path)?);
+    }
     let missing: Vec<String> = RSI_IMPLIES
         .iter()
         .filter(|(k, _)| given.is_none_or(|c| !c.contains_key(*k)))
