@@ -17,6 +17,7 @@ use pursuit_core::estimator::{Measurement, UpdateOutcome};
 use pursuit_core::math::iso_from_xyz_rpy;
 use pursuit_core::stability::{recommend, Hold, LoopParams, Requirements, Servo2, Timing};
 use pursuit_core::{kinematics, ChainSpec, Data, LockedJoint, Model, TargetState, MAX_DOF};
+use pursuit_sim::output::{trace_columns, trace_values};
 use pursuit_sim::scenario::{LoadOptions, Mode, Scenario};
 use pursuit_sim::sim::{self, Sample, TraceSink};
 use pursuit_sim::sweep::{run_scenario_text, SweepSpec};
@@ -236,51 +237,16 @@ impl TraceSink for Columns {
     fn begin(&mut self, model: &Model, pose_task: bool) -> std::io::Result<()> {
         self.n = model.nq();
         self.pose = pose_task;
-        let mut c: Vec<String> = ["t", "e_norm", "phi_deg", "lambda"]
-            .map(String::from)
-            .to_vec();
-        if pose_task {
-            c.push("e_rot".into());
-        }
-        for p in ["q", "qd", "qdd"] {
-            c.extend((1..=self.n).map(|i| format!("{p}{i}")));
-        }
-        c.extend(
-            [
-                "target_x",
-                "target_y",
-                "target_z",
-                "tool_x",
-                "tool_y",
-                "tool_z",
-                "sigma_min",
-            ]
-            .map(String::from),
-        );
-        self.names = c;
+        self.names = trace_columns(self.n, pose_task);
         Ok(())
     }
 
     fn sample(&mut self, s: &Sample) -> std::io::Result<()> {
-        let n = self.n;
-        self.rows
-            .extend([s.t, s.e_norm, s.phi_deg.unwrap_or(f64::NAN), s.lambda]);
-        if self.pose {
-            self.rows.push(s.e_rot.unwrap_or(f64::NAN));
-        }
-        self.rows.extend_from_slice(&s.q[..n]);
-        self.rows.extend_from_slice(&s.qd[..n]);
-        self.rows.extend_from_slice(&s.qdd[..n]);
-        self.rows
-            .extend(s.target.iter().chain(s.tool.iter()).copied());
-        self.rows.push(s.sigma_min);
         // As trace.csv: a value that is not finite is undefined (an empty cell there, NaN here).
-        let start = self.rows.len() - self.names.len();
-        for v in &mut self.rows[start..] {
-            if !v.is_finite() {
-                *v = f64::NAN;
-            }
-        }
+        let rows = &mut self.rows;
+        trace_values(s, self.n, self.pose, |v| {
+            rows.push(if v.is_finite() { v } else { f64::NAN })
+        });
         Ok(())
     }
 }

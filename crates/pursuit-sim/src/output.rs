@@ -131,34 +131,57 @@ fn num(out: &mut impl Write, v: f64) -> std::io::Result<()> {
     }
 }
 
+/// The columns of trace.csv for `n` joints (`pose`: a 6-D task, with `e_rot`), in order.
+pub fn trace_columns(n: usize, pose: bool) -> Vec<String> {
+    let mut cols: Vec<String> = ["t", "e_norm", "phi_deg", "lambda"]
+        .map(String::from)
+        .to_vec();
+    if pose {
+        cols.push("e_rot".into());
+    }
+    for p in ["q", "qd", "qdd"] {
+        cols.extend((1..=n).map(|i| format!("{p}{i}")));
+    }
+    cols.extend(
+        [
+            "target_x",
+            "target_y",
+            "target_z",
+            "tool_x",
+            "tool_y",
+            "tool_z",
+            "sigma_min",
+        ]
+        .map(String::from),
+    );
+    cols
+}
+
+/// The values of one trace row, in the order of [`trace_columns`]; an undefined value (φ while
+/// undefined, no orientation error) is NaN.
+pub fn trace_values(s: &Sample, n: usize, pose: bool, mut f: impl FnMut(f64)) {
+    f(s.t);
+    f(s.e_norm);
+    f(s.phi_deg.unwrap_or(f64::NAN));
+    f(s.lambda);
+    if pose {
+        f(s.e_rot.unwrap_or(f64::NAN));
+    }
+    for &v in s.q[..n].iter().chain(&s.qd[..n]).chain(&s.qdd[..n]) {
+        f(v);
+    }
+    for &v in s.target.iter().chain(s.tool.iter()) {
+        f(v);
+    }
+    f(s.sigma_min);
+}
+
 impl TraceSink for CsvTrace {
     fn begin(&mut self, model: &Model, pose_task: bool) -> std::io::Result<()> {
         self.n = model.nq();
         self.pose = pose_task;
         self.replay.reset(self.n);
-        let mut cols: Vec<String> = ["t", "e_norm", "phi_deg", "lambda"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        if pose_task {
-            cols.push("e_rot".into());
-        }
-        cols.extend((1..=self.n).map(|i| format!("q{i}")));
-        cols.extend((1..=self.n).map(|i| format!("qd{i}")));
-        cols.extend((1..=self.n).map(|i| format!("qdd{i}")));
-        cols.extend(
-            [
-                "target_x",
-                "target_y",
-                "target_z",
-                "tool_x",
-                "tool_y",
-                "tool_z",
-                "sigma_min",
-            ]
-            .iter()
-            .map(|s| s.to_string()),
-        );
+        let cols = trace_columns(self.n, pose_task);
         writeln!(self.out, "{}", cols.join(","))
     }
 
@@ -173,35 +196,17 @@ impl TraceSink for CsvTrace {
             sigma_min: Some(s.sigma_min),
         });
         let o = &mut self.out;
-        num(o, s.t)?;
-        o.write_all(b",")?;
-        num(o, s.e_norm)?;
-        o.write_all(b",")?;
-        if let Some(p) = s.phi_deg {
-            num(o, p)?;
-        }
-        o.write_all(b",")?;
-        num(o, s.lambda)?;
-        if self.pose {
-            o.write_all(b",")?;
-            if let Some(r) = s.e_rot {
-                num(o, r)?;
+        let mut result = Ok(());
+        let mut first = true;
+        trace_values(s, self.n, self.pose, |v| {
+            if result.is_ok() && !std::mem::take(&mut first) {
+                result = o.write_all(b",");
             }
-        }
-        for v in s.q[..self.n]
-            .iter()
-            .chain(&s.qd[..self.n])
-            .chain(&s.qdd[..self.n])
-        {
-            o.write_all(b",")?;
-            num(o, *v)?;
-        }
-        for v in s.target.iter().chain(s.tool.iter()) {
-            o.write_all(b",")?;
-            num(o, *v)?;
-        }
-        o.write_all(b",")?;
-        num(o, s.sigma_min)?;
+            if result.is_ok() {
+                result = num(o, v);
+            }
+        });
+        result?;
         o.write_all(b"\n")
     }
 
