@@ -686,7 +686,7 @@ fn sweep_local(py: Python<'_>, spec: &str, threads: Option<usize>) -> PyResult<S
     let plan = SweepSpec::from_file(Path::new(spec))
         .and_then(|s| s.plan())
         .map_err(err)?;
-    plan.check().map_err(err)?;
+    let scenarios = plan.load().map_err(err)?;
     if threads == Some(0) {
         return Err(err("threads: must be at least 1"));
     }
@@ -695,7 +695,7 @@ fn sweep_local(py: Python<'_>, spec: &str, threads: Option<usize>) -> PyResult<S
         .build()
         .map_err(err)?;
     let summaries = py
-        .detach(|| pool.install(|| plan.run_all(|| {})))
+        .detach(|| pool.install(|| plan.run_all(&scenarios, || {})))
         .map_err(err)?;
     plan.table_csv(&summaries).map_err(err)
 }

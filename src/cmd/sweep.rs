@@ -31,7 +31,7 @@ pub fn run(a: SweepArgs) -> Result<ExitCode> {
     }
     let spec = SweepSpec::from_file(&a.sweep)?;
     let plan = spec.plan()?;
-    plan.check()?;
+    let scenarios = plan.load()?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("--out {}", a.out.display()))?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.threads.unwrap_or(0))
@@ -47,7 +47,7 @@ pub fn run(a: SweepArgs) -> Result<ExitCode> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let started = std::time::Instant::now();
-    let summaries = pool.install(|| plan.run_all(|| bar.inc(1)))?;
+    let summaries = pool.install(|| plan.run_all(&scenarios, || bar.inc(1)))?;
     bar.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
     let table = plan.table_csv(&summaries)?;

@@ -504,17 +504,25 @@ impl SweepPlan {
             .join(", ")
     }
 
-    /// Load every run's scenario (validation before anything runs): the first error.
-    pub fn check(&self) -> Result<(), SweepError> {
+    /// Load every run's scenario (validation before anything runs): the scenarios in run
+    /// order, or the first error.
+    pub fn load(&self) -> Result<Vec<Scenario>, SweepError> {
         let dir = self.base_dir();
-        self.runs.par_iter().try_for_each(|r| {
-            let opts = LoadOptions {
-                base_dir: dir.clone(),
-            };
-            Scenario::from_str(&r.scenario, "scenario", "sweep", &opts)
-                .map(|_| ())
-                .map_err(|e| self.run_error(r, e.message))
-        })
+        self.runs
+            .par_iter()
+            .map(|r| {
+                let opts = LoadOptions {
+                    base_dir: dir.clone(),
+                };
+                Scenario::from_str(&r.scenario, "scenario", "sweep", &opts)
+                    .map_err(|e| self.run_error(r, e.message))
+            })
+            .collect()
+    }
+
+    /// [`SweepPlan::load`] for its verdict only (an executor that loads each run itself).
+    pub fn check(&self) -> Result<(), SweepError> {
+        self.load().map(drop)
     }
 
     fn run_error(&self, r: &SweepRun, message: String) -> SweepError {
@@ -526,15 +534,19 @@ impl SweepPlan {
         }
     }
 
-    /// Run every run on the current rayon pool (`done` is called after each): the summaries
-    /// as JSON objects, in run order whatever the number of threads.
-    pub fn run_all(&self, done: impl Fn() + Sync) -> Result<Vec<Json>, SweepError> {
-        let dir = self.base_dir();
+    /// Run the runs' `scenarios` (from [`SweepPlan::load`]) on the current rayon pool (`done` is
+    /// called after each): the summaries as JSON objects, in run order whatever the number of
+    /// threads.
+    pub fn run_all(
+        &self,
+        scenarios: &[Scenario],
+        done: impl Fn() + Sync,
+    ) -> Result<Vec<Json>, SweepError> {
         self.runs
             .par_iter()
-            .map(|r| {
-                let s = run_scenario_text(&r.scenario, "scenario", &dir)
-                    .map_err(|e| self.run_error(r, e.to_string()))?;
+            .zip(scenarios)
+            .map(|(r, sc)| {
+                let s = sim::run(sc, &mut Discard).map_err(|e| self.run_error(r, e.to_string()))?;
                 done();
                 serde_json::to_value(&s).map_err(|e| self.run_error(r, e.to_string()))
             })
