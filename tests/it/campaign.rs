@@ -15,12 +15,17 @@ use pursuit_sim::target_law::TargetLaw;
 
 use crate::common::{data, urdf_robot};
 
-/// Largest actual joint speed from `from` on, and whether any value was not finite.
+/// Largest actual joint speed from `from` on, and whether any value was not finite; and the
+/// largest rate at which the target's direction, seen from the robot's base, turns there
+/// (`|ṙ_d|/|r_d|`): a target still leaving moves the boundary point nearest to it, and
+/// following that is correct.
 struct Tail {
     from: f64,
     max_speed: f64,
     non_finite: bool,
     dump: bool,
+    last_target: Option<(f64, Vector3<f64>)>,
+    max_turn_rate: f64,
 }
 
 impl TraceSink for Tail {
@@ -38,7 +43,15 @@ impl TraceSink for Tail {
             for v in &s.qd {
                 self.max_speed = self.max_speed.max(v.abs());
             }
+            if let Some((t0, p0)) = self.last_target {
+                if s.t > t0 {
+                    let v = (s.target - p0).norm() / (s.t - t0);
+                    let d = s.target.norm().max(0.5);
+                    self.max_turn_rate = self.max_turn_rate.max(v / d);
+                }
+            }
         }
+        self.last_target = Some((s.t, s.target));
         Ok(())
     }
 }
@@ -49,6 +62,8 @@ fn run_tail(sc: &Scenario) -> (Summary, Tail) {
         max_speed: 0.0,
         non_finite: false,
         dump: std::env::var_os("CAMPAIGN_DUMP").is_some(),
+        last_target: None,
+        max_turn_rate: 0.0,
     };
     let s = run(sc, &mut tail).unwrap();
     (s, tail)
@@ -163,6 +178,9 @@ fn leaving_targets_end_at_rest_within_limits_with_defaults() {
         );
     }
 }
+
+/// `|q̇|` below which a joint counts as at rest `[rad/s]`.
+const REST_SPEED: f64 = 0.05;
 
 /// splitmix64: a seeded, dependency-free stream.
 struct Rng(u64);
@@ -455,10 +473,18 @@ fn campaign_run(seed: u64, f: &mut Figures) {
         }
         _ => {
             f.unreachable += 1;
-            if tail.max_speed > 0.05 {
+            // at rest: 0.05 rad/s, plus what following the boundary point nearest a target
+            // that is still leaving takes (twice its turn rate seen from the base)
+            if tail.max_speed > REST_SPEED + 2.0 * tail.max_turn_rate {
                 f.unreachable_not_at_rest += 1;
                 f.unreachable_fast += (tail.max_speed > 0.5) as usize;
-                fail(f, format!("not at rest: {} rad/s", tail.max_speed));
+                fail(
+                    f,
+                    format!(
+                        "not at rest: {} rad/s (target turning at {} rad/s)",
+                        tail.max_speed, tail.max_turn_rate
+                    ),
+                );
             }
         }
     }

@@ -14,12 +14,12 @@ use std::time::Instant;
 
 use nalgebra::{Rotation3, Vector3};
 use pursuit_core::control::controller::{
-    ControllerState, PursuitController, TickInput, TickStatus,
+    accelerate, ControllerState, ProgramLimits, PursuitController, TickInput, TickStatus,
 };
 use pursuit_core::control::drive::DriveParams;
 use pursuit_core::control::lambda::{angle_between, LambdaTuner};
-use pursuit_core::control::law::{finish, prepare, LawInput, LawState, Task};
-use pursuit_core::control::limits::{enforce, JointLimits, ProgramHold};
+use pursuit_core::control::law::{prepare, LawInput, LawState, Task};
+use pursuit_core::control::limits::{JointLimits, ProgramHold};
 use pursuit_core::{kinematics, Data, Model, TargetState, MAX_DOF};
 use serde::Serialize;
 
@@ -497,25 +497,25 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                 };
                 let p = prepare(&scenario.controller.law, model, &mut data, &input)
                     .map_err(|e| e.to_string())?;
-                let out = finish(
+                let (mut pq, mut pqd) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+                pq[..n].copy_from_slice(&o.x[..n]);
+                pqd[..n].copy_from_slice(&o.x[n..2 * n]);
+                let acc = accelerate(
                     &scenario.controller.law,
                     model,
                     &data,
                     &mut law_state,
                     &p,
                     lambda,
+                    ctrl.params.limits.as_ref().map(|l| ProgramLimits {
+                        limits: l,
+                        q: &pq,
+                        qd: &pqd,
+                        dt: h,
+                    }),
                 )
                 .map_err(|e| e.to_string())?;
-                let (qdd, saturated) = match &ctrl.params.limits {
-                    Some(l) => {
-                        let (mut pq, mut pqd) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
-                        pq[..n].copy_from_slice(&o.x[..n]);
-                        pqd[..n].copy_from_slice(&o.x[n..2 * n]);
-                        let (qdd, sat) = enforce(l, n, &pq, &pqd, h, &out.qdd_drift, &out.qdd_task);
-                        (qdd, sat.is_some())
-                    }
-                    None => (out.qdd, false),
-                };
+                let (qdd, saturated, out) = (acc.qdd, acc.saturation.is_some(), acc.law);
                 for i in 0..n {
                     d.x[i] = o.x[n + i];
                     d.x[n + i] = qdd[i];

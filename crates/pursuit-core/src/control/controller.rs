@@ -182,6 +182,70 @@ pub struct TickInput<'a> {
     pub target: &'a TargetState,
 }
 
+/// The program state and the tick the limits are enforced for (see [`accelerate`]).
+#[derive(Debug, Clone, Copy)]
+pub struct ProgramLimits<'a> {
+    /// The limits.
+    pub limits: &'a JointLimits,
+    /// Program positions `[rad]`.
+    pub q: &'a [f64; MAX_DOF],
+    /// Program velocities `[rad/s]`.
+    pub qd: &'a [f64; MAX_DOF],
+    /// The step the acceleration is held over `[s]`.
+    pub dt: f64,
+}
+
+/// What [`accelerate`] returns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Accelerated {
+    /// The program acceleration to integrate `[rad/s²]`.
+    pub qdd: [f64; MAX_DOF],
+    /// The law's output.
+    pub law: LawOutput,
+    /// The limit that bound the demand, if any.
+    pub saturation: Option<Saturation>,
+}
+
+/// The second half of a tick: the law's `q̈` for `lambda` ([`finish`]), then the joint limits
+/// on the program ([`enforce`]: the Cartesian demand scaled so that every joint stays
+/// admissible, the direction of the commanded acceleration kept). The one place both the
+/// controller tick and the simulator's continuous mode take it from. Allocation-free.
+pub fn accelerate(
+    law: &LawParams,
+    model: &Model,
+    data: &Data,
+    state: &mut LawState,
+    p: &Prepared,
+    lambda: f64,
+    limits: Option<ProgramLimits>,
+) -> Result<Accelerated, LawError> {
+    let out = finish(law, model, data, state, p, lambda)?;
+    Ok(match limits {
+        None => Accelerated {
+            qdd: out.qdd,
+            law: out,
+            saturation: None,
+        },
+        Some(pl) => {
+            let n = model.nq();
+            let (qdd, saturation) = enforce(
+                pl.limits,
+                n,
+                pl.q,
+                pl.qd,
+                pl.dt,
+                &out.qdd_drift,
+                &out.qdd_task,
+            );
+            Accelerated {
+                qdd,
+                law: out,
+                saturation,
+            }
+        }
+    })
+}
+
 impl<'m> PursuitController<'m> {
     /// A controller for `model`.
     pub fn new(model: &'m Model, params: ControllerParams) -> Self {
@@ -254,35 +318,33 @@ impl<'m> PursuitController<'m> {
         let result =
             prepare(&self.params.law, self.model, &mut state.data, &law_in).and_then(|p| {
                 let t = tuner.step(&mut state.lambda, &self.tuner_input(&p), dt);
-                finish(
+                accelerate(
                     &self.params.law,
                     self.model,
                     &state.data,
                     &mut state.law,
                     &p,
                     t.lambda,
+                    self.params.limits.as_ref().map(|l| ProgramLimits {
+                        limits: l,
+                        q: &state.program.q,
+                        qd: &state.program.qd,
+                        dt,
+                    }),
                 )
                 .map(|o| (o, t))
             });
         let mut saturation = None;
         let (qdd, law, tuner_out, status) = match result {
-            Ok((o, t)) => {
-                let qdd = match &self.params.limits {
-                    Some(l) => {
-                        let (qdd, sat) = enforce(
-                            l,
-                            n,
-                            &state.program.q,
-                            &state.program.qd,
-                            dt,
-                            &o.qdd_drift,
-                            &o.qdd_task,
-                        );
-                        saturation = sat;
-                        qdd
-                    }
-                    None => o.qdd,
-                };
+            Ok((
+                Accelerated {
+                    qdd,
+                    law: o,
+                    saturation: sat,
+                },
+                t,
+            )) => {
+                saturation = sat;
                 let status = match (saturation, o.damping > 0.0) {
                     (Some(s), _) => TickStatus::Saturated {
                         joint: s.joint,

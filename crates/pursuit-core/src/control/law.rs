@@ -655,7 +655,7 @@ fn solve_rows<const M: usize>(
         let den = lam + mu2;
         // exactly singular and undamped (σ₀ = 0): the direction is dropped (pseudo-inverse)
         let w = if den > 1e-300 { 1.0 / den } else { 0.0 };
-        let cd = u.dot(&rhs.drift.fixed_rows::<M>(0));
+        let mut cd = u.dot(&rhs.drift.fixed_rows::<M>(0));
         let task = if rhs.attenuate {
             let slow = if params.singularity_slowdown && weak {
                 (sigma / s0).powi(2)
@@ -663,6 +663,10 @@ fn solve_rows<const M: usize>(
                 1.0
             };
             let beta = reach_ratio(i, &error);
+            // A direction out of reach is given up: its curvature compensation (−J̇q̇, which
+            // near the boundary asks 1/σ of joint acceleration to keep the tool on a line it
+            // cannot hold) goes with its pull; the tool-velocity damping stays.
+            cd *= beta;
             let cp = u.dot(&pull.fixed_rows::<M>(0));
             let cv = u.dot(&rhs.damp.fixed_rows::<M>(0));
             slow * beta * cp + cv

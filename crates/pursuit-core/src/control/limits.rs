@@ -290,6 +290,11 @@ fn simulate_excess(
 /// harsher than the simulated push-brake-reverse profile, e.g. reversals near resonance).
 const SAFETY: f64 = 1.5;
 
+/// Added to the position margin of a servo joint with position limits `[rad or m]`, like the
+/// software limit switches a robot controller sets inside its hardware ones: the simulated
+/// excess can be a hair short of what a harsher demand produces (10⁻⁵ rad seen).
+const MARGIN_FLOOR: f64 = 1e-3;
+
 impl JointLimits {
     /// The limits to enforce on the *program* so that the *actual* joints, which follow it
     /// through `drive` (lag and overshoot of the second-order servo: `T`, `ζ`), stay inside
@@ -363,6 +368,7 @@ impl JointLimits {
                     break;
                 }
             }
+            let pm = pm + MARGIN_FLOOR;
             if lo.is_finite() && hi.is_finite() {
                 let pm = pm.min(0.25 * range);
                 out.lower[i] = lo + pm;
