@@ -116,9 +116,7 @@ fn runs() -> Vec<(String, Scenario)> {
             &case.scenario_toml(),
             &name,
             &name,
-            &LoadOptions {
-                base_dir: repo(""),
-            },
+            &LoadOptions { base_dir: repo("") },
         )
         .unwrap();
         out.push((name, sc));

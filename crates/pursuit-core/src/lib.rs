@@ -7,6 +7,31 @@
 //! Style follows Pinocchio's model/data split: a [`Model`] is built once and never mutated by
 //! algorithms; a [`Data`] workspace sized from the model holds every buffer; algorithms are free
 //! functions `algorithm(&model, &mut data, inputs)`.
+//!
+//! Real-time modules (a call allocates nothing and never panics): `kinematics`, `control`,
+//! `estimator`, `rsi`. Offline modules (set-up and analysis; they may allocate): `model`
+//! loading, `stability`, `ik`, `tomlx`.
+//!
+//! ```
+//! use nalgebra::Vector3;
+//! use pursuit_core::control::controller::{ControllerParams, PursuitController, TickInput};
+//! use pursuit_core::{forward_kinematics, Data, Model, TargetState};
+//!
+//! // the KUKA KR 30-3, its tool 10 cm off at the start
+//! let model = Model::preset("kr30-3").unwrap();
+//! let q = [0.0, -1.2, 1.3, 0.0, 0.6, 0.0];
+//! let mut data = Data::new(&model);
+//! forward_kinematics(&model, &mut data, &q).unwrap();
+//! let mut target = TargetState::at_rest(data.tool_position() + Vector3::new(0.1, 0.0, 0.0));
+//! target.orientation = data.world_from_tool().rotation;
+//!
+//! // one controller tick of 4 ms: program acceleration, position and velocity
+//! let controller = PursuitController::new(&model, ControllerParams::default_for(&model));
+//! let mut state = controller.init(&q, &[0.0; 6]);
+//! let out = controller.step(&mut state, &TickInput { q: &q, qd: &[0.0; 6], target: &target }, 0.004);
+//! assert!(out.qdd[..6].iter().all(|a| a.is_finite()));
+//! assert!(out.qdd[..6].iter().any(|a| a.abs() > 0.0));
+//! ```
 
 // Index loops over joints and matrix rows read like the equations they implement.
 #![allow(clippy::needless_range_loop)]

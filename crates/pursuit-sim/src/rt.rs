@@ -127,9 +127,13 @@ impl Default for CheckParams {
 pub struct LatencyFigures {
     /// Samples taken (wake-ups, or stalls above the threshold).
     pub samples: u64,
+    /// Median `[µs]`.
     pub p50_us: f64,
+    /// 99th percentile `[µs]`.
     pub p99_us: f64,
+    /// 99.9th percentile `[µs]`.
     pub p999_us: f64,
+    /// Largest `[µs]`.
     pub max_us: f64,
     /// Samples of at least 10 % of the cycle.
     pub over_tenth_cycle: u64,
@@ -140,6 +144,7 @@ pub struct LatencyFigures {
 /// The outcome of `host_check`.
 #[derive(Clone, Debug, Serialize)]
 pub struct HostReport {
+    /// The cycle checked `[ms]`.
     pub cycle_ms: f64,
     /// Wake-up latency at absolute deadlines one cycle apart.
     pub wake: LatencyFigures,

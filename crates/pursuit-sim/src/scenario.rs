@@ -839,6 +839,7 @@ pub struct Scenario {
 
 /// Everything a scenario needs besides the file: a robot override (CLI) and the directory
 /// relative paths resolve against.
+#[derive(Debug, Clone, Default)]
 pub struct LoadOptions {
     /// Directory for relative paths (the scenario file's directory).
     pub base_dir: PathBuf,

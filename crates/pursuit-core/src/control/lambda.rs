@@ -1,4 +1,4 @@
-//! The λ tuner (paper §"tuning", BRIEF.md §4): choose λ each tick so that the angle φ between
+//! The λ tuner (the paper's λ tuning section; docs/algorithm.md): choose λ each tick so that the angle φ between
 //! the tool velocity `v = ṙ_f` and the target velocity `u = ṙ_d` keeps shrinking,
 //! `d/dt cos φ(λ) > 0  ⇔  a·λ² + b·λ + c > 0`.
 //!
