@@ -1,0 +1,337 @@
+//! Tests.
+
+use super::*;
+
+/// Position, velocity, acceleration.
+type Pva = (Vector3<f64>, Vector3<f64>, Vector3<f64>);
+
+fn paper_law(t: f64) -> Pva {
+    (
+        Vector3::new(0.25 * (0.5 * t).sin() + 1.25, -0.3 * t + 1.5, 0.3),
+        Vector3::new(0.125 * (0.5 * t).cos(), -0.3, 0.0),
+        Vector3::new(-0.0625 * (0.5 * t).sin(), 0.0, 0.0),
+    )
+}
+
+fn ca_law(t: f64) -> Pva {
+    let p0 = Vector3::new(0.5, -0.2, 0.8);
+    let v0 = Vector3::new(0.3, 0.1, -0.2);
+    let a = Vector3::new(-0.4, 0.25, 0.1);
+    (p0 + v0 * t + a * (0.5 * t * t), v0 + a * t, a)
+}
+
+fn run_noise_free(
+    params: EstimatorParams,
+    law: fn(f64) -> Pva,
+    rate: f64,
+    t_end: f64,
+) -> (f64, f64, f64) {
+    let mut est = Estimator::new(params).unwrap();
+    let n = (t_end * rate) as usize;
+    let mut worst = (0.0f64, 0.0f64, 0.0f64);
+    for k in 0..=n {
+        let t = k as f64 / rate;
+        let out = est.update(&Measurement::position_at(t, law(t).0));
+        assert!(out.is_used(), "{k}: {out:?}");
+        if t < t_end - 5.0 {
+            continue;
+        }
+        // Between samples, as a controller tick would see it.
+        let t_now = t + 0.5 / rate;
+        let e = est.estimate(t_now);
+        assert_eq!(e.status, TrackStatus::Tracking);
+        let (p, v, a) = law(t_now);
+        worst.0 = worst.0.max((e.target.position - p).norm());
+        worst.1 = worst.1.max((e.target.velocity - v).norm());
+        worst.2 = worst.2.max((e.target.acceleration - a).norm());
+    }
+    worst
+}
+
+#[test]
+fn kalman_noise_free_constant_acceleration_converges() {
+    let (ep, ev, ea) = run_noise_free(EstimatorParams::default(), ca_law, 30.0, 10.0);
+    assert!(ep < 1e-6 && ev < 1e-5 && ea < 1e-4, "{ep} {ev} {ea}");
+}
+
+#[test]
+fn kalman_noise_free_paper_law_converges() {
+    // Defaults (tuned for 1 mm noise): the jerk of the law leaves a small lag.
+    let (ep, ev, ea) = run_noise_free(EstimatorParams::default(), paper_law, 30.0, 20.0);
+    assert!(ep < 2e-4 && ev < 3e-3 && ea < 2e-2, "{ep} {ev} {ea}");
+    // Tuned for (almost) noise-free data, the lag vanishes.
+    let p = EstimatorParams {
+        filter: FilterParams::Kalman(KalmanParams {
+            noise_pos: 1e-6,
+            ..KalmanParams::default()
+        }),
+        ..EstimatorParams::default()
+    };
+    let (ep, ev, ea) = run_noise_free(p, paper_law, 30.0, 20.0);
+    assert!(ep < 1e-6 && ev < 1e-4 && ea < 2e-3, "{ep} {ev} {ea}");
+}
+
+#[test]
+fn abg_noise_free_converges() {
+    let p = EstimatorParams::abg_default();
+    let (ep, ev, ea) = run_noise_free(p, ca_law, 30.0, 10.0);
+    assert!(ep < 1e-9 && ev < 1e-8 && ea < 1e-7, "{ep} {ev} {ea}");
+    let (ep, ev, ea) = run_noise_free(p, paper_law, 30.0, 20.0);
+    assert!(ep < 6e-4 && ev < 8e-3 && ea < 3e-2, "{ep} {ev} {ea}");
+    let fast = EstimatorParams {
+        filter: FilterParams::Abg(AbgParams {
+            gains: AbgGains::from_bandwidth(40.0, 1.0 / 30.0).unwrap(),
+            ..AbgParams::default()
+        }),
+        ..EstimatorParams::default()
+    };
+    let (ep, ev, ea) = run_noise_free(fast, paper_law, 30.0, 20.0);
+    assert!(ep < 1e-5 && ev < 2e-4 && ea < 5e-3, "{ep} {ev} {ea}");
+}
+
+#[test]
+fn abg_expanding_start_is_exact_after_three_samples() {
+    let mut est = Estimator::new(EstimatorParams::abg_default()).unwrap();
+    for k in 0..3 {
+        let t = k as f64 / 30.0;
+        est.update(&Measurement::position_at(t, ca_law(t).0));
+    }
+    let e = est.estimate(2.0 / 30.0);
+    let (p, v, a) = ca_law(2.0 / 30.0);
+    assert!((e.target.position - p).norm() < 1e-12);
+    assert!((e.target.velocity - v).norm() < 1e-10);
+    assert!((e.target.acceleration - a).norm() < 1e-8);
+}
+
+#[test]
+fn bandwidth_gains_put_a_triple_pole_at_theta() {
+    let (w, t) = (12.0, 1.0 / 30.0);
+    let g = AbgGains::from_bandwidth(w, t).unwrap();
+    let th = (-w * t).exp();
+    let [c2, c1, c0] = g.characteristic_polynomial();
+    assert!((c2 + 3.0 * th).abs() < 1e-12, "{c2}");
+    assert!((c1 - 3.0 * th * th).abs() < 1e-12, "{c1}");
+    assert!((c0 + th * th * th).abs() < 1e-12, "{c0}");
+    assert!(AbgGains {
+        alpha: 1.5,
+        beta: 3.0,
+        gamma: 2.0
+    }
+    .validate()
+    .is_err());
+}
+
+#[test]
+fn orientation_tracks_constant_rate_rotation() {
+    let w_true = Vector3::new(0.2, -0.5, 0.9);
+    let r0 = so3_exp(&Vector3::new(0.3, 0.1, -0.4));
+    for params in [EstimatorParams::default(), EstimatorParams::abg_default()] {
+        let mut est = Estimator::new(params).unwrap();
+        for k in 0..=300 {
+            let t = k as f64 / 30.0;
+            let m = Measurement {
+                t_measured: t,
+                t_arrival: t + 0.05,
+                position: Vector3::new(1.0, 0.0, 0.5),
+                orientation: Some(so3_exp(&(w_true * t)) * r0),
+            };
+            assert!(est.update(&m).is_used());
+        }
+        let t_now = 10.0 + 0.05;
+        let e = est.estimate(t_now);
+        let r_true = so3_exp(&(w_true * t_now)) * r0;
+        let err = so3_log(&(e.target.orientation * r_true.inverse())).norm();
+        assert!(e.has_orientation);
+        assert!(err < 1e-6, "{params:?}: {err}");
+        assert!((e.target.angular_velocity - w_true).norm() < 1e-5);
+        assert!(e.target.angular_acceleration.norm() < 1e-4);
+        let m = e.target.orientation.matrix();
+        assert!((m.transpose() * m - Matrix3::identity()).norm() < 1e-12);
+    }
+}
+
+#[test]
+fn outliers_rejected_counted_and_jump_reinitialises() {
+    for params in [EstimatorParams::default(), EstimatorParams::abg_default()] {
+        let mut est = Estimator::new(params).unwrap();
+        let mut k = 0;
+        let mut next = |est: &mut Estimator, offset: Vector3<f64>| {
+            let t = k as f64 / 30.0;
+            k += 1;
+            est.update(&Measurement::position_at(t, paper_law(t).0 + offset))
+        };
+        for _ in 0..60 {
+            assert!(next(&mut est, Vector3::zeros()).is_used());
+        }
+        // Isolated 5 cm outliers.
+        for _ in 0..3 {
+            assert_eq!(
+                next(&mut est, Vector3::new(0.05, 0.0, 0.0)),
+                UpdateOutcome::Rejected
+            );
+            assert_eq!(next(&mut est, Vector3::zeros()), UpdateOutcome::Accepted);
+        }
+        assert_eq!(est.counters().rejected, 3);
+        // A real jump of 10 cm: rejected four times, then re-initialised.
+        let jump = Vector3::new(0.0, 0.1, 0.0);
+        for _ in 0..4 {
+            assert_eq!(next(&mut est, jump), UpdateOutcome::Rejected);
+        }
+        assert_eq!(next(&mut est, jump), UpdateOutcome::Reinitialised);
+        assert_eq!(est.counters().reinitialised, 1);
+        assert_eq!(est.counters().rejected, 7);
+        for _ in 0..300 {
+            assert!(next(&mut est, jump).is_used());
+        }
+        let t = (k - 1) as f64 / 30.0;
+        let e = est.estimate(t);
+        assert!((e.target.position - paper_law(t).0 - jump).norm() < 5e-4);
+    }
+}
+
+#[test]
+fn timeout_extrapolates_then_lost_then_reacquires() {
+    let mut est = Estimator::new(EstimatorParams::default()).unwrap();
+    assert_eq!(est.estimate(0.0).status, TrackStatus::NotInitialised);
+    for k in 0..=300 {
+        let t = k as f64 / 30.0;
+        est.update(&Measurement::position_at(t, paper_law(t).0));
+    }
+    let t_last = 10.0;
+    let e = est.estimate(t_last + 0.1);
+    assert_eq!(e.status, TrackStatus::Tracking);
+    let e = est.estimate(t_last + 0.5);
+    assert_eq!(e.status, TrackStatus::Extrapolating);
+    // Still a good prediction half a second on.
+    assert!((e.target.position - paper_law(t_last + 0.5).0).norm() < 5e-3);
+    assert!(e.target.velocity.norm() > 0.1);
+    let lost = est.estimate(t_last + 1.5);
+    assert_eq!(lost.status, TrackStatus::Lost);
+    assert_eq!(lost.target.velocity, Vector3::zeros());
+    assert_eq!(lost.target.acceleration, Vector3::zeros());
+    // Frozen at the prediction at the moment of loss.
+    let at_loss = est.estimate(t_last + 1.0);
+    assert!((lost.target.position - at_loss.target.position).norm() < 1e-12);
+    assert_eq!(est.estimate(t_last + 100.0).target, lost.target);
+    // Re-acquisition re-initialises.
+    let t = 15.0;
+    let out = est.update(&Measurement::position_at(t, paper_law(t).0));
+    assert_eq!(out, UpdateOutcome::Reacquired);
+    assert_eq!(est.counters().reacquired, 1);
+    let e = est.estimate(t);
+    assert_eq!(e.status, TrackStatus::Tracking);
+    assert!((e.target.position - paper_law(t).0).norm() < 1e-12);
+}
+
+#[test]
+fn stale_and_invalid_are_counted_not_fatal() {
+    let mut est = Estimator::new(EstimatorParams::default()).unwrap();
+    est.update(&Measurement::position_at(1.0, Vector3::zeros()));
+    assert_eq!(
+        est.update(&Measurement::position_at(0.9, Vector3::zeros())),
+        UpdateOutcome::Stale
+    );
+    assert_eq!(
+        est.update(&Measurement::position_at(1.0, Vector3::zeros())),
+        UpdateOutcome::Stale
+    );
+    assert_eq!(
+        est.update(&Measurement::position_at(
+            1.1,
+            Vector3::new(f64::NAN, 0.0, 0.0)
+        )),
+        UpdateOutcome::Invalid
+    );
+    assert_eq!(
+        est.update(&Measurement::position_at(f64::INFINITY, Vector3::zeros())),
+        UpdateOutcome::Invalid
+    );
+    let c = est.counters();
+    assert_eq!((c.accepted, c.stale, c.invalid), (1, 2, 2));
+    assert!(est.estimate(f64::NAN).target.is_finite());
+}
+
+#[test]
+fn bad_parameters_are_errors() {
+    let p = EstimatorParams {
+        reinit_after: 0,
+        ..EstimatorParams::default()
+    };
+    assert_eq!(Estimator::new(p), Err(EstimatorError::ReinitAfterZero));
+    let p = EstimatorParams {
+        timeout: -1.0,
+        ..EstimatorParams::default()
+    };
+    assert!(Estimator::new(p).is_err());
+    let p = EstimatorParams {
+        filter: FilterParams::Kalman(KalmanParams {
+            noise_pos: 0.0,
+            ..KalmanParams::default()
+        }),
+        ..EstimatorParams::default()
+    };
+    assert!(Estimator::new(p).is_err());
+    assert!(AbgGains::from_bandwidth(f64::NAN, 0.03).is_err());
+}
+
+#[test]
+fn config_parses_and_rejects_keys_of_the_other_kind() {
+    let c: EstimatorConfig =
+        toml::from_str("kind = \"abg\"\nbandwidth = 8.0\nperiod = 0.02").expect("parse");
+    let p = c.to_params().unwrap();
+    let FilterParams::Abg(a) = p.filter else {
+        panic!("kind")
+    };
+    assert_eq!(a.gains, AbgGains::from_bandwidth(8.0, 0.02).unwrap());
+    let c: EstimatorConfig = toml::from_str("kind = \"kalman\"\nalpha = 0.5").unwrap();
+    assert!(matches!(
+        c.to_params(),
+        Err(EstimatorError::KeyForOtherKind { key: "alpha", .. })
+    ));
+    assert!(toml::from_str::<EstimatorConfig>("kind = \"kalman\"\nqq = 1.0").is_err());
+    assert_eq!(
+        EstimatorConfig::default().to_params().unwrap(),
+        EstimatorParams::default()
+    );
+}
+
+#[test]
+fn belt_tracker_follows_the_part() {
+    let params = BeltParams {
+        direction: Vector3::new(0.0, -2.0, 0.0),
+        ..BeltParams::default()
+    };
+    let mut bt = BeltTracker::new(params).unwrap();
+    let speed = 0.25;
+    let travel = |t: f64| speed * t;
+    let p0 = Vector3::new(0.8, 0.4, 0.1);
+    let part = |t: f64| p0 - Vector3::y() * travel(t);
+    assert_eq!(bt.estimate(0.0).status, TrackStatus::NotInitialised);
+    let rate = 1000.0;
+    let mut out = UpdateOutcome::Invalid;
+    for k in 0..=2000 {
+        let t = k as f64 / rate;
+        let count = (travel(t) / params.resolution).floor() as i64;
+        out = bt.encoder(t, count);
+        if k == 500 {
+            let m = Measurement {
+                t_measured: 0.45,
+                t_arrival: 0.5,
+                position: part(0.45),
+                orientation: Some(so3_exp(&Vector3::new(0.0, 0.0, 0.3))),
+            };
+            assert_eq!(bt.trigger(&m, None), UpdateOutcome::Initialised);
+        }
+    }
+    assert_eq!(out, UpdateOutcome::Accepted);
+    let e = bt.estimate(2.003);
+    assert_eq!(e.status, TrackStatus::Tracking);
+    assert!((e.target.position - part(2.003)).norm() < 3e-5, "{e:?}");
+    assert!((e.target.velocity - Vector3::new(0.0, -speed, 0.0)).norm() < 1e-3);
+    assert_eq!(bt.estimate(10.0).status, TrackStatus::Lost);
+    assert!(BeltTracker::new(BeltParams {
+        direction: Vector3::zeros(),
+        ..params
+    })
+    .is_err());
+}
