@@ -228,7 +228,7 @@ pub fn accelerate(
         },
         Some(pl) => {
             let n = model.nq();
-            let (qdd, saturation) = enforce(
+            let (mut qdd, mut saturation) = enforce(
                 pl.limits,
                 n,
                 pl.q,
@@ -237,6 +237,21 @@ pub fn accelerate(
                 &out.qdd_drift,
                 &out.qdd_task,
             );
+            if saturation.is_some() {
+                // A limit takes part of the demand: scale only the target's pull and keep the
+                // tool-velocity damping whole (scaled with the pull, nothing would slow a tool
+                // that the limits keep from its target: it would coast on `−J⁺J̇q̇` into the
+                // next limit). If the damping itself is inadmissible, scale both as before.
+                let (mut drift, mut pull) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+                for i in 0..n {
+                    drift[i] = out.qdd_drift[i] + out.qdd_damp[i];
+                    pull[i] = out.qdd_task[i] - out.qdd_damp[i];
+                }
+                let (q2, s2) = enforce(pl.limits, n, pl.q, pl.qd, pl.dt, &drift, &pull);
+                if !s2.is_some_and(|s| s.clamped) {
+                    (qdd, saturation) = (q2, s2);
+                }
+            }
             Accelerated {
                 qdd,
                 law: out,

@@ -179,6 +179,10 @@ pub struct LawOutput {
     pub qdd_drift: [f64; MAX_DOF],
     /// The part from the Cartesian demand `J⁺(r̈_d + 2ξλė + λ²e)`; joint limits scale it.
     pub qdd_task: [f64; MAX_DOF],
+    /// The share of `qdd_task` that damps the tool's velocity, `J⁺(−2ξλ·ṙ_f)` (what remains
+    /// of the demand when the joint limits take the target's pull away: the tool comes to rest
+    /// instead of coasting).
+    pub qdd_damp: [f64; MAX_DOF],
     /// Pose error `e = r_d − r_f` `[m, rad]`.
     pub error: Vector6<f64>,
     /// Error rate `ė = ṙ_d − ṙ_f`.
@@ -432,12 +436,14 @@ pub fn finish(
     let mut qdd = [0.0; MAX_DOF];
     let mut qdd_drift = [0.0; MAX_DOF];
     let mut qdd_task = [0.0; MAX_DOF];
-    // Jᵀ·[y₀ y₁] (rows beyond m of y are zero)
-    let jty: SMatrix<f64, MAX_DOF, 2> = j.transpose() * y;
+    let mut qdd_damp = [0.0; MAX_DOF];
+    // Jᵀ·[y₀ y₁ y₂] (rows beyond m of y are zero)
+    let jty: SMatrix<f64, MAX_DOF, 3> = j.transpose() * y;
     for c in 0..n {
         let (d, t) = (z[c] + jty[(c, 0)], jty[(c, 1)]);
         qdd_drift[c] = d;
         qdd_task[c] = t;
+        qdd_damp[c] = jty[(c, 2)];
         qdd[c] = d + t;
     }
     if qdd.iter().any(|v| !v.is_finite()) {
@@ -447,6 +453,7 @@ pub fn finish(
         qdd,
         qdd_drift,
         qdd_task,
+        qdd_damp,
         error: p.error,
         error_dot: p.error_dot,
         tool_velocity: p.tool_velocity,
@@ -475,11 +482,12 @@ pub(crate) fn solve_damped(
         error: Vector6::zeros(),
         attenuate: false,
     };
-    if m == 3 {
+    let (y, sigma, mu) = if m == 3 {
         solve_rows::<3>(j, &rhs, params, warm)
     } else {
         solve_rows::<6>(j, &rhs, params, warm)
-    }
+    }?;
+    Ok((y.fixed_columns::<2>(0).into_owned(), sigma, mu))
 }
 
 /// The right-hand sides of the law's solve: the drift `b₀ = −J̇q̇ − J·z` and the Cartesian
@@ -505,7 +513,7 @@ fn solve_task(
     rhs: &TaskRhs,
     params: &LawParams,
     warm: &mut Option<Vector6<f64>>,
-) -> Result<(SMatrix<f64, 6, 2>, f64, f64), LawError> {
+) -> Result<(SMatrix<f64, 6, 3>, f64, f64), LawError> {
     if m == 3 {
         solve_rows::<3>(j, rhs, params, warm)
     } else {
@@ -536,15 +544,15 @@ fn solve_rows<const M: usize>(
     rhs: &TaskRhs,
     params: &LawParams,
     warm: &mut Option<Vector6<f64>>,
-) -> Result<(SMatrix<f64, 6, 2>, f64, f64), LawError> {
+) -> Result<(SMatrix<f64, 6, 3>, f64, f64), LawError> {
     // JJᵀ as one static product: the buffer's columns beyond n are zero.
     let jm = j.fixed_rows::<M>(0);
     let a: SMatrix<f64, M, M> = jm * jm.transpose();
     if !a.iter().all(|v| v.is_finite()) {
         return Err(LawError::Singular);
     }
-    let widen2 = |y: SMatrix<f64, M, 2>| {
-        let mut o = SMatrix::<f64, 6, 2>::zeros();
+    let widen2 = |y: SMatrix<f64, M, 3>| {
+        let mut o = SMatrix::<f64, 6, 3>::zeros();
         o.fixed_rows_mut::<M>(0).copy_from(&y);
         o
     };
@@ -591,12 +599,10 @@ fn solve_rows<const M: usize>(
             dq2.is_finite() && dq2 <= bound * bound
         };
         if regular && reachable {
-            let b = SMatrix::<f64, M, 2>::from_fn(|r, c| {
-                if c == 0 {
-                    rhs.drift[r]
-                } else {
-                    rhs.commanded[r]
-                }
+            let b = SMatrix::<f64, M, 3>::from_fn(|r, c| match c {
+                0 => rhs.drift[r],
+                1 => rhs.commanded[r],
+                _ => rhs.damp[r],
             });
             return Ok((widen2(chol.solve(&b)), sigma_est, 0.0));
         }
@@ -637,7 +643,7 @@ fn solve_rows<const M: usize>(
         pull[r] *= g;
         error[r] *= g;
     }
-    let mut y = SMatrix::<f64, M, 2>::zeros();
+    let mut y = SMatrix::<f64, M, 3>::zeros();
     let mut sigma_min = f64::INFINITY;
     let mut mu_at_min = 0.0;
     let mut min_col = 0;
@@ -656,6 +662,7 @@ fn solve_rows<const M: usize>(
         // exactly singular and undamped (σ₀ = 0): the direction is dropped (pseudo-inverse)
         let w = if den > 1e-300 { 1.0 / den } else { 0.0 };
         let mut cd = u.dot(&rhs.drift.fixed_rows::<M>(0));
+        let mut damp_part = 0.0;
         let task = if rhs.attenuate {
             let slow = if params.singularity_slowdown && weak {
                 (sigma / s0).powi(2)
@@ -669,6 +676,7 @@ fn solve_rows<const M: usize>(
             cd *= beta;
             let cp = u.dot(&pull.fixed_rows::<M>(0));
             let cv = u.dot(&rhs.damp.fixed_rows::<M>(0));
+            damp_part = cv;
             slow * beta * cp + cv
         } else {
             u.dot(&rhs.commanded.fixed_rows::<M>(0))
@@ -676,6 +684,7 @@ fn solve_rows<const M: usize>(
         for r in 0..M {
             y[(r, 0)] += u[r] * w * cd;
             y[(r, 1)] += u[r] * w * task;
+            y[(r, 2)] += u[r] * w * damp_part;
         }
         if sigma < sigma_min {
             sigma_min = sigma;
