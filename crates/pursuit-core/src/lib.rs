@@ -42,6 +42,7 @@ pub mod ik;
 pub mod kinematics;
 pub mod math;
 pub mod model;
+pub mod plant;
 pub mod rsi;
 pub mod stability;
 pub mod target;

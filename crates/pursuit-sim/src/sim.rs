@@ -16,11 +16,15 @@ use nalgebra::{Rotation3, Vector3};
 use pursuit_core::control::controller::{
     accelerate, ControllerState, ProgramLimits, PursuitController, TickInput, TickStatus,
 };
-use pursuit_core::control::drive::DriveParams;
+use pursuit_core::control::drive::{DriveParams, DriveState};
 use pursuit_core::control::lambda::{angle_between, LambdaTuner};
 use pursuit_core::control::law::{prepare, LawInput, LawState, Task};
 use pursuit_core::control::limits::{JointLimits, ProgramHold};
+use pursuit_core::plant::{rk4, DelayLine, DrivePlant, Plant, ProgramSegment};
 use pursuit_core::{kinematics, Data, Model, TargetState, MAX_DOF};
+
+/// The measured joint states of the last ticks (positions, velocities).
+type MeasurementLine = DelayLine<([f64; MAX_DOF], [f64; MAX_DOF]), { MAX_DELAY_TICKS + 2 }>;
 use serde::Serialize;
 
 use crate::scenario::{Hold, LambdaBounds, Mode, Scenario, TargetSource, Velocity};
@@ -322,16 +326,6 @@ struct Ode {
     x: [f64; 4 * MAX_DOF],
 }
 
-impl Ode {
-    fn axpy(&self, k: &Ode, h: f64, len: usize) -> Ode {
-        let mut o = *self;
-        for i in 0..len {
-            o.x[i] += h * k.x[i];
-        }
-        o
-    }
-}
-
 /// The divergence checks on the actual state.
 fn divergence(model: &Model, q: &[f64], qd: &[f64], e_norm: f64) -> Option<String> {
     if q.iter().chain(qd).any(|v| !v.is_finite()) || !e_norm.is_finite() {
@@ -410,12 +404,13 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
     };
     // Drive part of the derivative: ÿ = (u − y − 2ζTẏ)/T² with u = program position.
     let drive_rhs = |o: &Ode, u: &[f64; MAX_DOF], d: &mut Ode| {
-        if let DriveParams::Servo2(s) = &scenario.drive {
-            for i in 0..n {
-                let (t, z) = (s[i].t, s[i].zeta);
-                d.x[2 * n + i] = o.x[3 * n + i];
-                d.x[3 * n + i] = (u[i] - o.x[2 * n + i] - 2.0 * z * t * o.x[3 * n + i]) / (t * t);
-            }
+        if servo {
+            let mut s = DriveState::default();
+            s.y[..n].copy_from_slice(&o.x[2 * n..3 * n]);
+            s.yd[..n].copy_from_slice(&o.x[3 * n..4 * n]);
+            let a = scenario.drive.acceleration(&s, u, n);
+            d.x[2 * n..3 * n].copy_from_slice(&o.x[3 * n..4 * n]);
+            d.x[3 * n..4 * n].copy_from_slice(&a[..n]);
         }
     };
 
@@ -436,7 +431,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
 
     // Record metrics and (maybe) a trace row for the current actual state.
     let mut observe_and_trace = |t: f64,
-                                 o: &Ode,
+                                 (q, qd): &([f64; MAX_DOF], [f64; MAX_DOF]),
                                  qdd: &[f64; MAX_DOF],
                                  lambda: f64,
                                  sigma: f64,
@@ -444,7 +439,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                                  sink: &mut dyn TraceSink,
                                  next_trace: &mut f64|
      -> Result<Option<String>, SimError> {
-        let (q, qd) = actual(o);
+        let (q, qd) = (*q, *qd);
         let target = target_at(t);
         let Some(obs) = observe(model, &mut obs_data, &q[..n], &qd[..n], &target, pose) else {
             return Ok(Some("non-finite value".into()));
@@ -573,7 +568,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                 );
                 if let Some(reason) = observe_and_trace(
                     t,
-                    &ode,
+                    &actual(&ode),
                     &qdd,
                     lambda,
                     sigma,
@@ -588,24 +583,15 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                     break;
                 }
                 ticks += 1;
-                let mut k2 = Ode {
-                    x: [0.0; 4 * MAX_DOF],
-                };
-                let mut k3 = Ode {
-                    x: [0.0; 4 * MAX_DOF],
-                };
-                let mut k4 = Ode {
-                    x: [0.0; 4 * MAX_DOF],
-                };
-                let stages = rhs(&ode.axpy(&k1, 0.5 * h, len), t + 0.5 * h, lambda, &mut k2)
-                    .and_then(|_| rhs(&ode.axpy(&k2, 0.5 * h, len), t + 0.5 * h, lambda, &mut k3))
-                    .and_then(|_| rhs(&ode.axpy(&k3, h, len), t + h, lambda, &mut k4));
+                let stages = rk4(&mut ode.x, len, t, h, &k1.x, |x, tau, d| {
+                    let mut o = Ode { x: *d };
+                    rhs(&Ode { x: *x }, tau, lambda, &mut o)?;
+                    *d = o.x;
+                    Ok::<(), String>(())
+                });
                 if let Err(e) = stages {
                     diverged = Some((format!("controller fault: {e}"), t));
                     break;
-                }
-                for i in 0..len {
-                    ode.x[i] += h / 6.0 * (k1.x[i] + 2.0 * k2.x[i] + 2.0 * k3.x[i] + k4.x[i]);
                 }
                 // The limits bound each RK4 stage's acceleration, not the combination: project
                 // the program back into its position range and speed limit (an outward velocity
@@ -631,24 +617,23 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
             hold,
             velocity,
         } => {
-            let substeps = (period / h).ceil().max(1.0) as usize;
-            let hs = period / substeps as f64;
             let ticks_total = (scenario.duration / period).round() as u64;
-            // Delay line of measurements (ring buffer of d + 2 entries, allocation-free: the
-            // measurement d ticks old and the one before it, for a differenced velocity).
-            let mut line = [([0.0; MAX_DOF], [0.0; MAX_DOF]); MAX_DELAY_TICKS + 2];
-            let cap = delay + 2;
-            if cap > line.len() {
-                // Refused when the scenario loads; kept for scenarios built in code.
-                diverged = Some((
-                    format!("delay of {delay} ticks exceeds the supported {MAX_DELAY_TICKS}"),
-                    0.0,
-                ));
-            }
-            let initial = actual(&ode);
-            for slot in line.iter_mut().take(cap.min(MAX_DELAY_TICKS + 2)) {
-                *slot = initial;
-            }
+            // The plant: the drives, sub-stepped at the simulation step.
+            let mut plant = DrivePlant::new(scenario.drive, n, &scenario.q0, &scenario.qd0, h);
+            // The measurements `delay` ticks old (and the one before, for a differenced
+            // velocity); before the first tick the plant was at rest at q0.
+            let initial = plant.measure();
+            let mut line = match MeasurementLine::new(delay, initial) {
+                Some(l) => l,
+                None => {
+                    // Refused when the scenario loads; kept for scenarios built in code.
+                    diverged = Some((
+                        format!("delay of {delay} ticks exceeds the supported {MAX_DELAY_TICKS}"),
+                        0.0,
+                    ));
+                    MeasurementLine::new(0, initial).expect("a line of one tick fits")
+                }
+            };
             let mut lambda = state.lambda.lambda;
             let mut last_status_sigma = f64::INFINITY;
             // Measured-target mode: the controller sees only the estimate.
@@ -673,13 +658,13 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                 }
                 let t = k as f64 * period;
                 // Measure now; use the measurement from `delay` ticks ago.
-                line[(k as usize) % cap] = actual(&ode);
-                let (mq, mut mqd) = line[((k as usize) + 2) % cap];
+                let now = plant.measure();
+                line.push(now);
+                let (mq, mut mqd) = line.get(delay);
                 match velocity {
                     Velocity::Measured => {}
                     Velocity::Difference => {
-                        // Before the first tick the plant was at rest at q0 (prefilled line).
-                        let prev = line[((k as usize) + 1) % cap].0;
+                        let prev = line.get(delay + 1).0;
                         for i in 0..n {
                             mqd[i] = (mq[i] - prev[i]) / period;
                         }
@@ -688,7 +673,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                 }
                 if let Some(reason) = observe_and_trace(
                     t,
-                    &ode,
+                    &now,
                     &last_qdd,
                     lambda,
                     last_status_sigma,
@@ -732,43 +717,20 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                 );
                 last_status_sigma = out.law.map_or(f64::INFINITY, |l| l.sigma_min);
                 // Plant over [t, t + period].
-                if servo {
-                    for s in 0..substeps {
-                        let tau0 = s as f64 * hs;
-                        let u_at = |tau: f64| -> [f64; MAX_DOF] {
-                            let mut u = [0.0; MAX_DOF];
-                            for i in 0..n {
-                                u[i] = match hold {
-                                    Hold::Acceleration => {
-                                        before.q[i]
-                                            + before.qd[i] * tau
-                                            + 0.5 * out.qdd[i] * tau * tau
-                                    }
-                                    Hold::Position => out.q_program[i],
-                                };
-                            }
-                            u
-                        };
-                        let f = |o: &Ode, tau: f64, d: &mut Ode| drive_rhs(o, &u_at(tau), d);
-                        let mut k1 = Ode {
-                            x: [0.0; 4 * MAX_DOF],
-                        };
-                        let mut k2 = k1;
-                        let mut k3 = k1;
-                        let mut k4 = k1;
-                        f(&ode, tau0, &mut k1);
-                        f(&ode.axpy(&k1, 0.5 * hs, len), tau0 + 0.5 * hs, &mut k2);
-                        f(&ode.axpy(&k2, 0.5 * hs, len), tau0 + 0.5 * hs, &mut k3);
-                        f(&ode.axpy(&k3, hs, len), tau0 + hs, &mut k4);
-                        for i in 2 * n..4 * n {
-                            ode.x[i] +=
-                                hs / 6.0 * (k1.x[i] + 2.0 * k2.x[i] + 2.0 * k3.x[i] + k4.x[i]);
-                        }
-                    }
-                }
-                for i in 0..n {
-                    ode.x[i] = out.q_program[i];
-                    ode.x[n + i] = out.qd_program[i];
+                let segment = match hold {
+                    Hold::Acceleration => ProgramSegment::Acceleration {
+                        q: before.q,
+                        qd: before.qd,
+                        qdd: out.qdd,
+                    },
+                    Hold::Position => ProgramSegment::Position {
+                        q: out.q_program,
+                        qd: out.qd_program,
+                    },
+                };
+                if let Err(e) = plant.advance(&segment, period) {
+                    diverged = Some((format!("plant: {e}"), t));
+                    break;
                 }
             }
             if let Some(m) = &measured {

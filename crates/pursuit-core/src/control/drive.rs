@@ -120,26 +120,42 @@ impl DriveParams {
                 state.y = *u;
                 state.yd = *u_dot;
             }
-            DriveParams::Servo2(_) => {
-                let f = |s: &DriveState| (s.yd, self.acceleration(s, u, n));
-                let add = |s: &DriveState, k: &([f64; MAX_DOF], [f64; MAX_DOF]), h: f64| {
-                    let mut o = *s;
-                    for i in 0..n.min(MAX_DOF) {
-                        o.y[i] += h * k.0[i];
-                        o.yd[i] += h * k.1[i];
-                    }
-                    o
-                };
-                let k1 = f(state);
-                let k2 = f(&add(state, &k1, 0.5 * dt));
-                let k3 = f(&add(state, &k2, 0.5 * dt));
-                let k4 = f(&add(state, &k3, dt));
-                for i in 0..n.min(MAX_DOF) {
-                    state.y[i] += dt / 6.0 * (k1.0[i] + 2.0 * k2.0[i] + 2.0 * k3.0[i] + k4.0[i]);
-                    state.yd[i] += dt / 6.0 * (k1.1[i] + 2.0 * k2.1[i] + 2.0 * k3.1[i] + k4.1[i]);
-                }
-            }
+            DriveParams::Servo2(_) => self.step_with(state, |_| *u, n, dt),
         }
+    }
+
+    /// Advance the servo drives by `dt` with the setpoint `u(τ)`, `τ ∈ [0, dt]` from the start
+    /// of the step, by one RK4 step ([`crate::plant::rk4`]; the setpoint is evaluated at the
+    /// stages' times). The ideal drive has no state of its own: unchanged (see [`Self::step`]).
+    pub fn step_with(
+        &self,
+        state: &mut DriveState,
+        u: impl Fn(f64) -> [f64; MAX_DOF],
+        n: usize,
+        dt: f64,
+    ) {
+        let DriveParams::Servo2(_) = self else {
+            return;
+        };
+        let n = n.min(MAX_DOF);
+        // x = [y; ẏ] packed in the first 2n entries
+        let mut x = [0.0; 2 * MAX_DOF];
+        x[..n].copy_from_slice(&state.y[..n]);
+        x[n..2 * n].copy_from_slice(&state.yd[..n]);
+        let f = |x: &[f64; 2 * MAX_DOF], tau: f64, d: &mut [f64; 2 * MAX_DOF]| {
+            let mut s = DriveState::default();
+            s.y[..n].copy_from_slice(&x[..n]);
+            s.yd[..n].copy_from_slice(&x[n..2 * n]);
+            let a = self.acceleration(&s, &u(tau), n);
+            d[..n].copy_from_slice(&x[n..2 * n]);
+            d[n..2 * n].copy_from_slice(&a[..n]);
+            Ok::<(), std::convert::Infallible>(())
+        };
+        let mut k1 = [0.0; 2 * MAX_DOF];
+        let Ok(()) = f(&x, 0.0, &mut k1);
+        let Ok(()) = crate::plant::rk4(&mut x, 2 * n, 0.0, dt, &k1, f);
+        state.y[..n].copy_from_slice(&x[..n]);
+        state.yd[..n].copy_from_slice(&x[n..2 * n]);
     }
 }
 
