@@ -36,7 +36,7 @@ struct Decimated {
 
 impl TraceSink for Decimated {
     fn sample(&mut self, s: &Sample) -> std::io::Result<()> {
-        if self.k % self.stride == 0 {
+        if self.k.is_multiple_of(self.stride) {
             let mut row = Vec::new();
             trace_values(s, self.n, self.pose, |v| {
                 row.push(if v.is_finite() { json!(v) } else { Value::Null })
