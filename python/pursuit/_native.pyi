@@ -19,6 +19,7 @@ class Robot:
         tip: Optional[str] = None,
         lock: Optional[Dict[str, float]] = None,
         tool: Optional[Sequence[float]] = None,
+        base: Optional[str] = None,
     ) -> "Robot": ...
     @property
     def dof(self) -> int: ...

@@ -89,16 +89,19 @@ struct Robot {
 impl Robot {
     /// Load `spec` (as the CLI's ROBOT): a preset name (`kr30-3`, `kr30-3-transport`), a URDF
     /// path or a DH TOML path; `tip` the chain's tip link (URDF), `lock` {joint: value} held
-    /// fixed, `tool` the tool offset from the tip: (x, y, z[, roll, pitch, yaw]) [m, rad].
+    /// fixed, `tool` the tool offset from the tip: (x, y, z[, roll, pitch, yaw]) [m, rad],
+    /// `base` the chain's base link (URDF; default the root).
     #[staticmethod]
-    #[pyo3(signature = (spec, tip=None, lock=None, tool=None))]
+    #[pyo3(signature = (spec, tip=None, lock=None, tool=None, base=None))]
     fn load(
         spec: &str,
         tip: Option<String>,
         lock: Option<std::collections::BTreeMap<String, f64>>,
         tool: Option<Vec<f64>>,
+        base: Option<String>,
     ) -> PyResult<Robot> {
         let mut chain = ChainSpec {
+            base,
             tip,
             ..ChainSpec::default()
         };

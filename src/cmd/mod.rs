@@ -64,8 +64,13 @@ enum Command {
 pub struct RobotArgs {
     /// A preset (kr30-3, kr30-3-transport), a URDF file or a DH table (.toml).
     pub robot: String,
-    /// Tip link of the chain (URDF).
-    #[arg(long)]
+    /// Base link of the chain (URDF): the chain starts at its frame, everything above it is
+    /// ignored [default: the root link].
+    #[arg(long, value_name = "LINK")]
+    pub base: Option<String>,
+    /// Tip link of the chain (URDF) [default: tool0, flange, a TCP or end-effector link, else
+    /// the deepest leaf; printed on stderr].
+    #[arg(long, value_name = "LINK")]
     pub tip: Option<String>,
     /// Tool offset from the tip link: x,y,z[,roll,pitch,yaw] (m, rad).
     #[arg(long, value_name = "X,Y,Z[,R,P,Y]")]
@@ -76,9 +81,17 @@ pub struct RobotArgs {
 }
 
 impl RobotArgs {
-    /// Build the model these arguments name.
+    /// Build the model these arguments name; a default tip is told on stderr.
     pub fn load(&self) -> Result<Model> {
+        let m = self.load_quiet()?;
+        tell_tip(&m);
+        Ok(m)
+    }
+
+    /// [`RobotArgs::load`] without the line on stderr.
+    pub fn load_quiet(&self) -> Result<Model> {
         let mut spec = ChainSpec {
+            base: self.base.clone(),
             tip: self.tip.clone(),
             ..ChainSpec::default()
         };
@@ -118,6 +131,13 @@ impl RobotArgs {
             });
         }
         Ok(Model::load(&self.robot, &spec)?)
+    }
+}
+
+/// One line on stderr when the model's tip was chosen by the default tip rule.
+pub fn tell_tip(m: &Model) {
+    if let Some(why) = &m.tip_choice {
+        eprintln!("tip: {} ({why})", m.tip_link);
     }
 }
 

@@ -90,6 +90,9 @@ pub struct ReplayArgs {
     /// The robot of the run: a preset, a URDF file (with --tip) or a DH table.
     #[arg(long)]
     robot: String,
+    /// Base link of the chain (URDF) [default: the root link].
+    #[arg(long, value_name = "LINK")]
+    base: Option<String>,
     /// Tip link of the chain (URDF).
     #[arg(long)]
     tip: Option<String>,
@@ -112,6 +115,7 @@ pub struct ReplayArgs {
 pub fn run(a: ReplayArgs) -> Result<ExitCode> {
     let model = super::RobotArgs {
         robot: a.robot.clone(),
+        base: a.base.clone(),
         tip: a.tip.clone(),
         tool: a.tool.clone(),
         lock: a.lock.clone(),

@@ -25,14 +25,22 @@ pub fn run(cmd: RobotCmd) -> Result<ExitCode> {
             }
         }
         RobotCmd::Show(args) => {
-            let m = args.load()?;
+            let m = args.load_quiet()?;
             println!("robot   {} ({})", m.name, m.source);
+            let mimics = match m.mimic_joints().len() {
+                0 => String::new(),
+                1 => ", 1 mimic joint".to_string(),
+                k => format!(", {k} mimic joints"),
+            };
             println!(
-                "chain   {} -> {}  ({} movable joints)",
+                "chain   {} -> {}  ({} movable joints{mimics})",
                 m.base_link,
                 m.tip_link,
                 m.nq()
             );
+            if let Some(why) = &m.tip_choice {
+                println!("tip     {} ({why})", m.tip_link);
+            }
             println!();
             println!(
                 "{:>2}  {:<22} {:<10} {:<22} {:>10} {:>10} {:>12} {:>12}",
@@ -64,6 +72,18 @@ pub fn run(cmd: RobotCmd) -> Result<ExitCode> {
                     fmt(j.position_limits.map(|l| l[1]), unit),
                     fmt(j.max_velocity, &format!("{unit}/s")),
                     fmt(j.max_acceleration, &format!("{unit}/s²")),
+                );
+            }
+            for mj in m.mimic_joints() {
+                let master = &m.joints()[mj.master].name;
+                let a = mj.axis;
+                println!(
+                    "    {:<22} {:<10} {:<22} mimics {master}: q = {} * q({master}) + {}",
+                    mj.name,
+                    mj.kind.as_str(),
+                    format!("[{:.3}, {:.3}, {:.3}]", a.x, a.y, a.z),
+                    mj.multiplier,
+                    mj.offset
                 );
             }
             for l in m.locked_joints() {

@@ -83,6 +83,10 @@ pub struct RsiArgs {
     /// scenario's].
     #[arg(long, value_name = "LINK")]
     tip: Option<String>,
+    /// Base link of the chain (URDF): must be the scenario's `[robot] base` [default: the
+    /// scenario's].
+    #[arg(long, value_name = "LINK")]
+    base: Option<String>,
     /// Scenario: target law, controller (discrete, period = RSI cycle, hold = "position").
     #[arg(long)]
     scenario: PathBuf,
@@ -153,15 +157,39 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
     if window.iter().any(|w| !(*w > 0.0 && *w <= 360.0)) {
         bail!("--window-deg: values must be in (0, 360] deg");
     }
+    let scenario = load_for_rsi(&a.scenario)?;
+    // Without --tip/--base, the scenario's chain: the robot must be the same one.
     let spec = ChainSpec {
-        tip: a.tip.clone(),
+        tip: a
+            .tip
+            .clone()
+            .or_else(|| Some(scenario.model.tip_link.clone())),
+        base: a
+            .base
+            .clone()
+            .or_else(|| Some(scenario.model.base_link.clone())),
         ..ChainSpec::default()
     };
-    let robot = Model::load(&a.robot, &spec).with_context(|| match &a.tip {
-        Some(t) => format!("--robot {} --tip {t}", a.robot),
-        None => format!("--robot {}", a.robot),
+    let robot = Model::load(&a.robot, &spec).with_context(|| {
+        let mut what = format!("--robot {}", a.robot);
+        if let Some(t) = &a.tip {
+            what.push_str(&format!(" --tip {t}"));
+        }
+        if let Some(b) = &a.base {
+            what.push_str(&format!(" --base {b}"));
+        }
+        what
     })?;
-    let scenario = load_for_rsi(&a.scenario)?;
+    if let Some(base) = &a.base {
+        if robot.base_link != scenario.model.base_link {
+            bail!(
+                "--base {base}: {} starts the chain at '{}' ([robot] base); give the same base",
+                a.scenario.display(),
+                scenario.model.base_link
+            );
+        }
+    }
+    super::tell_tip(&scenario.model);
     if let Some(tip) = &a.tip {
         if robot.tip_link != scenario.model.tip_link {
             bail!(

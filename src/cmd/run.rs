@@ -34,6 +34,7 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
         frames: a.draw.frames,
         still_at: a.draw.at,
     };
+    super::tell_tip(&scenario.model);
     if let Some(b) = &scenario.lambda_bounds {
         let used = match (b.value, b.min, b.max) {
             (Some(v), _, _) => format!("lambda = {v:.3}"),

@@ -3,6 +3,7 @@
 mod alloc_count;
 mod bad_input;
 mod campaign;
+mod chains;
 mod cli;
 mod common;
 mod estimation;

@@ -11,6 +11,10 @@
 //! - prismatic: `Jᵢ = [zᵢ; 0]`, `J̇ᵢ = [żᵢ; 0]`;
 //!
 //! with `żᵢ = ωᵢ₋₁ × zᵢ` — exact derivatives, no numerical differentiation.
+//!
+//! A mimic joint `k` driven by independent joint `i` (`q_k = m·q_i + o`) moves with
+//! `q̇_k = m·q̇_i`; its column, times `m`, is added into column `i` (and so is its `J̇` column:
+//! `m` is constant).
 
 use nalgebra::{
     Dyn, Matrix3, Matrix6xX, MatrixView, Rotation3, SMatrix, Translation3, Unit, Vector3, Vector6,
@@ -18,7 +22,7 @@ use nalgebra::{
 };
 
 use crate::math::Iso;
-use crate::model::{AxisCode, Model, MAX_DOF};
+use crate::model::{AxisCode, Model, MAX_CHAIN, MAX_DOF};
 
 /// A 6 × [`MAX_DOF`] matrix whose first `n` columns are used.
 pub type JacobianBuf = SMatrix<f64, 6, MAX_DOF>;
@@ -48,14 +52,16 @@ pub enum KinematicsError {
 #[derive(Debug, Clone)]
 pub struct Data {
     nq: usize,
-    /// Pose of each movable joint's frame after its motion, in the base frame.
+    /// Pose of each independent joint's frame after its motion, in the base frame.
     world_from_joint: [Iso; MAX_DOF],
-    /// Joint axes in the base frame.
-    axis_world: [Vector3<f64>; MAX_DOF],
-    axis_dot: [Vector3<f64>; MAX_DOF],
-    /// Joint origins in the base frame, and their velocities.
-    origin_world: [Vector3<f64>; MAX_DOF],
-    origin_vel: [Vector3<f64>; MAX_DOF],
+    /// Axes of the chain's moving joints (mimic joints included, chain order) in the base frame.
+    axis_world: [Vector3<f64>; MAX_CHAIN],
+    axis_dot: [Vector3<f64>; MAX_CHAIN],
+    /// Joint origins in the base frame, and their velocities (chain order).
+    origin_world: [Vector3<f64>; MAX_CHAIN],
+    origin_vel: [Vector3<f64>; MAX_CHAIN],
+    /// Index into the axis arrays of each independent joint.
+    slot_of: [usize; MAX_DOF],
     world_from_tool: Iso,
     jacobian: JacobianBuf,
     jacobian_dot: JacobianBuf,
@@ -68,10 +74,11 @@ impl Data {
         Data {
             nq: model.nq(),
             world_from_joint: [Iso::identity(); MAX_DOF],
-            axis_world: [Vector3::zeros(); MAX_DOF],
-            axis_dot: [Vector3::zeros(); MAX_DOF],
-            origin_world: [Vector3::zeros(); MAX_DOF],
-            origin_vel: [Vector3::zeros(); MAX_DOF],
+            axis_world: [Vector3::zeros(); MAX_CHAIN],
+            axis_dot: [Vector3::zeros(); MAX_CHAIN],
+            origin_world: [Vector3::zeros(); MAX_CHAIN],
+            origin_vel: [Vector3::zeros(); MAX_CHAIN],
+            slot_of: [0; MAX_DOF],
             world_from_tool: Iso::identity(),
             jacobian: JacobianBuf::zeros(),
             jacobian_dot: JacobianBuf::zeros(),
@@ -99,9 +106,10 @@ impl Data {
         &self.world_from_joint[i]
     }
 
-    /// Joint `i`'s axis in the base frame.
+    /// Independent joint `i`'s axis in the base frame (after a call that computes the
+    /// Jacobian).
     pub fn joint_axis_world(&self, i: usize) -> &Vector3<f64> {
-        &self.axis_world[i]
+        &self.axis_world[self.slot_of[i]]
     }
 
     /// The 6×n Jacobian of the tool point (view, no copy).
@@ -207,12 +215,20 @@ fn rotate_local(
 #[inline(always)]
 fn pass<const JAC: bool, const JDOT: bool>(model: &Model, data: &mut Data, q: &[f64], qd: &[f64]) {
     let hot = model.hot();
-    let n = hot.len().min(MAX_DOF);
+    let n = hot.len().min(MAX_CHAIN);
+    let mut has_mimic = false;
     let mut rot = Matrix3::identity(); // base_from_body(i−1): rotation
     let mut pos = Vector3::zeros(); //                        and origin
     let mut omega = Vector3::zeros(); // angular velocity of body i−1
     let mut vel = Vector3::zeros(); // linear velocity of body i−1's origin
-    for (i, j) in hot.iter().enumerate().take(n) {
+    for (k, j) in hot.iter().enumerate().take(n) {
+        // A mimic joint follows its master: q = m·q_master + offset, q̇ = m·q̇_master.
+        let (qk, qdk) = if j.mimic {
+            has_mimic = true;
+            (j.mult * q[j.index] + j.offset, j.mult * qd[j.index])
+        } else {
+            (q[j.index], qd[j.index])
+        };
         let (frame_rot, o) = if j.rot_is_identity {
             (rot, pos + rot * j.trans)
         } else {
@@ -225,30 +241,33 @@ fn pass<const JAC: bool, const JDOT: bool>(model: &Model, data: &mut Data, q: &[
             AxisCode::General => frame_rot * j.axis.into_inner(),
         };
         let (body_rot, body_pos) = if j.prismatic {
-            (frame_rot, o + z * q[i])
+            (frame_rot, o + z * qk)
         } else {
-            let (s, c) = crate::math::sin_cos(j.sign * q[i]);
+            let (s, c) = crate::math::sin_cos(j.sign * qk);
             (rotate_local(&frame_rot, j.code, &j.axis, s, c), o)
         };
-        data.world_from_joint[i] = Iso::from_parts(
-            Translation3::from(body_pos),
-            Rotation3::from_matrix_unchecked(body_rot),
-        );
+        if !j.mimic {
+            data.world_from_joint[j.index] = Iso::from_parts(
+                Translation3::from(body_pos),
+                Rotation3::from_matrix_unchecked(body_rot),
+            );
+            data.slot_of[j.index] = k;
+        }
         if JAC {
-            data.axis_world[i] = z;
-            data.origin_world[i] = o;
+            data.axis_world[k] = z;
+            data.origin_world[k] = o;
         }
         if JDOT {
             // o is fixed on body i−1: ȯ = v(i−1) + ω(i−1) × (o − origin(i−1)).
             let v_o = vel + omega.cross(&(o - pos));
             let zdot = omega.cross(&z);
-            data.origin_vel[i] = v_o;
-            data.axis_dot[i] = zdot;
+            data.origin_vel[k] = v_o;
+            data.axis_dot[k] = zdot;
             if j.prismatic {
-                vel = v_o + zdot * q[i] + z * qd[i];
+                vel = v_o + zdot * qk + z * qdk;
             } else {
                 vel = v_o;
-                omega += z * qd[i];
+                omega += z * qdk;
             }
         }
         rot = body_rot;
@@ -264,29 +283,51 @@ fn pass<const JAC: bool, const JDOT: bool>(model: &Model, data: &mut Data, q: &[
         return;
     }
     let ve = vel + omega.cross(&(pe - pos));
-    for (i, j) in hot.iter().enumerate().take(n) {
-        let z = data.axis_world[i];
-        let (jv, jw) = if j.prismatic {
-            (z, Vector3::zeros())
-        } else {
-            (z.cross(&(pe - data.origin_world[i])), z)
-        };
-        let mut col = data.jacobian.fixed_view_mut::<6, 1>(0, i);
-        col.fixed_rows_mut::<3>(0).copy_from(&jv);
-        col.fixed_rows_mut::<3>(3).copy_from(&jw);
-        if JDOT {
-            let zd = data.axis_dot[i];
-            let (dv, dw) = if j.prismatic {
-                (zd, Vector3::zeros())
+    // Independent joints first (each writes its column), then the mimic joints add theirs,
+    // times the multiplier, into their master's: J_master = Σ m·J_k over the joints it drives.
+    for pass_mimic in [false, true] {
+        if pass_mimic && !has_mimic {
+            break;
+        }
+        for (k, j) in hot.iter().enumerate().take(n) {
+            if j.mimic != pass_mimic {
+                continue;
+            }
+            let z = data.axis_world[k];
+            let (jv, jw) = if j.prismatic {
+                (z, Vector3::zeros())
             } else {
-                (
-                    zd.cross(&(pe - data.origin_world[i])) + z.cross(&(ve - data.origin_vel[i])),
-                    zd,
-                )
+                (z.cross(&(pe - data.origin_world[k])), z)
             };
-            let mut dcol = data.jacobian_dot.fixed_view_mut::<6, 1>(0, i);
-            dcol.fixed_rows_mut::<3>(0).copy_from(&dv);
-            dcol.fixed_rows_mut::<3>(3).copy_from(&dw);
+            let i = j.index;
+            let mut col = data.jacobian.fixed_view_mut::<6, 1>(0, i);
+            if j.mimic {
+                col.fixed_rows_mut::<3>(0).axpy(j.mult, &jv, 1.0);
+                col.fixed_rows_mut::<3>(3).axpy(j.mult, &jw, 1.0);
+            } else {
+                col.fixed_rows_mut::<3>(0).copy_from(&jv);
+                col.fixed_rows_mut::<3>(3).copy_from(&jw);
+            }
+            if JDOT {
+                let zd = data.axis_dot[k];
+                let (dv, dw) = if j.prismatic {
+                    (zd, Vector3::zeros())
+                } else {
+                    (
+                        zd.cross(&(pe - data.origin_world[k]))
+                            + z.cross(&(ve - data.origin_vel[k])),
+                        zd,
+                    )
+                };
+                let mut dcol = data.jacobian_dot.fixed_view_mut::<6, 1>(0, i);
+                if j.mimic {
+                    dcol.fixed_rows_mut::<3>(0).axpy(j.mult, &dv, 1.0);
+                    dcol.fixed_rows_mut::<3>(3).axpy(j.mult, &dw, 1.0);
+                } else {
+                    dcol.fixed_rows_mut::<3>(0).copy_from(&dv);
+                    dcol.fixed_rows_mut::<3>(3).copy_from(&dw);
+                }
+            }
         }
     }
     if JDOT {

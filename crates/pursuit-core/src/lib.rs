@@ -24,7 +24,10 @@ pub mod tomlx;
 
 pub use kinematics::{forward_kinematics, kinematics, Data, KinematicsError};
 pub use math::Iso;
-pub use model::{ChainSpec, Joint, JointKind, LockedJoint, Model, ModelError, MAX_DOF};
+pub use model::{
+    ChainSlot, ChainSpec, Joint, JointKind, LockedJoint, MimicJoint, Model, ModelError, MAX_CHAIN,
+    MAX_DOF,
+};
 pub use target::TargetState;
 
 /// Locate a TOML deserialisation error: `(line, message)` where the message names the key

@@ -268,6 +268,7 @@ struct RobotSection {
     preset: Option<String>,
     urdf: Option<Spanned<String>>,
     dh: Option<Spanned<String>>,
+    base: Option<String>,
     tip: Option<String>,
     tool: Option<ToolSection>,
     #[serde(default)]
@@ -944,6 +945,7 @@ fn resolve(
     // [robot]
     let r = &f.robot;
     let mut spec = ChainSpec {
+        base: r.base.clone(),
         tip: r.tip.clone(),
         ..ChainSpec::default()
     };

@@ -96,6 +96,15 @@ fn one() -> f64 {
 }
 
 pub(super) fn build(text: &str, source: &str, spec: &ChainSpec) -> Result<Model, ModelError> {
+    if let Some(b) = spec.base.as_deref().filter(|b| *b != "frame_0") {
+        return Err(ModelError::Structure {
+            path: source.to_string(),
+            message: format!(
+                "base link '{b}': a DH table's chain always starts at frame_0 (base links are \
+                 chosen in URDF files)"
+            ),
+        });
+    }
     let file: DhFile = toml::from_str(text).map_err(|e| {
         let (line, message) = crate::toml_error_context(text, &e);
         ModelError::Toml {
@@ -277,6 +286,7 @@ pub(super) fn build(text: &str, source: &str, spec: &ChainSpec) -> Result<Model,
             source: source.to_string(),
             base_link: "frame_0".into(),
             tip_link,
+            tip_choice: None,
         },
         joints,
         locked,

@@ -21,6 +21,10 @@ pub use presets::{Preset, KR30_3_DH_MODIFIED, KR30_3_DH_STANDARD, KR30_3_URDF, P
 /// array on the stack of this length.
 pub const MAX_DOF: usize = 7;
 
+/// Largest number of moving joints on a chain, the independent joints and the mimic joints
+/// that follow them ([`MimicJoint`]): the kinematic pass's per-joint buffers have this length.
+pub const MAX_CHAIN: usize = 2 * MAX_DOF;
+
 /// Kind of a movable joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JointKind {
@@ -71,6 +75,39 @@ pub struct Joint {
     pub max_acceleration: Option<f64>,
 }
 
+/// A joint of the chain that follows an independent joint (URDF `<mimic>`):
+/// `q = multiplier · q_master + offset`, `q̇ = multiplier · q̇_master`. It has no column of its
+/// own: its Jacobian column, times the multiplier, is added into the master's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MimicJoint {
+    /// Joint name.
+    pub name: String,
+    /// Name of the link this joint moves.
+    pub child_link: String,
+    /// Kind of motion.
+    pub kind: JointKind,
+    /// Pose of this joint's frame (at zero joint value) in the frame of the previous moving
+    /// joint of the chain (independent or mimic), or in the base frame.
+    pub parent_from_joint: Iso,
+    /// Unit joint axis in this joint's frame.
+    pub axis: Unit<Vector3<f64>>,
+    /// Index of the independent joint it follows ([`Model::joints`]).
+    pub master: usize,
+    /// `multiplier` of `<mimic>` (default 1).
+    pub multiplier: f64,
+    /// `offset` of `<mimic>` `[rad]` or `[m]` (default 0).
+    pub offset: f64,
+}
+
+/// One moving joint of the chain, in chain order: an independent joint or a mimic joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChainSlot {
+    /// Index into [`Model::joints`].
+    Joint(usize),
+    /// Index into [`Model::mimic_joints`].
+    Mimic(usize),
+}
+
 /// A joint held at a fixed value and folded into the chain's constant transforms.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LockedJoint {
@@ -83,7 +120,10 @@ pub struct LockedJoint {
 /// How to cut a chain out of a robot description, and what to add to it.
 #[derive(Debug, Clone, Default)]
 pub struct ChainSpec {
-    /// Tip link of the chain (URDF). `None`: the deepest leaf (see [`Model::from_urdf_str`]).
+    /// Base link of the chain (URDF): the chain starts at this link's frame and everything
+    /// above it is ignored. `None`: the URDF's root link.
+    pub base: Option<String>,
+    /// Tip link of the chain (URDF). `None`: the default tip rule (see [`Model::from_urdf_str`]).
     pub tip: Option<String>,
     /// Joints to lock, with their values; they become fixed transforms.
     pub locked: Vec<LockedJoint>,
@@ -286,7 +326,14 @@ pub struct Model {
     pub base_link: String,
     /// Tip link of the chain.
     pub tip_link: String,
+    /// How the tip was chosen when none was given (the default tip rule's one-line account),
+    /// `None` when the tip was given or the model has only one.
+    pub tip_choice: Option<String>,
     joints: Vec<Joint>,
+    /// Mimic joints on the chain.
+    mimics: Vec<MimicJoint>,
+    /// The chain's moving joints in order.
+    order: Vec<ChainSlot>,
     locked: Vec<LockedJoint>,
     /// Pose of the tool point in the last movable joint's frame (fixed joints after it, the
     /// tool offset and any locked joints folded in).
@@ -317,12 +364,36 @@ pub(crate) struct HotJoint {
     /// ±1: the sign of the coordinate axis (`axis = sign·e_code`).
     pub sign: f64,
     pub prismatic: bool,
+    /// The independent joint whose value drives this one (its own index, or a mimic's master).
+    pub index: usize,
+    /// A mimic joint: `q = mult · q[index] + offset`.
+    pub mimic: bool,
+    pub mult: f64,
+    pub offset: f64,
 }
 
 impl HotJoint {
-    fn of(j: &Joint) -> HotJoint {
-        let rot = *j.parent_from_joint.rotation.matrix();
-        let a = j.axis.into_inner();
+    fn of(j: &Joint, index: usize) -> HotJoint {
+        HotJoint::new(&j.parent_from_joint, j.axis, j.kind, index)
+    }
+
+    fn of_mimic(m: &MimicJoint) -> HotJoint {
+        HotJoint {
+            mimic: true,
+            mult: m.multiplier,
+            offset: m.offset,
+            ..HotJoint::new(&m.parent_from_joint, m.axis, m.kind, m.master)
+        }
+    }
+
+    fn new(
+        parent_from_joint: &Iso,
+        axis: Unit<Vector3<f64>>,
+        kind: JointKind,
+        index: usize,
+    ) -> HotJoint {
+        let rot = *parent_from_joint.rotation.matrix();
+        let a = axis.into_inner();
         let mut code = AxisCode::General;
         let mut sign = 1.0;
         for (k, c) in [AxisCode::X, AxisCode::Y, AxisCode::Z]
@@ -337,21 +408,47 @@ impl HotJoint {
         }
         HotJoint {
             rot,
-            trans: j.parent_from_joint.translation.vector,
+            trans: parent_from_joint.translation.vector,
             rot_is_identity: rot == nalgebra::Matrix3::identity(),
-            axis: j.axis,
+            axis,
             code,
             sign,
-            prismatic: j.kind == JointKind::Prismatic,
+            prismatic: kind == JointKind::Prismatic,
+            index,
+            mimic: false,
+            mult: 1.0,
+            offset: 0.0,
         }
     }
 }
 
 impl Model {
-    /// Assemble a model from already folded parts; checks the joint count.
+    /// Assemble a model from already folded parts (no mimic joints); checks the joint count.
     pub(crate) fn from_parts(
         header: ModelHeader,
         joints: Vec<Joint>,
+        locked: Vec<LockedJoint>,
+        last_from_tool: Iso,
+        tip_from_tool: Iso,
+    ) -> Result<Model, ModelError> {
+        let order = (0..joints.len()).map(ChainSlot::Joint).collect();
+        Model::from_chain(
+            header,
+            joints,
+            Vec::new(),
+            order,
+            locked,
+            last_from_tool,
+            tip_from_tool,
+        )
+    }
+
+    /// Assemble a model whose chain may hold mimic joints; checks the joint counts.
+    pub(crate) fn from_chain(
+        header: ModelHeader,
+        joints: Vec<Joint>,
+        mimics: Vec<MimicJoint>,
+        order: Vec<ChainSlot>,
         locked: Vec<LockedJoint>,
         last_from_tool: Iso,
         tip_from_tool: Iso,
@@ -364,18 +461,44 @@ impl Model {
                 max: MAX_DOF,
             });
         }
-        let hot = joints.iter().map(HotJoint::of).collect();
-        Ok(Model {
-            hot,
+        if order.len() > MAX_CHAIN {
+            return Err(ModelError::Structure {
+                path: header.source,
+                message: format!(
+                    "the chain to '{}' has {} moving joints with its mimic joints; supported: \
+                     at most {MAX_CHAIN}",
+                    header.tip_link,
+                    order.len()
+                ),
+            });
+        }
+        let mut model = Model {
+            hot: Vec::new(),
             name: header.name,
             source: header.source,
             base_link: header.base_link,
             tip_link: header.tip_link,
+            tip_choice: header.tip_choice,
             joints,
+            mimics,
+            order,
             locked,
             last_from_tool,
             tip_from_tool,
-        })
+        };
+        model.rebuild_hot();
+        Ok(model)
+    }
+
+    fn rebuild_hot(&mut self) {
+        self.hot = self
+            .order
+            .iter()
+            .map(|s| match *s {
+                ChainSlot::Joint(i) => HotJoint::of(&self.joints[i], i),
+                ChainSlot::Mimic(k) => HotJoint::of_mimic(&self.mimics[k]),
+            })
+            .collect();
     }
 
     /// Load a robot by argument as the CLI takes it: a preset name, a `.urdf` file or a `.toml`
@@ -487,6 +610,16 @@ impl Model {
         &self.joints
     }
 
+    /// Mimic joints on the chain (they follow independent joints and add no column).
+    pub fn mimic_joints(&self) -> &[MimicJoint] {
+        &self.mimics
+    }
+
+    /// The chain's moving joints (independent and mimic) in order.
+    pub fn chain(&self) -> &[ChainSlot] {
+        &self.order
+    }
+
     /// Joints locked at fixed values (folded into the chain).
     pub fn locked_joints(&self) -> &[LockedJoint] {
         &self.locked
@@ -513,7 +646,7 @@ impl Model {
         for (i, j) in self.joints.iter_mut().enumerate() {
             f(i, j);
         }
-        self.hot = self.joints.iter().map(HotJoint::of).collect();
+        self.rebuild_hot();
         self
     }
 
@@ -529,15 +662,32 @@ impl Model {
     /// the sum of the constant offsets along the chain, plus prismatic travel.
     pub fn reach_bound(&self) -> f64 {
         let mut r = 0.0;
-        for (i, j) in self.joints.iter().enumerate() {
-            if i > 0 {
-                r += j.parent_from_joint.translation.vector.norm();
-            }
-            if j.kind == JointKind::Prismatic {
-                if let Some([lo, hi]) = j.position_limits {
-                    r += lo.abs().max(hi.abs());
+        for (k, s) in self.order.iter().enumerate() {
+            let (origin, travel) = match *s {
+                ChainSlot::Joint(i) => {
+                    let j = &self.joints[i];
+                    let travel = match (j.kind, j.position_limits) {
+                        (JointKind::Prismatic, Some([lo, hi])) => lo.abs().max(hi.abs()),
+                        _ => 0.0,
+                    };
+                    (&j.parent_from_joint, travel)
                 }
+                ChainSlot::Mimic(m) => {
+                    let m = &self.mimics[m];
+                    let travel = match (m.kind, self.joints[m.master].position_limits) {
+                        (JointKind::Prismatic, Some([lo, hi])) => (m.multiplier * lo + m.offset)
+                            .abs()
+                            .max((m.multiplier * hi + m.offset).abs()),
+                        (JointKind::Prismatic, None) => MAX_PRISMATIC_LIMIT,
+                        _ => 0.0,
+                    };
+                    (&m.parent_from_joint, travel)
+                }
+            };
+            if k > 0 {
+                r += origin.translation.vector.norm();
             }
+            r += travel;
         }
         r + self.last_from_tool.translation.vector.norm()
     }
@@ -549,6 +699,7 @@ pub(crate) struct ModelHeader {
     pub source: String,
     pub base_link: String,
     pub tip_link: String,
+    pub tip_choice: Option<String>,
 }
 
 fn read(path: &Path) -> Result<String, ModelError> {

@@ -1,11 +1,14 @@
-//! URDF → [`Model`]: cut the chain from the root link to the tip, fold fixed and locked joints.
+//! URDF → [`Model`]: cut the chain from the base link (default: the root) to the tip, fold
+//! fixed, floating, planar and locked joints, and resolve mimic joints onto their masters.
 
 use std::collections::HashMap;
 
 use nalgebra::{Unit, Vector3};
 use urdf_rs::JointType;
 
-use super::{ChainSpec, Joint, JointKind, LockedJoint, Model, ModelError, ModelHeader};
+use super::{
+    ChainSlot, ChainSpec, Joint, JointKind, LockedJoint, MimicJoint, Model, ModelError, ModelHeader,
+};
 use crate::math::{iso_from_xyz_rpy, Iso};
 
 /// Largest joint origin offset component `[m]`.
@@ -100,12 +103,49 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
         }
         Ok(path)
     };
-    let movable = |ji: usize| {
-        !matches!(robot.joints[ji].joint_type, JointType::Fixed)
-            && !spec.locked.iter().any(|l| l.name == robot.joints[ji].name)
+    // The chain's base: a given link, or the root.
+    let base: &str = match &spec.base {
+        Some(b) => {
+            if !link_names.contains(&b.as_str()) {
+                return Err(ModelError::UnknownLink {
+                    path: source.to_string(),
+                    link: b.clone(),
+                    known: link_names.join(", "),
+                });
+            }
+            b.as_str()
+        }
+        None => root,
+    };
+    // Path from a link up to the base, as joint indices (tip first); `None` if the link is
+    // not below the base.
+    let path_to_base = |link: &str| -> Result<Option<Vec<usize>>, ModelError> {
+        let path = path_to_root(link)?;
+        if base == root {
+            return Ok(Some(path));
+        }
+        match path
+            .iter()
+            .position(|&ji| robot.joints[ji].parent.link == base)
+        {
+            Some(k) => Ok(Some(path[..=k].to_vec())),
+            None if link == base => Ok(Some(Vec::new())),
+            None => Ok(None),
+        }
+    };
+    let is_locked = |name: &str| spec.locked.iter().any(|l| l.name == name);
+    // An independent movable joint (a column of the Jacobian): floating and planar joints
+    // count as fixed, mimic joints follow another.
+    let independent = |ji: usize| {
+        let j = &robot.joints[ji];
+        matches!(
+            j.joint_type,
+            JointType::Revolute | JointType::Continuous | JointType::Prismatic
+        ) && j.mimic.is_none()
+            && !is_locked(&j.name)
     };
 
-    let tip: String = match &spec.tip {
+    let (tip, tip_choice): (String, Option<String>) = match &spec.tip {
         Some(t) => {
             if !link_names.contains(&t.as_str()) {
                 return Err(ModelError::UnknownLink {
@@ -114,45 +154,29 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
                     known: link_names.join(", "),
                 });
             }
-            t.clone()
+            (t.clone(), None)
         }
         None => {
-            let is_parent: Vec<&str> = robot
-                .joints
-                .iter()
-                .map(|j| j.parent.link.as_str())
-                .collect();
-            let mut best: Option<(usize, bool, &str)> = None;
-            for &l in &link_names {
-                if is_parent.contains(&l) {
-                    continue;
-                }
-                let dof = path_to_root(l)?.into_iter().filter(|&j| movable(j)).count();
-                if dof > super::MAX_DOF {
-                    continue; // e.g. a gripper finger beyond a 7-axis arm
-                }
-                let key = (dof, l == "tool0");
-                if best.is_none_or(|(d, t, _)| key > (d, t)) {
-                    best = Some((dof, l == "tool0", l));
-                }
-            }
-            match best {
-                Some(b) => b.2.to_string(),
-                None => {
-                    return Err(structure(format!(
-                        "every chain has more than {} movable joints; pass a tip link (--tip) or lock joints",
-                        super::MAX_DOF
-                    )))
-                }
-            }
+            let (t, why) = default_tip(&robot, &link_names, base, &path_to_base, &independent)
+                .map_err(structure)??;
+            (t, Some(why))
         }
     };
 
-    let mut chain = path_to_root(&tip)?;
+    let Some(mut chain) = path_to_base(&tip)? else {
+        return Err(structure(format!(
+            "tip '{tip}' is not below the base link '{base}' (pass a tip under it, or another --base)"
+        )));
+    };
     chain.reverse();
-
+    let on_chain = |name: &str| chain.iter().any(|&ji| robot.joints[ji].name == name);
+    // Masters of the chain's mimic joints, which may be locked although off the chain.
+    let masters: Vec<&str> = chain
+        .iter()
+        .filter_map(|&ji| robot.joints[ji].mimic.as_ref().map(|m| m.joint.as_str()))
+        .collect();
     for l in &spec.locked {
-        if !chain.iter().any(|&ji| robot.joints[ji].name == l.name) {
+        if !on_chain(&l.name) && !masters.contains(&l.name.as_str()) {
             return Err(ModelError::UnknownJoint {
                 path: source.to_string(),
                 joint: l.name.clone(),
@@ -160,10 +184,20 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
             });
         }
     }
+    // Independent joints of the chain, by URDF joint index → column.
+    let columns: HashMap<usize, usize> = chain
+        .iter()
+        .copied()
+        .filter(|&ji| independent(ji))
+        .enumerate()
+        .map(|(col, ji)| (ji, col))
+        .collect();
 
     let mut joints: Vec<Joint> = Vec::new();
+    let mut mimics: Vec<MimicJoint> = Vec::new();
+    let mut order: Vec<ChainSlot> = Vec::new();
     let mut locked: Vec<LockedJoint> = Vec::new();
-    let mut acc = Iso::identity(); // pending fixed transform since the last movable joint
+    let mut acc = Iso::identity(); // pending fixed transform since the last moving joint
     for &ji in &chain {
         let j = &robot.joints[ji];
         // The line of the joint's element, or of `attr` on its `<element>` if given.
@@ -200,11 +234,16 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
             ));
         }
         let kind = match j.joint_type {
-            JointType::Fixed => {
-                if spec.locked.iter().any(|l| l.name == j.name) {
-                    return Err(bad(
-                        "is a fixed joint: there is nothing to lock (drop this lock)".into(),
-                    ));
+            JointType::Fixed | JointType::Floating | JointType::Planar => {
+                // Floating and planar joints (a mobile base) are held at their origin.
+                if is_locked(&j.name) {
+                    return Err(bad(if matches!(j.joint_type, JointType::Fixed) {
+                        "is a fixed joint: there is nothing to lock (drop this lock)".to_string()
+                    } else {
+                        "is a floating or planar joint, held at its origin: there is nothing to \
+                         lock (drop this lock)"
+                            .to_string()
+                    }));
                 }
                 acc *= origin;
                 continue;
@@ -214,14 +253,12 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
             JointType::Prismatic => JointKind::Prismatic,
             ref other => {
                 return Err(bad(format!(
-                    "type '{}' is not supported (revolute, continuous, prismatic, fixed)",
+                    "type '{}' is not supported on the chain (revolute, continuous, prismatic, \
+                     fixed; floating and planar are held at their origin)",
                     format!("{other:?}").to_lowercase()
                 )))
             }
         };
-        if j.mimic.is_some() {
-            return Err(bad("mimic joints are not supported on the chain".into()));
-        }
         let a = Vector3::from(j.axis.xyz.0);
         // The norm must be finite too: `1e308 1e308 0` overflows to an infinite norm and would
         // normalise to a zero axis.
@@ -234,14 +271,87 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
             ));
         }
         let axis = Unit::new_normalize(a);
+        if let Some(m) = &j.mimic {
+            let bad_mimic = |message: String| bad_at("mimic", "joint", message);
+            if is_locked(&j.name) {
+                return Err(bad_mimic(format!(
+                    "is a mimic joint of '{}': lock '{}' instead (this one follows it)",
+                    m.joint, m.joint
+                )));
+            }
+            let mult = m.multiplier.unwrap_or(1.0);
+            let offset = m.offset.unwrap_or(0.0);
+            if !(mult.is_finite() && offset.is_finite()) {
+                return Err(bad_at(
+                    "mimic",
+                    if mult.is_finite() {
+                        "offset"
+                    } else {
+                        "multiplier"
+                    },
+                    "<mimic> multiplier and offset must be finite".into(),
+                ));
+            }
+            let Some(mi) = robot.joints.iter().position(|o| o.name == m.joint) else {
+                return Err(bad_mimic(format!(
+                    "<mimic joint=\"{}\">: no joint of that name",
+                    m.joint
+                )));
+            };
+            let master = &robot.joints[mi];
+            if let Some(mm) = &master.mimic {
+                return Err(bad_mimic(format!(
+                    "mimics '{}', itself a mimic joint (of '{}'): a mimic of a mimic is not \
+                     supported; point <mimic joint> at '{}' with the product of the multipliers",
+                    master.name, mm.joint, mm.joint
+                )));
+            }
+            if let Some(l) = spec.locked.iter().find(|l| l.name == master.name) {
+                // The master is held: so is this joint, at m·v + o.
+                let value = mult * l.value + offset;
+                acc = acc * origin * motion(kind, &axis, value);
+                locked.push(LockedJoint {
+                    name: j.name.clone(),
+                    value,
+                });
+                continue;
+            }
+            let Some(&col) = columns.get(&mi) else {
+                return Err(bad_mimic(if on_chain(&master.name) {
+                    format!(
+                        "mimics '{}', which does not move (type {})",
+                        master.name,
+                        format!("{:?}", master.joint_type).to_lowercase()
+                    )
+                } else {
+                    format!(
+                        "mimics '{}', which is not on the chain {base} -> {tip}: lock it \
+                         (--lock {}=VALUE, [robot] lock) or choose a tip below it",
+                        master.name, master.name
+                    )
+                }));
+            };
+            order.push(ChainSlot::Mimic(mimics.len()));
+            mimics.push(MimicJoint {
+                name: j.name.clone(),
+                child_link: j.child.link.clone(),
+                kind,
+                parent_from_joint: acc * origin,
+                axis,
+                master: col,
+                multiplier: mult,
+                offset,
+            });
+            acc = Iso::identity();
+            continue;
+        }
         let position_limits = match kind {
             JointKind::Continuous => None,
             _ => {
                 let (lo, hi) = (j.limit.lower, j.limit.upper);
                 let attr = if lo.is_finite() { "upper" } else { "lower" };
-                let is_locked = spec.locked.iter().any(|l| l.name == j.name);
                 if lo == 0.0 && hi == 0.0 && kind == JointKind::Revolute {
-                    if is_locked {
+                    if is_locked(&j.name) {
                         None
                     } else {
                         // URDF < 1.2 defaults missing limits to 0: a revolute joint that
@@ -277,6 +387,7 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
         let accel = attr_value(xml, &j.name, "limit", "acceleration")
             .map_or(f64::INFINITY, |v| v.trim().parse().unwrap_or(f64::NAN));
         let max_acceleration = rate("acceleration", accel, super::MAX_JOINT_ACCEL)?;
+        order.push(ChainSlot::Joint(joints.len()));
         joints.push(Joint {
             name: j.name.clone(),
             child_link: j.child.link.clone(),
@@ -289,19 +400,150 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
         });
         acc = Iso::identity();
     }
+    // Locked masters off the chain: their value checked against their limits too.
+    for l in &spec.locked {
+        if on_chain(&l.name) {
+            continue;
+        }
+        let j = robot.joints.iter().find(|j| j.name == l.name);
+        if let Some(j) = j {
+            let limits = match j.joint_type {
+                JointType::Revolute | JointType::Prismatic => Some([j.limit.lower, j.limit.upper]),
+                _ => None,
+            };
+            super::check_lock(l.value, limits).map_err(|message| ModelError::InvalidJoint {
+                path: source.to_string(),
+                line: attr_line(xml, &j.name, "", ""),
+                joint: j.name.clone(),
+                message,
+            })?;
+        }
+    }
+    if joints.is_empty() || joints.len() > super::MAX_DOF {
+        return Err(ModelError::DofCount {
+            path: source.to_string(),
+            tip,
+            n: joints.len(),
+            max: super::MAX_DOF,
+        });
+    }
     let tip_from_tool = spec.tip_from_tool.unwrap_or_else(Iso::identity);
-    Model::from_parts(
+    Model::from_chain(
         ModelHeader {
             name: robot.name.clone(),
             source: source.to_string(),
-            base_link: root.to_string(),
+            base_link: base.to_string(),
             tip_link: tip,
+            tip_choice,
         },
         joints,
+        mimics,
+        order,
         locked,
         acc * tip_from_tool,
         tip_from_tool,
     )
+}
+
+/// How a link name ranks as a tool point: 4 `tool0`, 3 `flange`, 2 a TCP, 1 an end-effector
+/// link, 0 anything else.
+fn tool_name_rank(name: &str) -> u8 {
+    let n = name.to_ascii_lowercase();
+    if n == "tool0" || n.ends_with("_tool0") {
+        4
+    } else if n == "flange" || n.ends_with("_flange") {
+        3
+    } else if n == "tcp" || n.ends_with("_tcp") || n == "tool_center_point" {
+        2
+    } else if n == "ee_link" || n.ends_with("_ee_link") || n.contains("end_effector") {
+        1
+    } else {
+        0
+    }
+}
+
+/// A sensor's or a camera's frame, never a default tip.
+fn is_sensor_frame(name: &str) -> bool {
+    let n = name.to_ascii_lowercase();
+    [
+        "camera", "optical", "depth", "imu", "sensor", "lidar", "laser",
+    ]
+    .iter()
+    .any(|w| n.contains(w))
+}
+
+/// The default tip rule: among the leaf links below `base` and the links named like a tool
+/// point, the chains of 1 to [`super::MAX_DOF`] independent joints, ranked by (not a sensor
+/// frame, name rank ([`tool_name_rank`]), independent joints); ties go to the first in file
+/// order. The outer error: no such chain (the message says why); the inner: a structure
+/// error. Returns the tip and a one-line account of the choice.
+#[allow(clippy::type_complexity)]
+fn default_tip(
+    robot: &urdf_rs::Robot,
+    link_names: &[&str],
+    base: &str,
+    path_to_base: &dyn Fn(&str) -> Result<Option<Vec<usize>>, ModelError>,
+    independent: &dyn Fn(usize) -> bool,
+) -> Result<Result<(String, String), ModelError>, String> {
+    let is_parent = |l: &str| robot.joints.iter().any(|j| j.parent.link == l);
+    // (key, link, dof)
+    let mut ranked: Vec<((bool, u8, usize), &str)> = Vec::new();
+    let mut too_deep: Option<(&str, usize)> = None;
+    for &l in link_names {
+        let rank = tool_name_rank(l);
+        if l == base || (is_parent(l) && rank == 0) {
+            continue;
+        }
+        let path = match path_to_base(l) {
+            Ok(Some(p)) => p,
+            Ok(None) => continue,
+            Err(e) => return Ok(Err(e)),
+        };
+        let dof = path.into_iter().filter(|&j| independent(j)).count();
+        if dof == 0 {
+            continue;
+        }
+        if dof > super::MAX_DOF {
+            if too_deep.is_none_or(|(_, d)| dof > d) {
+                too_deep = Some((l, dof));
+            }
+            continue;
+        }
+        ranked.push(((!is_sensor_frame(l), rank, dof), l));
+    }
+    let Some(best) = ranked.iter().map(|r| r.0).max() else {
+        return Err(match too_deep {
+            Some((l, n)) => format!(
+                "no default tip: every chain from '{base}' has more than {} movable joints \
+                 (the chain to '{l}' has {n}); pass --tip, a --base nearer the arm, or lock joints",
+                super::MAX_DOF
+            ),
+            None => format!("no default tip: no link below '{base}' is moved by a joint"),
+        });
+    };
+    let ties: Vec<&str> = ranked.iter().filter(|r| r.0 == best).map(|r| r.1).collect();
+    let tip = ties[0];
+    let (_, rank, dof) = best;
+    let why = match rank {
+        4 | 3 => format!("the link named '{tip}'"),
+        2 => "a TCP link".to_string(),
+        1 => "an end-effector link".to_string(),
+        _ => "the deepest leaf link".to_string(),
+    };
+    let mut account = format!("default: {why}, {dof} movable joints from '{base}'");
+    if !best.0 {
+        account.push_str("; only sensor frames qualify");
+    }
+    if ties.len() > 1 {
+        let others: Vec<String> = ties[1..].iter().take(4).map(|t| format!("'{t}'")).collect();
+        account.push_str(&format!(
+            "; ambiguous, first in file order of {} equal candidates (also {}{}): pass --tip",
+            ties.len(),
+            others.join(", "),
+            if ties.len() > 5 { ", ..." } else { "" }
+        ));
+    }
+    Ok(Ok((tip.to_string(), account)))
 }
 
 /// The transform a joint applies at value `q`.
