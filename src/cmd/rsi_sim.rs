@@ -81,6 +81,14 @@ pub struct RsiSimArgs {
     /// Late replies after which RSI stops (the ETHERNET object's Timeout).
     #[arg(long, default_value_t = 100)]
     max_late: u32,
+    /// Send no ASPos (AIPos, Delay and IPOC only), as the public Ethernet configurations that
+    /// never send the setpoint; the server then latches the first AIPos.
+    #[arg(long)]
+    no_aspos: bool,
+    /// IPOC increment per cycle (0: the cycle in ms, as a KR C4 on RSI 3.x; 1: a cycle
+    /// counter, as a KR C2 on RSI 2.3 and the public simulators).
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    ipoc_step: u64,
     /// How late replies add up to the stop.
     #[arg(long, value_enum, default_value = "consecutive")]
     late_counting: LateKey,
@@ -197,6 +205,8 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
         pipeline_delay: a.delay_cycles,
         // 0.2 ms integration steps at 4 ms, like the offline simulation's default step.
         drive_substeps: (a.cycle_ms * 5) as u32,
+        send_aspos: !a.no_aspos,
+        ipoc_step: a.ipoc_step,
         ..SimConfig::default()
     };
     let mut sim = RobotControllerSim::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;

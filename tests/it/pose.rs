@@ -245,6 +245,7 @@ fn short_run(
             },
             limits: Some(limits),
             lookahead: 0.0,
+            ramp: 0.0,
         },
         drive: DriveParams::servo2_uniform(0.018, 0.55).unwrap(),
         mode: Mode::Discrete {

@@ -499,6 +499,17 @@ impl<'s> RsiServer<'s> {
         self.last_t
     }
 
+    /// The program's joint accelerations of the last controller tick `[rad/s²]` (first six
+    /// used): what the limits block let through.
+    pub fn program_accel(&self) -> &[f64; MAX_DOF] {
+        &self.state.last_qdd
+    }
+
+    /// The program's joint positions `[rad]` (the command before the session's window).
+    pub fn program_q(&self) -> &[f64; MAX_DOF] {
+        &self.state.program.q
+    }
+
     fn on_frame(&mut self, first: bool) {
         let (Some(q), Some(ipoc)) = (self.session.actual_rad(), self.session.reply_ipoc()) else {
             return;

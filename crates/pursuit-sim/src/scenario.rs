@@ -331,7 +331,11 @@ struct ControllerSection {
     null_space: Option<Spanned<NullSpaceKey>>,
     null_space_gain: Option<Spanned<f64>>,
     null_space_weights: Option<Spanned<Vec<f64>>>,
+    ramp: Option<Spanned<f64>>,
 }
+
+/// Longest approach ramp `[controller] ramp` `[s]`.
+pub const MAX_RAMP: f64 = 10.0;
 
 fn default_xi() -> f64 {
     0.8
@@ -370,6 +374,7 @@ impl Default for ControllerSection {
             null_space: None,
             null_space_gain: None,
             null_space_weights: None,
+            ramp: None,
         }
     }
 }
@@ -1334,6 +1339,23 @@ fn resolve(
             c.delay as f64 * c.period
         } else {
             0.0
+        },
+        ramp: match &c.ramp {
+            None => 0.0,
+            Some(r) => {
+                let v = *r.get_ref();
+                if !(v >= 0.0 && v <= MAX_RAMP) {
+                    return Err(err_at(
+                        Some(r.span()),
+                        format!(
+                            "[controller] ramp: the approach ramp must be in [0, {MAX_RAMP}] s, \
+                             got {}",
+                            num(v)
+                        ),
+                    ));
+                }
+                v
+            }
         },
     };
 

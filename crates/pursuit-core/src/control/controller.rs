@@ -34,6 +34,9 @@ pub enum PhiOn {
     },
 }
 
+/// Smallest scale of the acceleration limits during the approach ramp.
+const RAMP_FLOOR: f64 = 0.01;
+
 /// Parameters of the controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerParams {
@@ -49,6 +52,12 @@ pub struct ControllerParams {
     /// with the last program acceleration, `q + q̇·L + ½q̈·L²`, `q̇ + q̈·L`, before the law sees
     /// it (set it to the known delay between measurement and command; 0 = off).
     pub lookahead: f64,
+    /// Approach ramp `[s]`: over the first `ramp` seconds after [`PursuitController::init`]
+    /// the task part of the demand and the enforced acceleration limits are scaled by the
+    /// smoothstep `r = 3τ² − 2τ³` of `τ = t/ramp` (the limits by `max(r, 0.01)`), so that a
+    /// start far from the target does not step the acceleration: from rest, the onset's jerk
+    /// is at most `1.5·a_max/ramp` (`1.5·|q̈_task|/ramp` without limits). 0 = off.
+    pub ramp: f64,
 }
 
 impl ControllerParams {
@@ -72,6 +81,7 @@ impl ControllerParams {
             },
             limits: Some(JointLimits::from_model(model)),
             lookahead: 0.0,
+            ramp: 0.0,
         }
     }
 }
@@ -118,6 +128,8 @@ pub struct ControllerState {
     pub program: ProgramState,
     /// The program acceleration of the last tick (for the delay compensation).
     pub last_qdd: [f64; MAX_DOF],
+    /// Time since [`PursuitController::init`] `[s]` (for the approach ramp).
+    pub elapsed: f64,
 }
 
 /// Status of one tick.
@@ -199,7 +211,18 @@ impl<'m> PursuitController<'m> {
             .init(),
             program: ProgramState::new(q, qd),
             last_qdd: [0.0; MAX_DOF],
+            elapsed: 0.0,
         }
+    }
+
+    /// The approach ramp's scale of the task demand at `elapsed` seconds (1 without a ramp).
+    pub fn ramp_scale(&self, elapsed: f64) -> f64 {
+        let r = self.params.ramp;
+        if !(r > 0.0) || elapsed >= r {
+            return 1.0;
+        }
+        let tau = (elapsed / r).max(0.0);
+        tau * tau * (3.0 - 2.0 * tau)
     }
 
     /// The tuner's input from a prepared law evaluation, with φ measured as configured.
@@ -267,18 +290,42 @@ impl<'m> PursuitController<'m> {
         let mut saturation = None;
         let (qdd, law, tuner_out, status) = match result {
             Ok((o, t)) => {
+                // The approach ramp scales the task part (the drift part is the arm's own
+                // motion); at the end of the ramp, the law's demand unchanged.
+                let r = self.ramp_scale(state.elapsed);
+                let mut task = o.qdd_task;
+                if r < 1.0 {
+                    for v in task.iter_mut().take(n) {
+                        *v *= r;
+                    }
+                }
                 let qdd = match &self.params.limits {
                     Some(l) => {
+                        // During the ramp the acceleration limits ramp up too: a demand far
+                        // beyond them (a far start) then reaches them smoothly, not in one tick.
+                        let mut ramped = *l;
+                        if r < 1.0 {
+                            for a in ramped.acceleration.iter_mut().take(n) {
+                                *a *= r.max(RAMP_FLOOR);
+                            }
+                        }
                         let (qdd, sat) = enforce(
-                            l,
+                            &ramped,
                             n,
                             &state.program.q,
                             &state.program.qd,
                             dt,
                             &o.qdd_drift,
-                            &o.qdd_task,
+                            &task,
                         );
                         saturation = sat;
+                        qdd
+                    }
+                    None if r < 1.0 => {
+                        let mut qdd = [0.0; MAX_DOF];
+                        for i in 0..n {
+                            qdd[i] = o.qdd_drift[i] + task[i];
+                        }
                         qdd
                     }
                     None => o.qdd,
@@ -309,6 +356,7 @@ impl<'m> PursuitController<'m> {
         };
         if dt.is_finite() && dt > 0.0 {
             state.program.integrate(&qdd, n, dt);
+            state.elapsed += dt;
         }
         state.last_qdd = qdd;
         TickOutput {

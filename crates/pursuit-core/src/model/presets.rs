@@ -15,7 +15,7 @@ pub struct Preset {
 pub const PRESETS: &[Preset] = &[
     Preset {
         name: "kr30-3",
-        description: "KUKA KR 30-3, six axes A1..A6, tool point = tool0 (flange, z out of the flange)",
+        description: "KUKA KR 30-3, six axes A1..A6, tool point = tool0 (flange, z out of the flange); acceleration limits assumed (full speed in 0.4 s)",
     },
     Preset {
         name: "kr30-3-transport",
@@ -51,7 +51,10 @@ pub(super) fn lookup(name: &str, spec: &ChainSpec) -> Result<Option<Model>, Mode
             }
             let mut m = Model::from_urdf_str(KR30_3_URDF, &source, &spec)?;
             m.name = "kuka_kr30_3_transport".into();
-            Ok(Some(m))
+            // The paper's robot: the paper models no acceleration limits, and its study counts
+            // the program's excursions beyond the data-sheet speeds only; the accelerations of
+            // kr30-3.urdf (assumed, not published) stay with the kr30-3 preset.
+            Ok(Some(m.with_joint_limits(|_, j| j.max_acceleration = None)))
         }
         _ => Ok(None),
     }

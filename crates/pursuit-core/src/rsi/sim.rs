@@ -75,6 +75,10 @@ pub struct SimConfig {
     /// real robot's actual angles sit below the commanded ones by a load-dependent amount).
     /// Zero by default.
     pub actual_offset_deg: [f64; 6],
+    /// Send `ASPos` (the start setpoint). `false`: the datagrams carry `AIPos` only, as the
+    /// public Ethernet configurations that never send it (kroshu's, KUKA's RSI_Ethernet
+    /// example); the server then latches the first `AIPos`.
+    pub send_aspos: bool,
 }
 
 /// Largest [`SimConfig::pipeline_delay`].
@@ -98,6 +102,7 @@ impl Default for SimConfig {
             pipeline_delay: 0,
             drive_substeps: 1,
             actual_offset_deg: [0.0; 6],
+            send_aspos: true,
         }
     }
 }
@@ -233,7 +238,11 @@ impl RobotControllerSim {
         }
         let frame = RobFrame {
             aipos: Values6::full(self.actual_deg()),
-            aspos: Values6::full(self.cfg.start_deg),
+            aspos: if self.cfg.send_aspos {
+                Values6::full(self.cfg.start_deg)
+            } else {
+                Values6::default()
+            },
             delay: Some(self.stats.late_total),
             ipoc: Some(self.ipoc),
             ..RobFrame::default()
