@@ -585,13 +585,10 @@ pub fn fmt_deg(v: &[f64]) -> String {
 /// What RSI implies for the controller and a scenario need not say: the 4 ms cycle, position
 /// hold (the robot takes a position correction), q̇ by differencing `AIPos` (RSI sends
 /// positions only).
-const RSI_IMPLIES: [(&str, &str); 4] = [
+const RSI_IMPLIES: [(&str, &str); 3] = [
     ("period", "0.004"),
     ("hold", "\"position\""),
     ("velocity", "\"difference\""),
-    // Not implied by RSI but by a real robot: the approach ramp of the demand (a start far
-    // from the target does not step the acceleration; docs/rsi.md §9).
-    ("ramp", "0.25"),
 ];
 
 /// Load the scenario with what RSI implies filled in where `[controller]` does not say it
@@ -657,20 +654,11 @@ fn load_for_rsi(path: &std::path::Path) -> Result<Scenario> {
         }
         e
     })?;
-    let (implied, safe): (Vec<&String>, Vec<&String>) =
-        missing.iter().partition(|m| !m.starts_with("ramp"));
-    let list = |v: &[&String]| v.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ");
-    let mut what = String::new();
-    if !implied.is_empty() {
-        what.push_str(&format!("RSI implies [controller] {}", list(&implied)));
-    }
-    if !safe.is_empty() {
-        if !what.is_empty() {
-            what.push_str("; ");
-        }
-        what.push_str(&format!("a safe start: [controller] {} s", list(&safe)));
-    }
-    eprintln!("pursuit rsi: {what} (not in {})", path.display());
+    eprintln!(
+        "pursuit rsi: RSI implies [controller] {} (not in {})",
+        missing.join(", "),
+        path.display()
+    );
     Ok(scenario)
 }
 

@@ -969,6 +969,60 @@ fn bad_cli_flags_exit_2_with_one_line() {
             "robot.urdf:14: joint 'j2': locked at 5 outside",
         ),
     ];
+    // Issue 15: base links, mimic joints, the default tip of a chain that is too long.
+    let mimic = crate::common::data("irb5400_mimic.urdf");
+    let floating = crate::common::data("floating_base_kr30_3.urdf");
+    let (mimic, floating) = (mimic.to_str().unwrap(), floating.to_str().unwrap());
+    let long = dir.join("torso.urdf");
+    let mut links = String::from("<link name='l0'/>");
+    let mut joints = String::new();
+    for i in 1..=9 {
+        links.push_str(&format!("<link name='l{i}'/>"));
+        joints.push_str(&format!(
+            "<joint name='j{i}' type='revolute'><parent link='l{}'/><child link='l{i}'/>\
+             <axis xyz='0 0 1'/><limit lower='-1' upper='1' effort='0' velocity='1'/></joint>",
+            i - 1
+        ));
+    }
+    std::fs::write(&long, format!("<robot name='t'>{links}{joints}</robot>")).unwrap();
+    let show = |extra: &[&str]| -> Vec<String> {
+        let mut v = vec!["robot".to_string(), "show".into()];
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let dh = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("crates/pursuit-core/robots/kr30-3-dh-standard.toml");
+    let mut cases = cases;
+    cases.extend([
+        (
+            show(&[floating, "--base", "nowhere"]),
+            "unknown link 'nowhere'",
+        ),
+        (
+            show(&["kr30-3", "--base", "link_3", "--tip", "link_1"]),
+            "tip 'link_1' is not below the base link 'link_3'",
+        ),
+        (
+            show(&[mimic, "--lock", "joint5b=0.1"]),
+            "joint 'joint5b': is a mimic joint of 'joint5': lock 'joint5' instead",
+        ),
+        (
+            show(&[mimic, "--lock", "joint5=3"]),
+            "joint 'joint5': locked at 3 outside its limits",
+        ),
+        (
+            show(&[floating, "--lock", "world-base=0"]),
+            "joint 'world-base': is a floating or planar joint, held at its origin",
+        ),
+        (
+            show(&[long.to_str().unwrap()]),
+            "every chain from 'l0' has more than 7 movable joints (the chain to 'l9' has 9)",
+        ),
+        (
+            show(&[dh.to_str().unwrap(), "--base", "frame_2"]),
+            "a DH table's chain always starts at frame_0",
+        ),
+    ]);
     let scenario =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/rsi_kr30.toml");
     let rsi = |extra: &[&str]| -> Vec<String> {
@@ -980,7 +1034,6 @@ fn bad_cli_flags_exit_2_with_one_line() {
         v.extend(extra.iter().map(|s| s.to_string()));
         v
     };
-    let mut cases = cases;
     cases.extend([
         (rsi(&["--stop-decel", "1e308"]), "--stop-decel: must be in"),
         (rsi(&["--stop-decel", "NaN"]), "--stop-decel: must be in"),

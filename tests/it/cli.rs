@@ -75,6 +75,60 @@ fn robot_show_lists_joints_and_limits() {
     );
 }
 
+/// Issue 15: a mimic chain and a floating base through the CLI; a default tip is told (in
+/// `robot show`'s table, on stderr elsewhere).
+#[test]
+fn mimic_joints_base_links_and_the_default_tip_through_the_cli() {
+    let mimic = data("irb5400_mimic.urdf");
+    let out = pursuit(&["robot", "show", mimic.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for needle in [
+        "(6 movable joints, 1 mimic joint)",
+        "joint5b",
+        "mimics joint5: q = -1 * q(joint5) + 0.15",
+        "tip     tool0 (default: the link named 'tool0'",
+    ] {
+        assert!(text.contains(needle), "missing {needle}:\n{text}");
+    }
+    let out = pursuit(&[
+        "kinematics",
+        mimic.to_str().unwrap(),
+        "--q",
+        "0.1,0.2,0.3,0.4,0.5,0.6",
+        "--json",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.starts_with("tip: tool0 (default: "), "{err}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["jacobian"][0].as_array().unwrap().len(), 6);
+    let floating = data("floating_base_kr30_3.urdf");
+    let out = pursuit(&[
+        "robot",
+        "show",
+        floating.to_str().unwrap(),
+        "--base",
+        "base_link",
+        "--tip",
+        "tool0",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success());
+    assert!(
+        text.contains("chain   base_link -> tool0  (6 movable joints)"),
+        "{text}"
+    );
+    assert!(
+        !text.contains("tip     "),
+        "a given tip is not told: {text}"
+    );
+}
+
 #[test]
 fn bad_robot_inputs_give_one_line_and_exit_2() {
     let dir = std::env::temp_dir().join(format!("pursuit-cli-{}", std::process::id()));

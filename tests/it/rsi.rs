@@ -164,6 +164,30 @@ mod server {
         (v_max, a_max)
     }
 
+    /// Largest acceleration of each joint of a trace at 4 ms [deg/s²] over `range`.
+    pub fn joint_accels(trace: &[[f64; 6]], range: std::ops::Range<usize>) -> [f64; 6] {
+        let h = 0.004;
+        let mut m = [0.0f64; 6];
+        for w in trace[range.start.max(1) - 1..range.end.min(trace.len() - 1) + 1].windows(3) {
+            for (i, m) in m.iter_mut().enumerate() {
+                *m = m.max(((w[2][i] - 2.0 * w[1][i] + w[0][i]) / (h * h)).abs());
+            }
+        }
+        m
+    }
+
+    /// The stop ramp's deceleration per joint [deg/s²]: the model's acceleration limit, else
+    /// `default` (`--stop-decel`).
+    pub fn stop_decels_deg(s: &Scenario, default: f64) -> [f64; 6] {
+        let mut d = [default; 6];
+        for (d, j) in d.iter_mut().zip(s.model.joints()) {
+            if let Some(a) = j.max_acceleration {
+                *d = a.to_degrees();
+            }
+        }
+        d
+    }
+
     /// |e| of the tool against the scenario's target for a trace of AIPos [deg] at 4 ms.
     pub fn tool_errors(s: &Scenario, trace: &[(f64, [f64; 6])]) -> Vec<(f64, f64)> {
         let TargetSource::Law(law) = &s.target;
@@ -909,14 +933,24 @@ mod server {
         let stopped_at = st.stopped_at_s.unwrap();
         assert!(stopped_at > stop_at && stopped_at < stop_at + 1.0, "{st:?}");
         assert!(server.is_holding());
-        // Before the loss: pursuit. After it: the program decelerates at 100 deg/s² (the
-        // default for joints without an acceleration limit); the underdamped servo (ζ = 0.55)
-        // overshoots that step in acceleration by up to exp(−ζπ/√(1−ζ²)) = 12.6 %; then rest.
+        // Before the loss: pursuit. After it: each joint decelerates at most at its model
+        // acceleration limit (kr30-3: v_max/0.4 s; 100 deg/s² for a joint without one); the
+        // underdamped servo (ζ = 0.55) overshoots that step in acceleration by up to
+        // exp(−ζπ/√(1−ζ²)) = 12.6 %; then rest.
         let k_stop = (stop_at / 0.004) as usize;
         let (v_before, _) = speed_accel(&trace, k_stop - 50..k_stop);
         assert!(v_before > 5.0, "was moving: {v_before} deg/s");
-        let (_, a_after) = speed_accel(&trace, k_stop + 5..trace.len());
-        assert!(a_after < 100.0 * 1.14, "stop deceleration {a_after} deg/s²");
+        let a_after = joint_accels(&trace, k_stop + 5..trace.len());
+        let limits = stop_decels_deg(&scenario, 100.0);
+        for i in 0..6 {
+            assert!(
+                a_after[i] < limits[i] * 1.14,
+                "A{}: stop deceleration {} deg/s² (limit {})",
+                i + 1,
+                a_after[i],
+                limits[i]
+            );
+        }
         let (v_end, _) = speed_accel(&trace, trace.len() - 50..trace.len());
         assert!(v_end < 0.05, "not at rest: {v_end} deg/s");
     }
@@ -1495,22 +1529,32 @@ mod live {
             stopped_at < 7.0,
             "the run ended before the robot came to rest: {s}"
         );
-        // The robot's trace: at rest at the end, the deceleration bounded (100 deg/s² program,
-        // + 12.6 % servo overshoot), no jump.
+        // The robot's trace: at rest at the end, the deceleration bounded (the program's per
+        // joint, + 12.6 % servo overshoot), no jump.
         let tr = read_trace(&trace);
         let k0 = (stop_at / 0.004) as usize + 5;
         let h = 0.004;
-        let (mut a_max, mut v_end) = (0.0f64, 0.0f64);
+        let (mut a_max, mut v_end) = ([0.0f64; 6], 0.0f64);
         for k in k0..tr.len() - 1 {
             for i in 0..6 {
                 let a = (tr[k + 1].1[i] - 2.0 * tr[k].1[i] + tr[k - 1].1[i]) / (h * h);
-                a_max = a_max.max(a.abs());
+                a_max[i] = a_max[i].max(a.abs());
                 if k + 50 >= tr.len() {
                     v_end = v_end.max(((tr[k + 1].1[i] - tr[k].1[i]) / h).abs());
                 }
             }
         }
-        assert!(a_max < 114.0, "deceleration {a_max} deg/s²");
+        // Each joint at most at its acceleration limit (kr30-3: v_max/0.4 s), + 12.6 %.
+        let limits = super::server::stop_decels_deg(&scenario, 100.0);
+        for i in 0..6 {
+            assert!(
+                a_max[i] < limits[i] * 1.14,
+                "A{}: deceleration {} deg/s² (limit {})",
+                i + 1,
+                a_max[i],
+                limits[i]
+            );
+        }
         assert!(v_end < 0.05, "still moving at {v_end} deg/s");
 
         // The server's own per-cycle log: one row per reply, IPOC rising by 4 ms, the tracking
@@ -1683,6 +1727,48 @@ mod live {
     /// sagging servo (AIPos 0.59° / 0.90° below the command on A2 / A3): it serves every cycle
     /// from the commanded start pose, and the error never rises above its start value; a tip
     /// other than the scenario's is a one-line error, exit code 2.
+    /// Over UDP: `pursuit rsi-sim --no-aspos` (AIPos, Delay, IPOC only) with the IPOC as a
+    /// cycle counter (`--ipoc-step 1`): the server latches the first AIPos, says so, detects the
+    /// step and tracks the example scenario for 2 s.
+    #[test]
+    fn rsi_over_udp_without_aspos_and_a_cycle_counter_tracks() {
+        let dir = temp_dir("noaspos");
+        let path = scenario_path();
+        let scenario = Scenario::from_file(&path).unwrap();
+        let (srv_json, sim_json) = (dir.join("server.json"), dir.join("sim.json"));
+        let (mut server, addr, server_err) = spawn_server(&[
+            "--robot",
+            "kr30-3",
+            "--scenario",
+            path.to_str().unwrap(),
+            "--window-deg",
+            "120",
+            "--stats-json",
+            srv_json.to_str().unwrap(),
+        ]);
+        let sim = rsi_sim(&addr, &scenario, &["--no-pacing", "--no-aspos"])
+            .args(["--ipoc-step", "1", "--T", "0.018", "--zeta", "0.55"])
+            .args(["--window-deg", "120", "--duration", "2"])
+            .args(["--stats-json", sim_json.to_str().unwrap()])
+            .output()
+            .expect("runs pursuit rsi-sim");
+        let sim_err = String::from_utf8_lossy(&sim.stderr).to_string();
+        let status = wait(&mut server, "pursuit rsi");
+        let server_err = server_err.join().unwrap();
+        println!("{sim_err}{server_err}");
+        assert!(sim.status.success(), "{sim_err}");
+        assert!(status.success(), "{server_err}");
+        assert!(server_err.contains("AIPos"), "{server_err}");
+        let s = json(&srv_json);
+        assert_eq!(s["malformed"].as_f64(), Some(0.0), "{s}");
+        assert_eq!(s["ipoc_units_per_cycle"].as_f64(), Some(1.0), "{s}");
+        assert_eq!(s["missed_cycles"].as_f64(), Some(0.0), "{s}");
+        assert!(s["cycles"].as_f64().unwrap() >= 499.0, "{s}");
+        // The example scenario's target starts 0.1 m from the tool: by 2 s it is tracked.
+        let e = s["error_final_m"].as_f64().unwrap();
+        assert!(e > 0.0 && e < 5e-3, "{s}");
+    }
+
     #[test]
     fn rsi_takes_the_tip_and_refuses_a_mismatch() {
         use super::server::{ur5_scenario, ur5_scenario_text, ur5_tool, UR5_START};

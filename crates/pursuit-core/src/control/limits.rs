@@ -313,7 +313,15 @@ impl JointLimits {
             if v.is_finite() && !self.acceleration[i].is_finite() {
                 out.acceleration[i] = v / (4.0 * s.t);
             }
-            let a = out.acceleration[i];
+            // The margins are found with at least the default acceleration v_max/(4T): a lower
+            // model limit makes the program gentler, but the law's demand against a limit (a
+            // reversal every tick) excites the servo more than the simulated profile does, and
+            // the margins of the default held there with room to spare.
+            let a = if v.is_finite() {
+                out.acceleration[i].max(v / (4.0 * s.t))
+            } else {
+                out.acceleration[i]
+            };
             let push = if a.is_finite() { 10.0 * a } else { 1e3 };
             let (lo, hi) = (self.lower[i], self.upper[i]);
             let range = if lo.is_finite() && hi.is_finite() {
@@ -326,6 +334,7 @@ impl JointLimits {
             let mut vm = 0.0;
             for _round in 0..3 {
                 let mut prog = out;
+                prog.acceleration[i] = a;
                 if v.is_finite() {
                     prog.velocity[i] = (v - vm).max(0.1 * v);
                 }
