@@ -328,8 +328,8 @@ fn a_floating_base_arm_matches_the_plain_arm() {
             .max((db.jacobian_dot().into_owned() - &jd).amax());
         worst[1] = worst[1]
             .max((pose(&dh) - f * pose(&dp)).amax())
-            .max((dh.jacobian().into_owned() - &rr * &j).amax())
-            .max((dh.jacobian_dot().into_owned() - &rr * &jd).amax());
+            .max((dh.jacobian().into_owned() - rr * &j).amax())
+            .max((dh.jacobian_dot().into_owned() - rr * &jd).amax());
     }
     eprintln!("floating base: max |Δ| with base_link, held at origin = {worst:?}");
     assert!(worst[0] < 1e-9 && worst[1] < 1e-9, "{worst:?}");

@@ -1482,6 +1482,8 @@ mod live {
         }
     }
 
+    // Per-axis differences: indices read like the formulas.
+    #[allow(clippy::needless_range_loop)]
     fn ctrl_c_or_sigterm_stops_smoothly(signal: &str) {
         let dir = temp_dir(&format!("sig{signal}"));
         let path = scenario_path();
@@ -2191,6 +2193,8 @@ mod peers {
     /// the demand), the approach ramp bounds the onset's jerk by 1.5·a_max/ramp, and the tool
     /// reaches the target; the wrist's motion (A4..A6, A5's range) is printed.
     #[test]
+    // Per-axis differences: indices read like the formulas.
+    #[allow(clippy::needless_range_loop)]
     fn a_far_start_stays_within_the_acceleration_limits() {
         let model = Model::preset("kr30-3").unwrap();
         let a_max: Vec<f64> = model

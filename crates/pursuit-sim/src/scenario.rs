@@ -1344,7 +1344,7 @@ fn resolve(
             None => 0.0,
             Some(r) => {
                 let v = *r.get_ref();
-                if !(v >= 0.0 && v <= MAX_RAMP) {
+                if !(0.0..=MAX_RAMP).contains(&v) {
                     return Err(err_at(
                         Some(r.span()),
                         format!(

@@ -218,7 +218,7 @@ impl<'m> PursuitController<'m> {
     /// The approach ramp's scale of the task demand at `elapsed` seconds (1 without a ramp).
     pub fn ramp_scale(&self, elapsed: f64) -> f64 {
         let r = self.params.ramp;
-        if !(r > 0.0) || elapsed >= r {
+        if r.is_nan() || r <= 0.0 || elapsed >= r {
             return 1.0;
         }
         let tau = (elapsed / r).max(0.0);
