@@ -36,7 +36,7 @@ pub fn allocations_in(f: impl FnOnce()) -> usize {
 
 #[test]
 fn fk_jacobian_and_derivative_allocate_nothing() {
-    for model in crate::common::example_robots() {
+    for model in crate::common::example_robots_and_mimic() {
         let mut data = pursuit_core::Data::new(&model);
         let n = model.nq();
         let q: Vec<f64> = (0..n).map(|i| 0.1 * i as f64).collect();
@@ -60,10 +60,13 @@ fn controller_tick_allocates_nothing() {
     use nalgebra::Vector3;
     use pursuit_core::control::controller::{ControllerParams, PursuitController, TickInput};
     use pursuit_core::control::lambda::{Coefficients, LambdaPolicy};
-    for model in crate::common::example_robots() {
+    for model in crate::common::example_robots_and_mimic() {
         let mut params = ControllerParams::default_for(&model);
         if let LambdaPolicy::Adaptive(a) = &mut params.lambda {
             a.coefficients = Coefficients::Paper; // the lagged-estimate path too
+        }
+        if !model.mimic_joints().is_empty() {
+            params.ramp = 100.0; // the approach ramp's path too (active over the whole count)
         }
         let ctrl = PursuitController::new(&model, params);
         let n = model.nq();

@@ -30,6 +30,14 @@ pub fn example_robots() -> Vec<Model> {
     ]
 }
 
+/// The example robots and the IRB 5400-style mimic chain (tests/data/irb5400_mimic.urdf, 6
+/// columns from 7 moving joints), for the kinematic properties and the allocation counts.
+pub fn example_robots_and_mimic() -> Vec<Model> {
+    let mut v = example_robots();
+    v.push(urdf_robot("irb5400_mimic.urdf", "tool0"));
+    v
+}
+
 /// Path of the pursuit binary.
 pub fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_pursuit")

@@ -90,11 +90,11 @@ proptest! {
     /// J equals the finite difference of FK, and J̇ the finite difference of J along q̇.
     #[test]
     fn jacobian_and_derivative_match_finite_differences(
-        robot in 0usize..4,
+        robot in 0usize..5,
         unit in prop::collection::vec(0.0f64..1.0, 7),
         qd in prop::collection::vec(-1.5f64..1.5, 7),
     ) {
-        let model = &example_robots()[robot];
+        let model = &crate::common::example_robots_and_mimic()[robot];
         let n = model.nq();
         let q = random_q(model, &unit[..n]);
         let qd = &qd[..n];
