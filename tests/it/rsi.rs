@@ -1369,7 +1369,10 @@ mod live {
                 "--scenario",
                 path.to_str().unwrap(),
             ])
-            .args(["--duration", "5"])
+            // Measurements for longer than the robot's 6 s: the target is never lost during
+            // the run (the estimator declares a loss 1 s after the last measurement; with the
+            // kr30-3's acceleration limits the stop ramp then reaches rest within the run).
+            .args(["--duration", "7"])
             .stderr(Stdio::piped())
             .spawn()
             .expect("runs pursuit live-send");
