@@ -268,6 +268,7 @@ struct RobotSection {
     preset: Option<String>,
     urdf: Option<Spanned<String>>,
     dh: Option<Spanned<String>>,
+    base: Option<String>,
     tip: Option<String>,
     tool: Option<ToolSection>,
     #[serde(default)]
@@ -330,7 +331,11 @@ struct ControllerSection {
     null_space: Option<Spanned<NullSpaceKey>>,
     null_space_gain: Option<Spanned<f64>>,
     null_space_weights: Option<Spanned<Vec<f64>>>,
+    ramp: Option<Spanned<f64>>,
 }
+
+/// Longest approach ramp `[controller] ramp` `[s]`.
+pub const MAX_RAMP: f64 = 10.0;
 
 fn default_xi() -> f64 {
     0.8
@@ -369,6 +374,7 @@ impl Default for ControllerSection {
             null_space: None,
             null_space_gain: None,
             null_space_weights: None,
+            ramp: None,
         }
     }
 }
@@ -945,6 +951,7 @@ fn resolve(
     // [robot]
     let r = &f.robot;
     let mut spec = ChainSpec {
+        base: r.base.clone(),
         tip: r.tip.clone(),
         ..ChainSpec::default()
     };
@@ -1333,6 +1340,23 @@ fn resolve(
             c.delay as f64 * c.period
         } else {
             0.0
+        },
+        ramp: match &c.ramp {
+            None => 0.0,
+            Some(r) => {
+                let v = *r.get_ref();
+                if !(0.0..=MAX_RAMP).contains(&v) {
+                    return Err(err_at(
+                        Some(r.span()),
+                        format!(
+                            "[controller] ramp: the approach ramp must be in [0, {MAX_RAMP}] s, \
+                             got {}",
+                            num(v)
+                        ),
+                    ));
+                }
+                v
+            }
         },
     };
 

@@ -508,6 +508,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                         qd: &pqd,
                         dt: h,
                     }),
+                    ctrl.ramp_scale(t),
                 )
                 .map_err(|e| e.to_string())?;
                 let (qdd, saturated, out) = (acc.qdd, acc.saturation.is_some(), acc.law);

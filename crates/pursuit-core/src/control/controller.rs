@@ -34,6 +34,9 @@ pub enum PhiOn {
     },
 }
 
+/// Smallest scale of the acceleration limits during the approach ramp.
+const RAMP_FLOOR: f64 = 0.01;
+
 /// Parameters of the controller.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerParams {
@@ -49,6 +52,12 @@ pub struct ControllerParams {
     /// with the last program acceleration, `q + q̇·L + ½q̈·L²`, `q̇ + q̈·L`, before the law sees
     /// it (set it to the known delay between measurement and command; 0 = off).
     pub lookahead: f64,
+    /// Approach ramp `[s]`: over the first `ramp` seconds after [`PursuitController::init`]
+    /// the task part of the demand and the enforced acceleration limits are scaled by the
+    /// smoothstep `r = 3τ² − 2τ³` of `τ = t/ramp` (the limits by `max(r, 0.01)`), so that a
+    /// start far from the target does not step the acceleration: from rest, the onset's jerk
+    /// is at most `1.5·a_max/ramp` (`1.5·|q̈_task|/ramp` without limits). 0 = off.
+    pub ramp: f64,
 }
 
 impl ControllerParams {
@@ -72,6 +81,7 @@ impl ControllerParams {
             },
             limits: Some(JointLimits::from_model(model)),
             lookahead: 0.0,
+            ramp: 0.0,
         }
     }
 }
@@ -118,6 +128,8 @@ pub struct ControllerState {
     pub program: ProgramState,
     /// The program acceleration of the last tick (for the delay compensation).
     pub last_qdd: [f64; MAX_DOF],
+    /// Time since [`PursuitController::init`] `[s]` (for the approach ramp).
+    pub elapsed: f64,
 }
 
 /// Status of one tick.
@@ -218,25 +230,41 @@ pub fn accelerate(
     p: &Prepared,
     lambda: f64,
     limits: Option<ProgramLimits>,
+    ramp: f64,
 ) -> Result<Accelerated, LawError> {
     let out = finish(law, model, data, state, p, lambda)?;
+    let n = model.nq();
+    // The approach ramp (`ramp` < 1) scales the task part (the drift part is the arm's own
+    // motion); at the end of the ramp, the law's demand unchanged.
+    let mut o = out;
+    if ramp < 1.0 {
+        for i in 0..n {
+            o.qdd_task[i] *= ramp;
+            o.qdd_damp[i] *= ramp;
+            o.qdd[i] = o.qdd_drift[i] + o.qdd_task[i];
+        }
+    }
     Ok(match limits {
         None => Accelerated {
-            qdd: out.qdd,
+            qdd: o.qdd,
             law: out,
             saturation: None,
         },
         Some(pl) => {
-            let n = model.nq();
-            let (mut qdd, mut saturation) = enforce(
-                pl.limits,
-                n,
-                pl.q,
-                pl.qd,
-                pl.dt,
-                &out.qdd_drift,
-                &out.qdd_task,
-            );
+            // During the ramp the acceleration limits ramp up too: a demand far beyond them (a
+            // far start) then reaches them smoothly, not in one tick.
+            let mut ramped = *pl.limits;
+            if ramp < 1.0 {
+                for a in ramped.acceleration.iter_mut().take(n) {
+                    *a *= ramp.max(RAMP_FLOOR);
+                }
+            }
+            let pl = ProgramLimits {
+                limits: &ramped,
+                ..pl
+            };
+            let (mut qdd, mut saturation) =
+                enforce(pl.limits, n, pl.q, pl.qd, pl.dt, &o.qdd_drift, &o.qdd_task);
             if saturation.is_some() {
                 // A limit takes part of the demand: scale only the target's pull and keep the
                 // tool-velocity damping whole (scaled with the pull, nothing would slow a tool
@@ -244,8 +272,8 @@ pub fn accelerate(
                 // next limit). If the damping itself is inadmissible, scale both as before.
                 let (mut drift, mut pull) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
                 for i in 0..n {
-                    drift[i] = out.qdd_drift[i] + out.qdd_damp[i];
-                    pull[i] = out.qdd_task[i] - out.qdd_damp[i];
+                    drift[i] = o.qdd_drift[i] + o.qdd_damp[i];
+                    pull[i] = o.qdd_task[i] - o.qdd_damp[i];
                 }
                 let (q2, s2) = enforce(pl.limits, n, pl.q, pl.qd, pl.dt, &drift, &pull);
                 if !s2.is_some_and(|s| s.clamped) {
@@ -278,7 +306,18 @@ impl<'m> PursuitController<'m> {
             .init(),
             program: ProgramState::new(q, qd),
             last_qdd: [0.0; MAX_DOF],
+            elapsed: 0.0,
         }
+    }
+
+    /// The approach ramp's scale of the task demand at `elapsed` seconds (1 without a ramp).
+    pub fn ramp_scale(&self, elapsed: f64) -> f64 {
+        let r = self.params.ramp;
+        if r.is_nan() || r <= 0.0 || elapsed >= r {
+            return 1.0;
+        }
+        let tau = (elapsed / r).max(0.0);
+        tau * tau * (3.0 - 2.0 * tau)
     }
 
     /// The tuner's input from a prepared law evaluation, with φ measured as configured.
@@ -346,6 +385,7 @@ impl<'m> PursuitController<'m> {
                         qd: &state.program.qd,
                         dt,
                     }),
+                    self.ramp_scale(state.elapsed),
                 )
                 .map(|o| (o, t))
             });
@@ -386,6 +426,7 @@ impl<'m> PursuitController<'m> {
         };
         if dt.is_finite() && dt > 0.0 {
             state.program.integrate(&qdd, n, dt);
+            state.elapsed += dt;
         }
         state.last_qdd = qdd;
         TickOutput {
