@@ -1,6 +1,7 @@
 //! Subcommands of the `pursuit` binary.
 
 mod bench;
+mod identify;
 mod kinematics;
 mod live;
 mod paper;
@@ -47,6 +48,8 @@ enum Command {
     Live(live::LiveArgs),
     /// Send target measurements as JSON lines over UDP (a test sender for `live`).
     LiveSend(live::LiveSendArgs),
+    /// Fit the drive model (T, ζ, delay) per joint to a recorded response.
+    Identify(identify::IdentifyArgs),
     /// Critical λ and recommended λ bounds from the drives (stability analysis, root locus).
     Tune(tune::TuneArgs),
     /// KUKA RSI server: pursue a scenario's target with a robot over UDP (docs/rsi.md).
@@ -194,6 +197,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Paper(a) => paper::run(a),
         Command::Live(a) => live::run(a),
         Command::LiveSend(a) => live::run_send(a),
+        Command::Identify(a) => identify::run(a),
         Command::Tune(a) => tune::run(a),
         Command::Rsi(a) => rsi::run(a),
         Command::RsiSim(a) => rsi_sim::run(a),

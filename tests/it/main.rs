@@ -6,6 +6,7 @@ mod campaign;
 mod cli;
 mod common;
 mod estimation;
+mod identify;
 mod kinematics;
 mod pose;
 mod replay;

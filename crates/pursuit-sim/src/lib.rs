@@ -5,6 +5,7 @@
 
 // Index loops over joints and matrix rows read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
+pub mod identify;
 pub mod live;
 pub mod measured;
 pub mod measurement;
