@@ -32,6 +32,7 @@ __all__ = [
     "run",
     "sweep",
     "tune",
+    "identify",
 ]
 
 
@@ -77,6 +78,28 @@ def tune(
     zs = [float(zeta)] if np.isscalar(zeta) else [float(x) for x in zeta]  # type: ignore[arg-type]
     return json.loads(
         _native.tune(ts, zs, xi, period, delay, hold, min_damping, settle_time, settle_band)
+    )
+
+
+def identify(
+    t: "Sequence[float]",
+    cmd: Any,
+    q: Any,
+    names: Optional[Sequence[str]] = None,
+    hold: str = "zoh",
+    max_delay: float = 0.1,
+) -> Dict[str, Any]:
+    """The drive model per joint fitted to a response, like ``pursuit identify --json``:
+    ``t`` (n,), ``cmd`` and ``q`` (n, joints) or (n,) — commanded and measured positions. Returns
+    ``{"joints": [{"name", "T", "zeta", "delay_s", "fit_rms"}, ...], "drive": {...}, ...}``."""
+    tt = np.asarray(t, dtype=float).ravel()
+    c = np.asarray(cmd, dtype=float)
+    m = np.asarray(q, dtype=float)
+    c = c.reshape(len(tt), -1) if c.ndim == 1 else c
+    m = m.reshape(len(tt), -1) if m.ndim == 1 else m
+    nm = None if names is None else [str(x) for x in names]
+    return json.loads(
+        _native.identify(tt.tolist(), c.tolist(), m.tolist(), nm, hold, float(max_delay))
     )
 
 

@@ -327,6 +327,84 @@ fn tune(
     Ok(pursuit_sim::tune_report::report_json(&p, &r).to_string())
 }
 
+/// `pursuit identify --json` as JSON text, for a response given as arrays: `t` (n), `cmd` and
+/// `q` (n × joints, or n for one joint).
+#[pyfunction]
+#[pyo3(signature = (t, cmd, q, names=None, hold="zoh", max_delay=0.1))]
+fn identify(
+    t: Vec<f64>,
+    cmd: Vec<Vec<f64>>,
+    q: Vec<Vec<f64>>,
+    names: Option<Vec<String>>,
+    hold: &str,
+    max_delay: f64,
+) -> PyResult<String> {
+    use pursuit_sim::identify::{identify, report_json, IdentifyOptions, Response};
+    let hold = hold.parse().map_err(err)?;
+    if !(max_delay.is_finite() && (0.0..=10.0).contains(&max_delay)) {
+        return Err(err("max_delay: expected a value in [0, 10] s"));
+    }
+    let joints = cmd.first().map_or(0, Vec::len);
+    if cmd.len() != t.len() || q.len() != t.len() {
+        return Err(err(format!(
+            "t has {} samples, cmd {}, q {}",
+            t.len(),
+            cmd.len(),
+            q.len()
+        )));
+    }
+    if joints == 0 || cmd.iter().chain(&q).any(|r| r.len() != joints) {
+        return Err(err(
+            "cmd and q: expected n × joints arrays of the same shape",
+        ));
+    }
+    if let Some(i) = t
+        .iter()
+        .chain(cmd.iter().flatten())
+        .chain(q.iter().flatten())
+        .position(|v| !v.is_finite())
+    {
+        return Err(err(format!(
+            "value {i} (t, then cmd, then q, row-major) is not finite"
+        )));
+    }
+    if let Some(i) = t.windows(2).position(|w| w[1] <= w[0]) {
+        return Err(err(format!(
+            "t[{}] = {} does not increase",
+            i + 1,
+            t[i + 1]
+        )));
+    }
+    if t.len() < pursuit_sim::identify::MIN_SAMPLES {
+        return Err(err(format!("too few samples: {}", t.len())));
+    }
+    let names = match names {
+        Some(n) if n.len() == joints => n,
+        Some(n) => return Err(err(format!("names: {} for {joints} joints", n.len()))),
+        None => (1..=joints).map(|j| format!("q{j}")).collect(),
+    };
+    let col = |m: &Vec<Vec<f64>>, j: usize| m.iter().map(|r| r[j]).collect::<Vec<_>>();
+    let resp = Response {
+        columns: (0..joints)
+            .map(|j| {
+                (
+                    (j + 2, format!("cmd{}", j + 1)),
+                    (j + 2 + joints, names[j].clone()),
+                )
+            })
+            .collect(),
+        cmd: (0..joints).map(|j| col(&cmd, j)).collect(),
+        q: (0..joints).map(|j| col(&q, j)).collect(),
+        lines: (2..t.len() + 2).collect(),
+        names,
+        t,
+        rsi_log: false,
+    };
+    let opts = IdentifyOptions { hold, max_delay };
+    let fits = identify(&resp, "arrays", &opts).map_err(err)?;
+    Ok(report_json("arrays", &fits).to_string())
+}
+
 fn status_name(s: &TickStatus) -> (&'static str, Option<String>) {
     match s {
         TickStatus::Ok => ("ok", None),
@@ -707,6 +785,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Controller>()?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(tune, m)?)?;
+    m.add_function(wrap_pyfunction!(identify, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_plan, m)?)?;
     m.add_function(wrap_pyfunction!(run_summary, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_table, m)?)?;

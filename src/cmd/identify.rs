@@ -34,7 +34,10 @@ pub struct IdentifyArgs {
 }
 
 pub fn run(a: IdentifyArgs) -> Result<ExitCode> {
-    let hold: Hold = a.hold.parse().map_err(|e: String| anyhow::anyhow!("--{e}"))?;
+    let hold: Hold = a
+        .hold
+        .parse()
+        .map_err(|e: String| anyhow::anyhow!("--{e}"))?;
     let max_delay = parse_values(&a.max_delay, "--max-delay")?;
     if max_delay.len() != 1 || !(0.0..=10.0).contains(&max_delay[0]) {
         bail!("--max-delay: expected one value in [0, 10] s");
@@ -62,7 +65,10 @@ pub fn run(a: IdentifyArgs) -> Result<ExitCode> {
     };
     let fits = identify(&resp, &file, &opts)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report_json(&file, &fits))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report_json(&file, &fits))?
+        );
     } else if a.toml {
         print!("{}", report_toml(&file, &fits));
     } else {

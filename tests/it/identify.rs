@@ -110,7 +110,12 @@ fn steps_are_recovered_and_the_slowest_joint_is_the_drive() {
          [initial]\noffset = [0.0, 0.0, 0.1]\n[controller]\nxi = 0.8\n\
          lambda = {{ mode = \"fixed\", value = 8.0 }}\n{section}[sim]\nduration = 0.1\nstep = 0.0002\n"
     );
-    let sc = Scenario::from_str(&scenario, "identified.toml", "identified", &LoadOptions { base_dir: dir() });
+    let sc = Scenario::from_str(
+        &scenario,
+        "identified.toml",
+        "identified",
+        &LoadOptions { base_dir: dir() },
+    );
     assert!(sc.is_ok(), "{section}: {:?}", sc.err());
 }
 
@@ -121,7 +126,9 @@ fn chirp_and_tracking_motion_on_uneven_samples_are_recovered() {
     let mut t = vec![0.0];
     let mut s = 1u64;
     while *t.last().unwrap() < 2.0 {
-        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         let j = ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.6;
         t.push(t.last().unwrap() + dt * (1.0 + j));
     }
@@ -133,7 +140,9 @@ fn chirp_and_tracking_motion_on_uneven_samples_are_recovered() {
     // A tracking motion: a smooth pursuit-like program (sum of sines).
     let track: Vec<f64> = t
         .iter()
-        .map(|&s| 0.3 * (1.3 * s).sin() + 0.05 * (pi2 * 2.1 * s).sin() + 0.02 * (pi2 * 4.7 * s).cos())
+        .map(|&s| {
+            0.3 * (1.3 * s).sin() + 0.05 * (pi2 * 2.1 * s).sin() + 0.02 * (pi2 * 4.7 * s).cos()
+        })
         .collect();
     let truth = [(0.018, 0.7, 4), (0.036, 0.55, 6)];
     let p = write_response("chirp_track.csv", &t, &[chirp, track], &truth, dt);
@@ -149,7 +158,13 @@ fn an_rsi_log_is_read_directly() {
     let corr: Vec<Vec<f64>> = (0..6)
         .map(|j| {
             t.iter()
-                .map(|&s| if s >= 0.1 + 0.02 * j as f64 { 2.0 + j as f64 } else { 0.0 })
+                .map(|&s| {
+                    if s >= 0.1 + 0.02 * j as f64 {
+                        2.0 + j as f64
+                    } else {
+                        0.0
+                    }
+                })
                 .collect()
         })
         .collect();

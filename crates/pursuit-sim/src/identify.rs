@@ -145,7 +145,10 @@ fn is_time(h: &str) -> bool {
 }
 
 fn is_cmd(h: &str) -> bool {
-    h.starts_with("cmd") || h.starts_with("command") || h.starts_with("q_cmd") || h.starts_with("qcmd")
+    h.starts_with("cmd")
+        || h.starts_with("command")
+        || h.starts_with("q_cmd")
+        || h.starts_with("qcmd")
 }
 
 fn is_meas(h: &str) -> bool {
@@ -191,26 +194,25 @@ pub fn parse_response(text: &str, file: &str) -> Result<Response, IdentifyError>
             }
         }
     } else {
-        let time_col = match heads.iter().position(|h| is_time(h)) {
-            Some(0) => 0,
-            Some(i) => {
-                return Err(err(
-                    file,
-                    Some(1),
-                    Some(format!("column {} ({})", i + 1, heads[i])),
-                    "the time column must be the first".into(),
-                ))
-            }
-            None => {
-                return Err(err(
+        let time_col =
+            match heads.iter().position(|h| is_time(h)) {
+                Some(0) => 0,
+                Some(i) => {
+                    return Err(err(
+                        file,
+                        Some(1),
+                        Some(format!("column {} ({})", i + 1, heads[i])),
+                        "the time column must be the first".into(),
+                    ))
+                }
+                None => return Err(err(
                     file,
                     Some(1),
                     Some(format!("column 1 ({})", heads.first().map_or("", |s| s))),
                     "expected a header t,cmd1..cmdN,q1..qN (first column the time: t, t_s or time)"
                         .into(),
-                ))
-            }
-        };
+                )),
+            };
         let mut cmd = Vec::new();
         let mut q = Vec::new();
         for (i, h) in heads.iter().enumerate().skip(1) {
@@ -257,7 +259,12 @@ pub fn parse_response(text: &str, file: &str) -> Result<Response, IdentifyError>
     let columns = cmd_cols
         .iter()
         .zip(&q_cols)
-        .map(|(&c, &m)| ((c + 1, header[c].to_string()), (m + 1, header[m].to_string())))
+        .map(|(&c, &m)| {
+            (
+                (c + 1, header[c].to_string()),
+                (m + 1, header[m].to_string()),
+            )
+        })
         .collect();
     let scale = if rsi_log { 1f64.to_radians() } else { 1.0 };
     let mut out = Response {
@@ -340,10 +347,7 @@ pub fn parse_response(text: &str, file: &str) -> Result<Response, IdentifyError>
             file,
             None,
             None,
-            format!(
-                "too few samples: {} (at least {MIN_SAMPLES})",
-                out.t.len()
-            ),
+            format!("too few samples: {} (at least {MIN_SAMPLES})", out.t.len()),
         ));
     }
     Ok(out)
@@ -503,9 +507,7 @@ fn residuals(d: Drive, t: &[f64], u: &[f64], q: &[f64], delay: f64, hold: Hold) 
     }
     let p = m.lu().solve(&r).unwrap_or_else(Vector3::zeros);
     (0..t.len())
-        .map(|i| {
-            q[i] - sim.forced[i] - p[0] * sim.free_y[i] - p[1] * sim.free_v[i] - p[2]
-        })
+        .map(|i| q[i] - sim.forced[i] - p[0] * sim.free_y[i] - p[1] * sim.free_v[i] - p[2])
         .collect()
 }
 
@@ -690,7 +692,11 @@ pub fn fit_joint(
     }
     // Final polish at the best delay.
     let (pf, cf) = lm(top.1, &bounds, data, top.0 as f64 * dt, opts.hold, 40);
-    let (pf, cf) = if cf <= top.2 { (pf, cf) } else { (top.1, top.2) };
+    let (pf, cf) = if cf <= top.2 {
+        (pf, cf)
+    } else {
+        (top.1, top.2)
+    };
     let at_edge = |x: f64, (lo, hi): (f64, f64)| (x - lo).abs() < 1e-6 || (hi - x).abs() < 1e-6;
     let d = drive_of(pf);
     if at_edge(pf[0], bounds.ln_t) {
@@ -745,11 +751,10 @@ pub fn identify(
 /// The slowest joint (largest T; first on ties), the model `pursuit tune` governs by when the
 /// ζ are equal.
 pub fn slowest(fits: &[JointFit]) -> Option<&JointFit> {
-    fits.iter()
-        .fold(None, |m: Option<&JointFit>, f| match m {
-            Some(b) if b.t >= f.t => Some(b),
-            _ => Some(f),
-        })
+    fits.iter().fold(None, |m: Option<&JointFit>, f| match m {
+        Some(b) if b.t >= f.t => Some(b),
+        _ => Some(f),
+    })
 }
 
 /// The JSON of `pursuit identify --json`.
@@ -878,7 +883,10 @@ mod tests {
     #[test]
     fn step_response_recovers_t_zeta_delay() {
         let t = grid(1.0, 0.004);
-        let cmd: Vec<f64> = t.iter().map(|&s| if s >= 0.1 { 0.2 } else { 0.0 }).collect();
+        let cmd: Vec<f64> = t
+            .iter()
+            .map(|&s| if s >= 0.1 { 0.2 } else { 0.0 })
+            .collect();
         check(&t, &cmd, 0.036, 0.55, 3, 1);
     }
 
@@ -898,8 +906,14 @@ mod tests {
         let flat = vec![0.3; t.len()];
         let e = fit_joint("j", &t, &flat, &flat, &IdentifyOptions::default()).unwrap_err();
         assert!(e.contains("no excitation"), "{e}");
-        let e = fit_joint("j", &t[..5], &flat[..5], &flat[..5], &IdentifyOptions::default())
-            .unwrap_err();
+        let e = fit_joint(
+            "j",
+            &t[..5],
+            &flat[..5],
+            &flat[..5],
+            &IdentifyOptions::default(),
+        )
+        .unwrap_err();
         assert!(e.contains("too few"), "{e}");
     }
 
@@ -918,7 +932,9 @@ mod tests {
         let bad = text.replace("0.05,", "0.01,");
         let e = parse_response(&bad, "f.csv").unwrap_err().to_string();
         assert!(e.contains(":7:") && e.contains("does not increase"), "{e}");
-        let e = parse_response("t,cmd1,q1,q2\n", "f.csv").unwrap_err().to_string();
+        let e = parse_response("t,cmd1,q1,q2\n", "f.csv")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("mismatched columns"), "{e}");
     }
 

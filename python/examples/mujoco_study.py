@@ -1,0 +1,225 @@
+"""MuJoCo in the loop (docs/physics.md): identify the KR 30-3's servos from a response, tune λ
+from the identified model, run the paper's case on MuJoCo next to pursuit's drive-model
+simulation, find the λ at which MuJoCo's loop starts to oscillate, and a 6-D pose case on the
+UR5. Writes OUT/response_kr30.csv, OUT/report.md, OUT/summary.json (default OUT = out/mujoco).
+
+    pip install ./python mujoco
+    python python/examples/mujoco_study.py [OUT] [--pursuit path/to/pursuit]
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+
+import pursuit
+from pursuit import mujoco_plant as mp
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+PAPER = (ROOT / "examples" / "scenarios" / "paper.toml").read_text()
+
+
+def paper_scenario(lam: str, drive: dict, offset=(0.0, 0.0, 0.8), duration=6.0) -> str:
+    """The paper's case, discrete 4 ms, position hold, no delay (the MuJoCo loop's timing)."""
+    return f"""
+[robot]
+preset = "kr30-3-transport"
+[target]
+position = ["0.25*sin(0.5*t) + 1.25", "-0.3*t + 1.5", "0.3"]
+[initial]
+offset = [{offset[0]}, {offset[1]}, {offset[2]}]
+[controller]
+xi = 0.8
+period = 0.004
+delay = 0
+hold = "position"
+lambda = {lam}
+[drive]
+model = "servo2"
+T = {drive["T"]}
+zeta = {drive["zeta"]}
+[limits]
+enforce = false
+[sim]
+duration = {duration}
+step = 0.0005
+"""
+
+
+def identify_cli(exe: str, csv: pathlib.Path) -> dict:
+    p = subprocess.run([exe, "identify", str(csv), "--json"], capture_output=True, text=True)
+    if p.returncode != 0:
+        raise SystemExit(f"pursuit identify: {p.stderr.strip()}")
+    return json.loads(p.stdout)
+
+
+def q_start(text: str) -> np.ndarray:
+    r = pursuit.run(text.replace("duration = 6.0", "duration = 0.004"))
+    return np.array([r.trace[f"q{i}"][0] for i in (1, 2, 3)])
+
+
+def mujoco_paper(text: str, duration: float, q0: np.ndarray) -> dict:
+    plant = mp.Plant.kr30_3()
+    robot = pursuit.Robot.load("kr30-3-transport")
+    c = pursuit.Controller(scenario=text)
+    return mp.pursue(plant, robot, c, mp.paper_target, q0, duration)
+
+
+def oscillation_grows(res: dict, omega: float, h: float) -> bool:
+    """docs/stability.md §7's test on MuJoCo's run: the joint-space error's oscillatory part (minus
+    its centred moving average over one period 2π/ω) over the last window vs the window before,
+    each a whole number of half periods, together the second half of the run."""
+    ej = res["trace"]["e_joint"]
+    t = res["trace"]["t"]
+    if not np.all(np.isfinite(ej)) or np.max(np.abs(ej)) > 10:
+        return True
+    w = max(3, int(round(2 * math.pi / omega / h)) | 1)
+    kern = np.ones(w) / w
+    osc = np.stack([ej[:, j] - np.convolve(ej[:, j], kern, mode="same") for j in range(ej.shape[1])], 1)
+    half = max(1, int(round(math.pi / omega / h)))
+    n = len(t)
+    m = (n // 2 // (2 * half)) * half  # each window a whole number of half periods
+    last = osc[n - w // 2 - m: n - w // 2]
+    prev = osc[n - w // 2 - 2 * m: n - w // 2 - m]
+    r_last, r_prev = np.sqrt(np.mean(last**2)), np.sqrt(np.mean(prev**2))
+    return not (r_last < 1e-5 or r_last < r_prev)
+
+
+def ur5_pose_case(duration: float = 4.0) -> dict:
+    """6-D pose task on the UR5: the tool pursues a frame moving on a line and turning about
+    the base z axis at 0.2 rad/s, starting 5 cm and 0.1 rad off."""
+    plant = mp.Plant.ur5()
+    robot = pursuit.Robot.load(str(mp.MODELS / "ur5.urdf"), tip="tool0")
+    q0 = np.array(mp.UR5_Q_TUNE)
+    pose0, _, _ = robot.kinematics(q0)
+    p0, r0 = pose0[:3, 3].copy(), pose0[:3, :3].copy()
+    w = 0.2
+
+    def rz(a):
+        c, s = math.cos(a), math.sin(a)
+        return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+    def target(t):
+        return {
+            "position": p0 + np.array([0.05, 0.0, 0.0]) + np.array([0.0, 0.08 * t, 0.0]),
+            "velocity": np.array([0.0, 0.08, 0.0]),
+            "acceleration": np.zeros(3),
+            "orientation": rz(0.1 + w * t) @ r0,
+            "angular_velocity": np.array([0.0, 0.0, w]),
+            "angular_acceleration": np.zeros(3),
+        }
+
+    c = pursuit.Controller(robot, lam=8.0, xi=0.8, task="pose", period=0.004, q0=q0)
+    res = mp.pursue(plant, robot, c, target, q0, duration, pose=True)
+    # orientation error at the end
+    tg = target(duration)
+    pose, _, _ = robot.kinematics(plant.q)
+    rel = tg["orientation"] @ pose[:3, :3].T
+    res["summary"]["orientation_final_error_rad"] = float(
+        math.acos(max(-1.0, min(1.0, (np.trace(rel) - 1) / 2))))
+    return res
+
+
+def main() -> None:
+    args = sys.argv[1:]
+    exe = str(ROOT / "target" / "release" / "pursuit")
+    if "--pursuit" in args:
+        i = args.index("--pursuit")
+        exe = args[i + 1]
+        del args[i: i + 2]
+    out = pathlib.Path(args[0] if args else ROOT / "out" / "mujoco")
+    out.mkdir(parents=True, exist_ok=True)
+    report = {}
+
+    # 1. Excite the KR 30-3's transport axes (one at a time, ±0.01 rad steps through the servo at
+    # the paper's start), identify, tune.
+    q0 = q_start(paper_scenario("{ mode = \"fixed\", value = 8.0 }", {"T": 0.03, "zeta": 0.6}))
+    plant = mp.Plant.kr30_3()
+    t, cmd, q = mp.excite(plant, q0, "step", 0.01, 1.0)
+    csv = out / "response_kr30.csv"
+    mp.write_response(csv, t, cmd, q)
+    ident = identify_cli(exe, csv)
+    t2, c2, q2 = mp.excite(plant, q0, "chirp", 0.005, 2.0)
+    chirp = pursuit.identify(t2, c2, q2)
+    report["identified_step"] = ident["joints"]
+    report["identified_chirp"] = chirp["joints"]
+    drive = ident["drive"]
+    tune = pursuit.tune(drive["T"], drive["zeta"], xi=0.8, period=0.004, delay=0,
+                        hold="position", settle_time=1.5)
+    crit = pursuit.tune(drive["T"], drive["zeta"], xi=0.8, period=0.004, delay=0,
+                        hold="position", min_damping=1e-4)
+    omega = max(abs(p["im"]) for p in crit["poles_at_max"] if p["damping"] < 0.05)
+    lam_crit = tune["lambda_crit"]
+    lmin, lmax = tune["lambda_min_recommended"], tune["lambda_max_recommended"]
+    report["drive"] = drive
+    report["tune"] = {"lambda_crit": lam_crit, "lambda_min": lmin, "lambda_max": lmax,
+                      "omega_crit": omega}
+
+    # 2. The paper's case with the recommended bounds: MuJoCo vs the drive-model simulation.
+    lam = (f"{{ mode = \"adaptive\", min = {lmin:.4f}, max = {lmax:.4f}, rate = 80.0, "
+           f"initial = {lmax:.4f} }}")
+    text = paper_scenario(lam, drive)
+    sim = pursuit.run(text).summary
+    muj = mujoco_paper(text, 6.0, q_start(text))
+    keys = ["settle_time_s", "rms_error_after_settle_m", "phi_rise_deg", "final_error_m"]
+    report["paper_case"] = {"mujoco": muj["summary"], "drive_model": {k: sim[k] for k in keys}}
+
+    # 3. The λ at which MuJoCo's loop starts to oscillate (fixed λ, 5 cm offset, 3 s; bisection
+    # on [0.6, 1.4]·λcrit).
+    def grows(lam_v: float) -> bool:
+        txt = paper_scenario(f"{{ mode = \"fixed\", value = {lam_v:.5f} }}", drive,
+                             offset=(0.0, 0.0, 0.05), duration=3.0)
+        res = mujoco_paper(txt, 3.0, q_start(txt))
+        return oscillation_grows(res, omega, 0.004)
+
+    lo, hi = 0.6 * lam_crit, 1.4 * lam_crit
+    sweep = [(lo, grows(lo)), (hi, grows(hi))]
+    if not sweep[0][1] and sweep[1][1]:
+        for _ in range(8):
+            mid = 0.5 * (lo + hi)
+            g = grows(mid)
+            sweep.append((mid, g))
+            lo, hi = (lo, mid) if g else (mid, hi)
+        observed = 0.5 * (lo + hi)
+    else:
+        observed = None
+    report["lambda_oscillation"] = {
+        "predicted": lam_crit, "observed_mujoco": observed,
+        "error_pct": None if observed is None else 100 * (observed / lam_crit - 1),
+        "runs": [{"lambda": l, "grows": g} for l, g in sweep],
+    }
+
+    # 4. A 6-D pose case on the UR5.
+    report["ur5_pose_case"] = ur5_pose_case()["summary"]
+
+    (out / "summary.json").write_text(json.dumps(report, indent=2) + "\n")
+    lines = ["# MuJoCo in the loop", "", "## Identified servos (KR 30-3, A1..A3, steps)", "",
+             "| joint | T [s] | ζ | delay [s] | fit RMS [rad] | chirp T | chirp ζ |", "|---|---|---|---|---|---|---|"]
+    for a, b in zip(ident["joints"], chirp["joints"]):
+        lines.append(f"| {a['name']} | {a['T']:.4f} | {a['zeta']:.3f} | {a['delay_s']:.3f} | "
+                     f"{a['fit_rms']:.2e} | {b['T']:.4f} | {b['zeta']:.3f} |")
+    lines += ["", f"Slowest: T = {drive['T']:.4f} s, ζ = {drive['zeta']:.3f}; tune (4 ms, position "
+              f"hold, delay 0): λcrit = {lam_crit:.2f}, recommended [{lmin:.2f}, {lmax:.2f}]", "",
+              "## Paper's case, recommended bounds", "", "| | settle [s] | RMS after [mm] | φ rise [deg] |",
+              "|---|---|---|---|"]
+    for name, s in (("MuJoCo", muj["summary"]), ("drive model (pursuit run)", sim)):
+        st = s["settle_time_s"]
+        rms = s["rms_error_after_settle_m"]
+        lines.append(f"| {name} | {st if st is None else round(st, 3)} | "
+                     f"{rms if rms is None else round(1e3 * rms, 3)} | {s['phi_rise_deg']:.1f} |")
+    lo_ = report["lambda_oscillation"]
+    lines += ["", f"## λ at which the loop starts to oscillate", "",
+              f"predicted λcrit {lam_crit:.2f}; MuJoCo {lo_['observed_mujoco']} "
+              f"({lo_['error_pct']} %)", "", "## UR5 6-D pose case", "",
+              json.dumps(report["ur5_pose_case"])]
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
