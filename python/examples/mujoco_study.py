@@ -125,6 +125,10 @@ def ur5_pose_case(duration: float = 4.0) -> dict:
     return res
 
 
+def _num(v, fmt: str = ".2f") -> str:
+    return "n/a" if v is None else format(v, fmt)
+
+
 def main() -> None:
     args = sys.argv[1:]
     exe = str(ROOT / "target" / "release" / "pursuit")
@@ -188,9 +192,30 @@ def main() -> None:
         observed = 0.5 * (lo + hi)
     else:
         observed = None
+    # The same identification from a tracking record: the paper's case at λ = 8 on MuJoCo,
+    # setpoints vs measured joints (all three axes moving together, coupled through the inertia).
+    txt = paper_scenario("{ mode = \"fixed\", value = 8.0 }", drive, offset=(0.0, 0.0, 0.05),
+                         duration=3.0)
+    rec = mujoco_paper(txt, 3.0, q_start(txt))["trace"]
+    track = pursuit.identify(rec["t"][:-1], rec["cmd"], rec["q"][:-1])
+    tt = [j["T"] for j in track["joints"]]
+    tz = [j["zeta"] for j in track["joints"]]
+    crit_track = pursuit.tune(tt, tz, xi=0.8, period=0.004, delay=0, hold="position",
+                              min_damping=0.1)["lambda_crit"]
+    report["identified_tracking"] = track["joints"]
+    # The model's own answer: the slowest coupled servo mode at the start (A1..A3, wrist rigid).
+    modes = plant.servo_modes(q0)
+    mt, mz = modes[0]
+    crit_modal = pursuit.tune(mt, mz, xi=0.8, period=0.004, delay=0, hold="position",
+                              min_damping=0.1)["lambda_crit"]
+    report["coupled_modes"] = [{"T": a, "zeta": b} for a, b in modes]
     report["lambda_oscillation"] = {
         "predicted": lam_crit, "observed_mujoco": observed,
         "error_pct": None if observed is None else 100 * (observed / lam_crit - 1),
+        "predicted_from_tracking_record": crit_track,
+        "error_pct_tracking": None if observed is None else 100 * (observed / crit_track - 1),
+        "predicted_from_coupled_mode": crit_modal,
+        "error_pct_coupled_mode": None if observed is None else 100 * (observed / crit_modal - 1),
         "runs": [{"lambda": l, "grows": g} for l, g in sweep],
     }
 
@@ -214,9 +239,24 @@ def main() -> None:
                      f"{rms if rms is None else round(1e3 * rms, 3)} | {s['phi_rise_deg']:.1f} |")
     lo_ = report["lambda_oscillation"]
     lines += ["", f"## λ at which the loop starts to oscillate", "",
-              f"predicted λcrit {lam_crit:.2f}; MuJoCo {lo_['observed_mujoco']} "
-              f"({lo_['error_pct']} %)", "", "## UR5 6-D pose case", "",
-              json.dumps(report["ur5_pose_case"])]
+              f"predicted λcrit {lam_crit:.2f} (step identification); MuJoCo {_num(lo_['observed_mujoco'])} "
+              f"({_num(lo_['error_pct'], '+.1f')} %)",
+              f"predicted from the tracking record's identification "
+              f"{lo_['predicted_from_tracking_record']:.2f} ({_num(lo_['error_pct_tracking'], '+.1f')} %): "
+              + ", ".join(f"{j['name']} T {j['T']:.4f} ζ {j['zeta']:.3f}" for j in track["joints"]),
+              f"predicted from the slowest coupled servo mode (T {mt:.4f}, ζ {mz:.3f}) "
+              f"{crit_modal:.2f} ({_num(lo_['error_pct_coupled_mode'], '+.1f')} %)",
+              "", "## UR5 6-D pose case", "",
+              "| settle [s] | RMS after [mm] | φ rise [deg] | final [mm] | final angle [rad] | peak torque / limit |",
+              "|---|---|---|---|---|---|",
+              "| {} | {} | {:.1f} | {:.3f} | {:.2e} | {:.2f} |".format(
+                  _num(report["ur5_pose_case"]["settle_time_s"], ".3f"),
+                  _num(None if report["ur5_pose_case"]["rms_error_after_settle_m"] is None
+                       else 1e3 * report["ur5_pose_case"]["rms_error_after_settle_m"], ".3f"),
+                  report["ur5_pose_case"]["phi_rise_deg"],
+                  1e3 * report["ur5_pose_case"]["final_error_m"],
+                  report["ur5_pose_case"]["orientation_final_error_rad"],
+                  report["ur5_pose_case"]["max_torque_fraction"])]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -133,7 +133,37 @@ class Plant:
             mujoco.mj_step(self.model, self.data)
 
     def tool_position(self) -> np.ndarray:
+        """The tool site's position (base frame) [m]."""
         return self.data.site_xpos[self.site].copy()
+
+    def tool_velocity(self) -> np.ndarray:
+        """The tool site's linear velocity (base frame) [m/s]."""
+        v = np.zeros(6)
+        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self.site, v, 0)
+        return v[3:].copy()
+
+    def servo_modes(self, q: Sequence[float], joints: Optional[int] = None):
+        """The coupled servo modes at q: the poles of M(q)ẍ + Cẋ + Kx = Ku over the first
+        ``joints`` joints (the others rigid; default: the controlled ones), K = kp, C = kv +
+        damping. Returns [(T, ζ)] of each complex pair (T = 1/|s|, ζ = −Re s/|s|), slowest first
+        — what one-joint-at-a-time identification cannot see: the inertia coupling of the joints
+        splits their servos' modes."""
+        k = self.n if joints is None else joints
+        d = mujoco.MjData(self.model)
+        full = np.concatenate([np.asarray(q, float), self.hold_q])
+        d.qpos[: len(full)] = full
+        mujoco.mj_forward(self.model, d)
+        m = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, d, m)
+        m = m[:k, :k]
+        kp = np.diag(self.model.actuator_gainprm[:k, 0])
+        c = np.diag(-self.model.actuator_biasprm[:k, 2] + self.model.dof_damping[:k])
+        a = np.block([[np.zeros((k, k)), np.eye(k)],
+                      [-np.linalg.solve(m, kp), -np.linalg.solve(m, c)]])
+        s = np.linalg.eigvals(a)
+        s = s[s.imag > 1e-9]
+        s = s[np.argsort(np.abs(s))]
+        return [(1.0 / abs(p), -p.real / abs(p)) for p in s]
 
 
 def _angle(u: np.ndarray, v: np.ndarray) -> Optional[float]:
@@ -161,14 +191,15 @@ def pursue(plant: Plant, robot: Robot, controller: Controller, target: Target,
            pose: bool = False) -> Dict[str, object]:
     """The closed loop: pursuit ticks every ``controller.period`` on MuJoCo's measured joint
     state; the program position is the servo setpoint. Returns the trace (``t``, ``e_norm``,
-    ``q``, ``e_joint`` = J⁻¹e for a square position task, ``lambda``) and the summary
+    ``q``, ``e_joint`` = J⁻¹e for a square position task, ``lambda`` and the setpoint ``cmd`` per
+    tick) and the summary
     (``settle_time_s``, ``rms_error_after_settle_m``, ``phi_rise_deg``, ``final_error_m``,
     ``max_torque_fraction``)."""
     h = controller.period
     plant.reset(q0)
     controller.reset(np.asarray(q0, float))
     ticks = int(round(duration / h))
-    ts, es, qs, ejs, lams = [], [], [], [], []
+    ts, es, qs, ejs, lams, cmds = [], [], [], [], [], []
     last_above = None
     phi_prev, phi_rise, next_phi = None, 0.0, 0.0
     torque_frac = 0.0
@@ -177,13 +208,14 @@ def pursue(plant: Plant, robot: Robot, controller: Controller, target: Target,
         t = k * h
         q, qd = plant.q, plant.qd
         tg = target(t)
-        pose_, jac, _ = robot.kinematics(q, qd)
-        tool = pose_[:3, 3]
+        _, jac, _ = robot.kinematics(q, qd)
+        # The metrics on MuJoCo's true tool point (it includes what the controller's model
+        # leaves out, e.g. the held wrist's deflection), the controller on its own model.
+        tool, v_tool = plant.tool_position(), plant.tool_velocity()
         e = tg["position"] - tool
         en = float(np.linalg.norm(e))
         if en >= settle_threshold:
             last_above = t
-        v_tool = jac[:3] @ qd
         if t + 1e-12 >= next_phi:
             phi = _angle(tg["velocity"], v_tool)
             if phi is not None:
@@ -203,6 +235,7 @@ def pursue(plant: Plant, robot: Robot, controller: Controller, target: Target,
                                     "angular_velocity", "angular_acceleration") if k2 in tg}
         out = controller.step(q, qd, tg["position"], **kw)
         lams.append(out["lambda"])
+        cmds.append(out["q"])
         plant.hold(out["q"], h)
         torque_frac = max(torque_frac,
                           float(np.max(np.abs(plant.data.actuator_force) / limits)))
@@ -215,7 +248,8 @@ def pursue(plant: Plant, robot: Robot, controller: Controller, target: Target,
     after = es_a[ts_a >= settle] if settle is not None else np.array([])
     return {
         "trace": {"t": ts_a, "e_norm": es_a, "q": np.array(qs),
-                  "e_joint": np.array(ejs) if ejs else None, "lambda": np.array(lams)},
+                  "e_joint": np.array(ejs) if ejs else None, "lambda": np.array(lams),
+                  "cmd": np.array(cmds)},
         "summary": {
             "settle_time_s": settle,
             "rms_error_after_settle_m": float(np.sqrt(np.mean(after**2))) if after.size else None,

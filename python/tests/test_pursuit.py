@@ -169,3 +169,27 @@ def test_sweep_local_equals_the_cli(cli, root, tmp_path):
     assert list(one.columns["controller.lambda.max"]) == [14.0] * 3 + [21.0] * 3
     with pytest.raises(pursuit.Error, match="executor"):
         pursuit.sweep(spec, executor="spark")
+
+
+def test_identify_recovers_a_step_response():
+    # A second-order drive T = 0.03 s, ζ = 0.6, 2 samples late, simulated finely (semi-implicit
+    # Euler at 10 µs), sampled at 4 ms, on a setpoint held between samples.
+    dt, T, z, k = 0.004, 0.03, 0.6, 2
+    t = np.arange(0, 1.0 + 1e-9, dt)
+    cmd = np.where(t >= 0.1, 0.1, 0.0)
+    y, v, q = 0.0, 0.0, []
+    h = 1e-5
+    for i, ti in enumerate(t):
+        q.append(y)
+        u = cmd[max(i - k, 0)]
+        for _ in range(int(round(dt / h))):
+            v += h * ((u - y) / T**2 - 2 * z * v / T)
+            y += h * v
+    r = pursuit.identify(t, cmd, np.array(q))
+    j = r["joints"][0]
+    assert abs(j["T"] / T - 1) < 0.05, r
+    assert abs(j["zeta"] / z - 1) < 0.05, r
+    assert abs(j["delay_s"] - k * dt) <= dt + 1e-12, r
+    assert r["drive"] == {"model": "servo2", "T": j["T"], "zeta": j["zeta"]}
+    with pytest.raises(pursuit.Error, match="no excitation"):
+        pursuit.identify(t, np.zeros_like(t), np.zeros_like(t))

@@ -101,6 +101,15 @@ fn steps_are_recovered_and_the_slowest_joint_is_the_drive() {
     assert_eq!(v["governing_joint"], "q3");
     let tt = v["drive"]["T"].as_f64().unwrap();
     assert!((tt / 0.05 - 1.0).abs() < 0.05);
+    // --joints picks columns; a joint that is not in the file is refused.
+    let out = pursuit(&["identify", p.to_str().unwrap(), "--joints", "2", "--json"]);
+    assert!(out.status.success());
+    let one: Value = serde_json::from_slice(&out.stdout).unwrap();
+    check(&one, &truth[1..2], dt);
+    assert_bad_input(
+        &["identify", p.to_str().unwrap(), "--joints", "4"],
+        "--joints: 4 is not a joint of",
+    );
     // The --toml output is a [drive] section a scenario accepts.
     let out = pursuit(&["identify", p.to_str().unwrap(), "--toml"]);
     assert!(out.status.success());
