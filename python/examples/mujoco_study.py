@@ -1,7 +1,9 @@
 """MuJoCo in the loop (docs/physics.md): identify the KR 30-3's servos from a response, tune λ
 from the identified model, run the paper's case on MuJoCo next to pursuit's drive-model
 simulation, find the λ at which MuJoCo's loop starts to oscillate, and a 6-D pose case on the
-UR5. Writes OUT/response_kr30.csv, OUT/report.md, OUT/summary.json (default OUT = out/mujoco).
+UR5. Writes OUT/response_kr30.csv, OUT/report.md, OUT/summary.json and the plots (SVG):
+paper_error.svg (|e| on MuJoCo vs the drive model), identified_a1..a3.svg (identified vs
+measured servo response); default OUT = out/mujoco.
 
     pip install ./python mujoco
     python python/examples/mujoco_study.py [OUT] [--pursuit path/to/pursuit]
@@ -125,6 +127,69 @@ def ur5_pose_case(duration: float = 4.0) -> dict:
     return res
 
 
+def svg_plot(path: pathlib.Path, series, title: str, xlabel: str, ylabel: str,
+             logy: bool = False) -> None:
+    """A dependency-free line plot: ``series`` = [(label, x, y, colour)]."""
+    w, h, l, r, t, b = 720, 400, 70, 20, 30, 50
+    xs = np.concatenate([np.asarray(x, float) for _, x, _, _ in series])
+    ys = [np.asarray(y, float) for _, _, y, _ in series]
+    if logy:
+        ys = [np.log10(np.maximum(y, 1e-9)) for y in ys]
+    yall = np.concatenate(ys)
+    x0, x1 = float(xs.min()), float(xs.max())
+    y0, y1 = float(np.nanmin(yall)), float(np.nanmax(yall))
+    if logy:
+        y0, y1 = math.floor(y0), math.ceil(y1)
+    pad = 0.05 * (y1 - y0 or 1.0)
+    y0, y1 = (y0, y1) if logy else (y0 - pad, y1 + pad)
+
+    def px(x):
+        return l + (x - x0) / (x1 - x0) * (w - l - r)
+
+    def py(y):
+        return h - b - (y - y0) / (y1 - y0) * (h - t - b)
+
+    o = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">',
+         f'<rect width="{w}" height="{h}" fill="white"/>',
+         f'<text x="{w / 2}" y="18" text-anchor="middle" font-size="14">{title}</text>',
+         f'<rect x="{l}" y="{t}" width="{w - l - r}" height="{h - t - b}" fill="none" stroke="black"/>',
+         f'<text x="{w / 2}" y="{h - 10}" text-anchor="middle">{xlabel}</text>',
+         f'<text x="15" y="{h / 2}" text-anchor="middle" transform="rotate(-90 15 {h / 2})">{ylabel}</text>']
+    for k in range(6):
+        xv = x0 + k * (x1 - x0) / 5
+        o.append(f'<text x="{px(xv):.1f}" y="{h - b + 16}" text-anchor="middle">{xv:.3g}</text>')
+    ticks = range(int(y0), int(y1) + 1) if logy else [y0 + k * (y1 - y0) / 5 for k in range(6)]
+    for yv in ticks:
+        lab = f"1e{int(yv)}" if logy else f"{yv:.3g}"
+        o.append(f'<text x="{l - 6}" y="{py(yv) + 4:.1f}" text-anchor="end">{lab}</text>')
+        o.append(f'<line x1="{l}" x2="{w - r}" y1="{py(yv):.1f}" y2="{py(yv):.1f}" stroke="#ddd"/>')
+    for i, ((label, x, _, colour), y) in enumerate(zip(series, ys)):
+        pts = " ".join(f"{px(a):.1f},{py(c):.1f}" for a, c in zip(np.asarray(x, float), y)
+                       if np.isfinite(c))
+        o.append(f'<polyline points="{pts}" fill="none" stroke="{colour}" stroke-width="1.5"/>')
+        o.append(f'<text x="{w - r - 8}" y="{t + 18 + 16 * i}" text-anchor="end" fill="{colour}">{label}</text>')
+    o.append("</svg>")
+    path.write_text("\n".join(o) + "\n")
+
+
+def model_response(t: np.ndarray, cmd: np.ndarray, t_c: float, zeta: float, delay: float,
+                   q0: float) -> np.ndarray:
+    """W(p) = e^{-τp}/(T²p² + 2ζTp + 1) on the held command, from rest at q0 (0.1 ms steps)."""
+    y, v, out = q0, 0.0, []
+    h = 1e-4
+    for k in range(len(t)):
+        out.append(y)
+        if k + 1 == len(t):
+            break
+        n = max(1, int(round((t[k + 1] - t[k]) / h)))
+        for i in range(n):
+            s = t[k] + i * (t[k + 1] - t[k]) / n - delay
+            u = cmd[max(0, min(len(t) - 1, int(np.searchsorted(t, s, side="right")) - 1))]
+            v += (t[k + 1] - t[k]) / n * ((u - y) / t_c**2 - 2 * zeta * v / t_c)
+            y += (t[k + 1] - t[k]) / n * v
+    return np.array(out)
+
+
 def _num(v, fmt: str = ".2f") -> str:
     return "n/a" if v is None else format(v, fmt)
 
@@ -148,6 +213,17 @@ def main() -> None:
     csv = out / "response_kr30.csv"
     mp.write_response(csv, t, cmd, q)
     ident = identify_cli(exe, csv)
+    # Identified vs measured: each joint's step window.
+    for j, jf in enumerate(ident["joints"]):
+        win = (t >= j * 1.0) & (t < (j + 1) * 1.0)
+        tw = t[win]
+        model = model_response(tw, cmd[win, j], jf["T"], jf["zeta"], jf["delay_s"], q[win, j][0])
+        svg_plot(out / f"identified_a{j + 1}.svg",
+                 [("MuJoCo (measured)", tw, 1e3 * (q[win, j] - q0[j]), "#c0392b"),
+                  (f"identified T={jf['T']:.4f} s, zeta={jf['zeta']:.3f}", tw,
+                   1e3 * (model - q0[j]), "#2471a3"),
+                  ("setpoint", tw, 1e3 * (cmd[win, j] - q0[j]), "#7f8c8d")],
+                 f"A{j + 1}: servo step response", "t [s]", "q - q0 [mrad]")
     t2, c2, q2 = mp.excite(plant, q0, "chirp", 0.005, 2.0)
     chirp = pursuit.identify(t2, c2, q2)
     report["identified_step"] = ident["joints"]
@@ -168,8 +244,14 @@ def main() -> None:
     lam = (f"{{ mode = \"adaptive\", min = {lmin:.4f}, max = {lmax:.4f}, rate = 80.0, "
            f"initial = {lmax:.4f} }}")
     text = paper_scenario(lam, drive)
-    sim = pursuit.run(text).summary
+    sim_run = pursuit.run(text.replace("step = 0.0005", "step = 0.0005\ntrace_every = 0.004"))
+    sim = sim_run.summary
     muj = mujoco_paper(text, 6.0, q_start(text))
+    svg_plot(out / "paper_error.svg",
+             [("MuJoCo KR 30-3", muj["trace"]["t"], muj["trace"]["e_norm"], "#c0392b"),
+              ("drive model (pursuit run)", sim_run.trace["t"], sim_run.trace["e_norm"], "#2471a3")],
+             "The paper's case, recommended λ bounds: tracking error", "t [s]", "|e| [m]",
+             logy=True)
     keys = ["settle_time_s", "rms_error_after_settle_m", "phi_rise_deg", "final_error_m"]
     report["paper_case"] = {"mujoco": muj["summary"], "drive_model": {k: sim[k] for k in keys}}
 
