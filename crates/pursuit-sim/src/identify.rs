@@ -368,121 +368,183 @@ struct Sim {
     free_v: Vec<f64>,
 }
 
-/// The command seen by the drive at time `s` (before the first sample: the first value).
-struct Input<'a> {
-    t: &'a [f64],
-    u: &'a [f64],
-    hold: Hold,
+/// One step of [`walk`].
+enum Event {
+    /// A segment [s0, s1] on which the delayed command is one piece of its hold, from u(s0) to
+    /// u(s1) (deviations from the first command).
+    Segment { s0: f64, s1: f64, ua: f64, ub: f64 },
+    /// The end of a sample interval: record the state.
+    Sample,
 }
 
-impl Input<'_> {
-    /// Value at `s`, given the index `k` with t[k] <= s < t[k+1] (or k = 0 before t[0]).
-    fn at(&self, k: usize, s: f64) -> f64 {
-        if s <= self.t[0] {
-            return self.u[0];
-        }
-        match self.hold {
-            Hold::Zoh => self.u[k],
-            Hold::Linear => {
-                if k + 1 >= self.t.len() {
-                    return self.u[k];
+/// Walk the record: for each sample interval, the segments on which the delayed command is one
+/// piece of its hold (constant for `Zoh`, linear for `Linear`), then the sample.
+/// Before the record the command is its first value. The breakpoints are the command's sample
+/// times shifted by `delay`; one within 1e-9 s of a sample time counts as at it.
+fn walk(t: &[f64], u: &[f64], delay: f64, hold: Hold, mut visit: impl FnMut(Event)) {
+    let n = t.len();
+    let u0 = u[0];
+    // j: the piece in force — None before t[0] + delay (the first value), else the index of
+    // the last command sample at or before s − delay.
+    let mut j: Option<usize> = if delay > 1e-9 { None } else { Some(0) };
+    let value = |j: Option<usize>, s: f64| -> f64 {
+        match j {
+            None => 0.0,
+            Some(j) => match hold {
+                Hold::Zoh => u[j] - u0,
+                Hold::Linear if j + 1 < n => {
+                    let w = ((s - delay - t[j]) / (t[j + 1] - t[j])).clamp(0.0, 1.0);
+                    u[j] + w * (u[j + 1] - u[j]) - u0
                 }
-                let w = (s - self.t[k]) / (self.t[k + 1] - self.t[k]);
-                self.u[k] + w * (self.u[k + 1] - self.u[k])
+                Hold::Linear => u[j] - u0,
+            },
+        }
+    };
+    let next = |j: Option<usize>| -> f64 {
+        match j {
+            None => t[0] + delay,
+            Some(j) if j + 1 < n => t[j + 1] + delay,
+            Some(_) => f64::INFINITY,
+        }
+    };
+    let advance = |j: Option<usize>| Some(j.map_or(0, |j| j + 1));
+    for i in 1..n {
+        let (mut s, end) = (t[i - 1], t[i]);
+        loop {
+            let b = next(j);
+            if b < end - 1e-9 {
+                if b > s {
+                    let (ua, ub) = (value(j, s), value(j, b));
+                    visit(Event::Segment {
+                        s0: s,
+                        s1: b,
+                        ua,
+                        ub,
+                    });
+                    s = b;
+                }
+                j = advance(j);
+            } else {
+                let (ua, ub) = (value(j, s), value(j, end));
+                visit(Event::Segment {
+                    s0: s,
+                    s1: end,
+                    ua,
+                    ub,
+                });
+                if b <= end + 1e-9 {
+                    j = advance(j);
+                }
+                break;
             }
         }
+        visit(Event::Sample);
     }
 }
 
-fn deriv(d: Drive, x: [f64; 6], u: f64) -> [f64; 6] {
-    let a = 1.0 / (d.t * d.t);
-    let b = 2.0 * d.zeta / d.t;
-    [
-        x[1],
-        a * (u - x[0]) - b * x[1],
-        x[3],
-        -a * x[2] - b * x[3],
-        x[5],
-        -a * x[4] - b * x[5],
-    ]
+/// e^{Ah} of the drive A = [[0, 1], [−ω², −2ζω]] (ω = 1/T), closed form: e^{−ζωh}·(c·I +
+/// s·(A + ζωI)) with c, s the cosine/sine (cosh/sinh) of the damped frequency; by series near
+/// ζ = 1; the overdamped branch as differences of decaying exponentials (no overflow).
+fn expm(d: Drive, h: f64) -> [[f64; 2]; 2] {
+    let w = 1.0 / d.t;
+    let zw = d.zeta * w;
+    let m2 = w * w * (d.zeta * d.zeta - 1.0); // μ²: > 0 overdamped, < 0 underdamped
+    let x = m2 * h * h;
+    let (ec, es) = if x.abs() < 1e-3 {
+        // c = Σ x^k/(2k)!, s = h Σ x^k/(2k+1)!
+        let c = 1.0 + x / 2.0 * (1.0 + x / 12.0 * (1.0 + x / 30.0));
+        let sn = h * (1.0 + x / 6.0 * (1.0 + x / 20.0 * (1.0 + x / 42.0)));
+        let e = (-zw * h).exp();
+        (e * c, e * sn)
+    } else if m2 < 0.0 {
+        let wd = (-m2).sqrt();
+        let e = (-zw * h).exp();
+        (e * (wd * h).cos(), e * (wd * h).sin() / wd)
+    } else {
+        let mu = m2.sqrt();
+        let (p, q) = (((mu - zw) * h).exp(), ((-mu - zw) * h).exp());
+        (0.5 * (p + q), 0.5 * (p - q) / mu)
+    };
+    [[ec + es * zw, es], [-es * w * w, ec - es * zw]]
 }
 
-/// Simulate the drive on `t` with the command `u` delayed by `delay` [s].
+/// Simulate the drive on `t` with the command `u` delayed by `delay` [s], exactly: on each
+/// segment the command is a ramp a + b·(s − s0) (b = 0 for `Zoh`), whose particular solution
+/// is y = u − 2ζT·b, ẏ = b; the rest decays by e^{Ah}.
 fn simulate(d: Drive, t: &[f64], u: &[f64], delay: f64, hold: Hold) -> Sim {
-    simulate_with(d, t, u, delay, hold, 0.15)
-}
-
-/// `simulate` with sub-steps of `frac` / (the fastest pole's rate).
-fn simulate_with(d: Drive, t: &[f64], u: &[f64], delay: f64, hold: Hold, frac: f64) -> Sim {
-    let input = Input { t, u, hold };
     let n = t.len();
+    let u0 = u[0];
     let mut sim = Sim {
         forced: Vec::with_capacity(n),
         free_y: Vec::with_capacity(n),
         free_v: Vec::with_capacity(n),
     };
-    // The forced state starts at rest at the first command (the command before the record is
-    // taken as its first value), expressed as a deviation: y = u0 + x.
-    let u0 = u[0];
-    let mut x = [0.0, 0.0, 1.0, 0.0, 0.0, 1.0];
-    let push = |sim: &mut Sim, x: &[f64; 6]| {
-        sim.forced.push(u0 + x[0]);
-        sim.free_y.push(x[2]);
-        sim.free_v.push(x[4]);
-    };
-    push(&mut sim, &x);
-    // The fastest pole: max(1/T, 2ζ/T) (the fast real pole of an overdamped drive ≈ 2ζ/T).
-    let rate = (1.0 / d.t).max(2.0 * d.zeta / d.t);
-    let hmax = frac / rate;
-    // k: the input sample in force at the current (shifted) time s − delay.
-    let mut k = 0usize;
-    for i in 1..n {
-        let (mut s, end) = (t[i - 1], t[i]);
-        while s < end {
-            // Advance k to the sample in force at s − delay.
-            while k + 1 < n && t[k + 1] <= s - delay + 1e-15 {
-                k += 1;
+    // forced: (y − u0, ẏ) from rest; free: the columns (y, ẏ) from y(0) = 1 and from ẏ(0) = 1.
+    let mut f = [0.0f64; 2];
+    let mut g = [[1.0f64, 0.0], [0.0, 1.0]];
+    sim.forced.push(u0);
+    sim.free_y.push(1.0);
+    sim.free_v.push(0.0);
+    let two_zt = 2.0 * d.zeta * d.t;
+    walk(t, u, delay, hold, |ev| match ev {
+        Event::Segment { s0, s1, ua, ub } => {
+            let h = s1 - s0;
+            let e = expm(d, h);
+            let slope = if h > 0.0 { (ub - ua) / h } else { 0.0 };
+            let z0 = [f[0] - (ua - two_zt * slope), f[1] - slope];
+            f = [
+                ub - two_zt * slope + e[0][0] * z0[0] + e[0][1] * z0[1],
+                slope + e[1][0] * z0[0] + e[1][1] * z0[1],
+            ];
+            for c in 0..2 {
+                let (y, v) = (g[0][c], g[1][c]);
+                g[0][c] = e[0][0] * y + e[0][1] * v;
+                g[1][c] = e[1][0] * y + e[1][1] * v;
             }
-            // The next breakpoint of the delayed input, or the sample time.
-            let mut seg_end = end;
-            if k + 1 < n {
-                let b = t[k + 1] + delay;
-                if b > s + 1e-15 && b < seg_end {
-                    seg_end = b;
-                }
-            }
-            let len = seg_end - s;
-            let m = (len / hmax).ceil().max(1.0) as usize;
-            let h = len / m as f64;
-            let kk = k;
-            let uf = |tau: f64| input.at(kk, tau - delay) - u0;
-            for j in 0..m {
-                let s0 = s + j as f64 * h;
-                let k1 = deriv(d, x, uf(s0));
-                let x2 = axpy(&x, &k1, 0.5 * h);
-                let um = uf(s0 + 0.5 * h);
-                let k2 = deriv(d, x2, um);
-                let x3 = axpy(&x, &k2, 0.5 * h);
-                let k3 = deriv(d, x3, um);
-                let x4 = axpy(&x, &k3, h);
-                let k4 = deriv(d, x4, uf(s0 + h));
-                for c in 0..6 {
-                    x[c] += h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c]);
-                }
-            }
-            s = seg_end;
         }
-        push(&mut sim, &x);
-    }
+        Event::Sample => {
+            sim.forced.push(u0 + f[0]);
+            sim.free_y.push(g[0][0]);
+            sim.free_v.push(g[0][1]);
+        }
+    });
     sim
 }
 
-fn axpy(x: &[f64; 6], k: &[f64; 6], h: f64) -> [f64; 6] {
-    let mut o = *x;
-    for c in 0..6 {
-        o[c] += h * k[c];
-    }
-    o
+fn deriv(d: Drive, x: [f64; 2], u: f64) -> [f64; 2] {
+    [x[1], (u - x[0]) / (d.t * d.t) - 2.0 * d.zeta / d.t * x[1]]
+}
+
+/// The forced response by RK4 with sub-steps of `frac` / (the fastest pole's rate): an
+/// integrator independent of `simulate`'s closed form, for synthetic test data.
+fn simulate_rk4(d: Drive, t: &[f64], u: &[f64], delay: f64, hold: Hold, frac: f64) -> Vec<f64> {
+    let u0 = u[0];
+    let rate = (1.0 / d.t).max(2.0 * d.zeta / d.t);
+    let hmax = frac / rate;
+    let mut x = [0.0f64; 2];
+    let mut out = Vec::with_capacity(t.len());
+    out.push(u0);
+    walk(t, u, delay, hold, |ev| match ev {
+        Event::Segment { s0, s1, ua, ub } => {
+            let len = s1 - s0;
+            let m = (len / hmax).ceil().max(1.0) as usize;
+            let h = len / m as f64;
+            let uf = |s: f64| ua + (ub - ua) * ((s - s0) / len.max(1e-300));
+            let at = |x: [f64; 2], k: [f64; 2], c: f64| [x[0] + c * k[0], x[1] + c * k[1]];
+            for k in 0..m {
+                let a = s0 + k as f64 * h;
+                let k1 = deriv(d, x, uf(a));
+                let k2 = deriv(d, at(x, k1, 0.5 * h), uf(a + 0.5 * h));
+                let k3 = deriv(d, at(x, k2, 0.5 * h), uf(a + 0.5 * h));
+                let k4 = deriv(d, at(x, k3, h), uf(a + h));
+                for c in 0..2 {
+                    x[c] += h / 6.0 * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c]);
+                }
+            }
+        }
+        Event::Sample => out.push(u0 + x[0]),
+    });
+    out
 }
 
 /// The output-error residuals for (T, ζ, delay): the linear parameters (initial position,
@@ -842,9 +904,8 @@ pub fn synthesize(
 ) -> Vec<f64> {
     use rand::{RngExt, SeedableRng};
     let d = Drive { t: t_const, zeta };
-    // Finer than the fit's own sub-steps, so the test is not the fit's integrator against itself.
-    let sim = simulate_with(d, t, cmd, delay, Hold::Zoh, 0.01);
-    let y = sim.forced;
+    // RK4, not the fit's closed form: the test is not the fit's own integrator against itself.
+    let y = simulate_rk4(d, t, cmd, delay, Hold::Zoh, 0.01);
     let n = y.len() as f64;
     let mean = y.iter().sum::<f64>() / n;
     let rms = (y.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n).sqrt();
@@ -898,6 +959,32 @@ mod tests {
             .map(|&s| 0.1 * (2.0 * std::f64::consts::PI * (0.5 * s + 3.0 * s * s)).sin())
             .collect();
         check(&t, &cmd, 0.018, 0.7, 5, 2);
+    }
+
+    #[test]
+    fn closed_form_matches_fine_rk4_on_uneven_samples_with_delay() {
+        // Uneven grid; a delay that is not a multiple of any step; under-, critically and
+        // over-damped; both holds.
+        let t: Vec<f64> = (0..300)
+            .map(|i| i as f64 * 0.004 + 0.0013 * ((i * 7 % 5) as f64))
+            .collect();
+        let u: Vec<f64> = t
+            .iter()
+            .map(|&s| (9.0 * s).sin() + (s > 0.3) as u8 as f64)
+            .collect();
+        for (tc, z) in [(0.03, 0.3), (0.02, 1.0), (0.02, 1.0 + 1e-6), (0.05, 2.5)] {
+            for hold in [Hold::Zoh, Hold::Linear] {
+                let d = Drive { t: tc, zeta: z };
+                let exact = simulate(d, &t, &u, 0.0107, hold).forced;
+                let rk4 = simulate_rk4(d, &t, &u, 0.0107, hold, 0.005);
+                let err = exact
+                    .iter()
+                    .zip(&rk4)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(err < 1e-8, "T {tc} zeta {z} {hold:?}: {err}");
+            }
+        }
     }
 
     #[test]
