@@ -1,7 +1,7 @@
 """MuJoCo in the loop (docs/physics.md): identify the KR 30-3's servos from a response, tune λ
 from the identified model, run the paper's case on MuJoCo next to pursuit's drive-model
 simulation, find the λ at which MuJoCo's loop starts to oscillate, and a 6-D pose case on the
-UR5. Writes OUT/response_kr30.csv, OUT/report.md, OUT/summary.json and the plots (SVG):
+UR5 and the KR 30-3's six axes. Writes OUT/response_kr30.csv, OUT/report.md, OUT/summary.json and the plots (SVG):
 paper_error.svg (|e| on MuJoCo vs the drive model), identified_a1..a3.svg (identified vs
 measured servo response); default OUT = out/mujoco.
 
@@ -92,12 +92,12 @@ def oscillation_grows(res: dict, omega: float, h: float) -> bool:
     return not (r_last < 1e-5 or r_last < r_prev)
 
 
-def ur5_pose_case(duration: float = 4.0) -> dict:
-    """6-D pose task on the UR5: the tool pursues a frame moving on a line and turning about
-    the base z axis at 0.2 rad/s, starting 5 cm and 0.1 rad off."""
-    plant = mp.Plant.ur5()
-    robot = pursuit.Robot.load(str(mp.MODELS / "ur5.urdf"), tip="tool0")
-    q0 = np.array(mp.UR5_Q_TUNE)
+def pose_case(plant: "mp.Plant", robot: "pursuit.Robot", q0, duration: float = 4.0,
+              speed: float = 0.08) -> dict:
+    """6-D pose task: the tool pursues a frame moving on a line along the base y axis at
+    ``speed`` and turning about the base z axis at 0.2 rad/s, starting 5 cm (along x) and
+    0.1 rad off; λ = 8 fixed, 4 ms."""
+    q0 = np.asarray(q0, float)
     pose0, _, _ = robot.kinematics(q0)
     p0, r0 = pose0[:3, 3].copy(), pose0[:3, :3].copy()
     w = 0.2
@@ -108,8 +108,8 @@ def ur5_pose_case(duration: float = 4.0) -> dict:
 
     def target(t):
         return {
-            "position": p0 + np.array([0.05, 0.0, 0.0]) + np.array([0.0, 0.08 * t, 0.0]),
-            "velocity": np.array([0.0, 0.08, 0.0]),
+            "position": p0 + np.array([0.05, speed * t, 0.0]),
+            "velocity": np.array([0.0, speed, 0.0]),
             "acceleration": np.zeros(3),
             "orientation": rz(0.1 + w * t) @ r0,
             "angular_velocity": np.array([0.0, 0.0, w]),
@@ -118,13 +118,26 @@ def ur5_pose_case(duration: float = 4.0) -> dict:
 
     c = pursuit.Controller(robot, lam=8.0, xi=0.8, task="pose", period=0.004, q0=q0)
     res = mp.pursue(plant, robot, c, target, q0, duration, pose=True)
-    # orientation error at the end
     tg = target(duration)
     pose, _, _ = robot.kinematics(plant.q)
     rel = tg["orientation"] @ pose[:3, :3].T
     res["summary"]["orientation_final_error_rad"] = float(
         math.acos(max(-1.0, min(1.0, (np.trace(rel) - 1) / 2))))
     return res
+
+
+def ur5_pose_case(duration: float = 4.0) -> dict:
+    """The pose case on the UR5 (from :data:`mp.UR5_Q_TUNE`)."""
+    robot = pursuit.Robot.load(str(mp.MODELS / "ur5.urdf"), tip="tool0")
+    return pose_case(mp.Plant.ur5(), robot, mp.UR5_Q_TUNE, duration)
+
+
+def kr30_pose_case(duration: float = 4.0) -> dict:
+    """The pose case on the KR 30-3's six axes (tool0), from (0, −80°, 100°, 0, 40°, 0), the
+    frame moving at 0.2 m/s."""
+    q0 = np.radians([0.0, -80.0, 100.0, 0.0, 40.0, 0.0])
+    return pose_case(mp.Plant.kr30_3(transport=False), pursuit.Robot.load("kr30-3"), q0,
+                     duration, speed=0.2)
 
 
 def svg_plot(path: pathlib.Path, series, title: str, xlabel: str, ylabel: str,
@@ -301,8 +314,9 @@ def main() -> None:
         "runs": [{"lambda": l, "grows": g} for l, g in sweep],
     }
 
-    # 4. A 6-D pose case on the UR5.
+    # 4. A 6-D pose case on the UR5 and on the KR 30-3's six axes.
     report["ur5_pose_case"] = ur5_pose_case()["summary"]
+    report["kr30_pose_case"] = kr30_pose_case()["summary"]
 
     (out / "summary.json").write_text(json.dumps(report, indent=2) + "\n")
     lines = ["# MuJoCo in the loop", "", "## Identified servos (KR 30-3, A1..A3, steps)", "",
@@ -328,17 +342,17 @@ def main() -> None:
               + ", ".join(f"{j['name']} T {j['T']:.4f} ζ {j['zeta']:.3f}" for j in track["joints"]),
               f"predicted from the slowest coupled servo mode (T {mt:.4f}, ζ {mz:.3f}) "
               f"{crit_modal:.2f} ({_num(lo_['error_pct_coupled_mode'], '+.1f')} %)",
-              "", "## UR5 6-D pose case", "",
-              "| settle [s] | RMS after [mm] | φ rise [deg] | final [mm] | final angle [rad] | peak torque / limit |",
-              "|---|---|---|---|---|---|",
-              "| {} | {} | {:.1f} | {:.3f} | {:.2e} | {:.2f} |".format(
-                  _num(report["ur5_pose_case"]["settle_time_s"], ".3f"),
-                  _num(None if report["ur5_pose_case"]["rms_error_after_settle_m"] is None
-                       else 1e3 * report["ur5_pose_case"]["rms_error_after_settle_m"], ".3f"),
-                  report["ur5_pose_case"]["phi_rise_deg"],
-                  1e3 * report["ur5_pose_case"]["final_error_m"],
-                  report["ur5_pose_case"]["orientation_final_error_rad"],
-                  report["ur5_pose_case"]["max_torque_fraction"])]
+              "", "## 6-D pose cases", "",
+              "| robot | settle [s] | RMS after [mm] | φ rise [deg] | final [mm] | final angle [rad] | peak torque / limit |",
+              "|---|---|---|---|---|---|---|"]
+    for name, key in (("UR5", "ur5_pose_case"), ("KR 30-3 (six axes)", "kr30_pose_case")):
+        c = report[key]
+        lines.append("| {} | {} | {} | {:.1f} | {:.3f} | {:.2e} | {:.2f} |".format(
+            name, _num(c["settle_time_s"], ".3f"),
+            _num(None if c["rms_error_after_settle_m"] is None
+                 else 1e3 * c["rms_error_after_settle_m"], ".3f"),
+            c["phi_rise_deg"], 1e3 * c["final_error_m"], c["orientation_final_error_rad"],
+            c["max_torque_fraction"]))
     (out / "report.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -85,16 +85,18 @@ step = 0.0005
     assert s["max_torque_fraction"] <= 1.0 + 1e-9
 
 
-def test_ur5_pose_case_converges():
-    import sys
+@pytest.mark.parametrize("case", ["ur5_pose_case", "kr30_pose_case"])
+def test_pose_cases_converge(case):
     import pathlib
+    import sys
 
     sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "examples"))
     import mujoco_study
 
-    s = mujoco_study.ur5_pose_case(duration=1.5)["summary"]
+    s = getattr(mujoco_study, case)(duration=1.5)["summary"]
     assert s["final_error_m"] < 1e-3, s
     assert s["orientation_final_error_rad"] < 1e-2, s
+    assert s["max_torque_fraction"] <= 1.0 + 1e-9, s
 
 
 def test_coupled_servo_modes_are_slower_than_each_joint_alone():

@@ -11,8 +11,8 @@
 //!
 //! **Method.** The command is held between samples (`Hold::Zoh`, what a position servo sees of
 //! a setpoint stream) or interpolated linearly (`Hold::Linear`). For each candidate delay τ on a
-//! grid of the median sample step, the model is simulated on the data's grid (RK4, sub-steps
-//! resolving the drive's fastest pole, the delayed command's breakpoints as step boundaries)
+//! grid of the median sample step, the model is simulated on the data's grid in closed form
+//! (per piece of the delayed command: the ramp's particular solution plus e^{Ah} of the rest)
 //! and T, ζ fitted by Levenberg–Marquardt on the output error (in ln T, ln ζ, from a coarse
 //! grid); the initial position and velocity and a constant output offset (a sag, a start-pose
 //! offset) enter linearly and are solved exactly at every evaluation (variable projection). The
