@@ -240,12 +240,12 @@ def pursue(plant: Plant, robot: Robot, controller: Controller, target: Target,
         torque_frac = max(torque_frac,
                           float(np.max(np.abs(plant.data.actuator_force) / limits)))
     ts_a, es_a = np.array(ts), np.array(es)
-    settle = None if last_above is None else last_above + h
-    if last_above is None:
-        settle = 0.0
-    if settle is not None and settle > ts_a[-1]:
-        settle = None
-    after = es_a[ts_a >= settle] if settle is not None else np.array([])
+    # As pursuit run's summary: the last sample at or above the threshold (0 if none); none if
+    # the run ends above it; the RMS over the samples after it.
+    settle = None if es_a[-1] >= settle_threshold else (last_above or 0.0)
+    after = es_a[ts_a > settle] if settle is not None else np.array([])
+    if settle == 0.0 and last_above is None:
+        after = es_a
     return {
         "trace": {"t": ts_a, "e_norm": es_a, "q": np.array(qs),
                   "e_joint": np.array(ejs) if ejs else None, "lambda": np.array(lams),
