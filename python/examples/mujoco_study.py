@@ -240,6 +240,9 @@ def main() -> None:
     t2, c2, q2 = mp.excite(plant, q0, "chirp", 0.005, 2.0)
     chirp = pursuit.identify(t2, c2, q2)
     report["identified_step"] = ident["joints"]
+    ur5 = mp.Plant.ur5()
+    tu, cu, qu = mp.excite(ur5, mp.UR5_Q_TUNE, "step", 0.01, 1.0)
+    report["identified_ur5_step"] = pursuit.identify(tu, cu, qu)["joints"]
     report["identified_chirp"] = chirp["joints"]
     drive = ident["drive"]
     tune = pursuit.tune(drive["T"], drive["zeta"], xi=0.8, period=0.004, delay=0,
@@ -324,6 +327,9 @@ def main() -> None:
     for a, b in zip(ident["joints"], chirp["joints"]):
         lines.append(f"| {a['name']} | {a['T']:.4f} | {a['zeta']:.3f} | {a['delay_s']:.3f} | "
                      f"{a['fit_rms']:.2e} | {b['T']:.4f} | {b['zeta']:.3f} |")
+    lines.append("")
+    lines.append("UR5, the same steps: " + ", ".join(
+        f"{j['name']} T {j['T']:.4f} ζ {j['zeta']:.3f}" for j in report["identified_ur5_step"]))
     lines += ["", f"Slowest: T = {drive['T']:.4f} s, ζ = {drive['zeta']:.3f}; tune (4 ms, position "
               f"hold, delay 0): λcrit = {lam_crit:.2f}, recommended [{lmin:.2f}, {lmax:.2f}]", "",
               "## Paper's case, recommended bounds", "", "| | settle [s] | RMS after [mm] | φ rise [deg] |",

@@ -395,7 +395,6 @@ fn identify(
             .collect(),
         cmd: (0..joints).map(|j| col(&cmd, j)).collect(),
         q: (0..joints).map(|j| col(&q, j)).collect(),
-        lines: (2..t.len() + 2).collect(),
         names,
         t,
         rsi_log: false,

@@ -98,7 +98,7 @@ fn steps_are_recovered_and_the_slowest_joint_is_the_drive() {
     let v = identify_json(&p);
     check(&v, &truth, dt);
     assert_eq!(v["drive"]["model"], "servo2");
-    assert_eq!(v["governing_joint"], "q3");
+    assert_eq!(v["slowest_joint"], "q3");
     let tt = v["drive"]["T"].as_f64().unwrap();
     assert!((tt / 0.05 - 1.0).abs() < 0.05);
     // --joints picks columns; a joint that is not in the file is refused.

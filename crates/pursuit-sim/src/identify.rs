@@ -83,8 +83,6 @@ pub struct Response {
     pub cmd: Vec<Vec<f64>>,
     /// Measured positions, per joint.
     pub q: Vec<Vec<f64>>,
-    /// Lines of the samples in the file (1-based), for errors.
-    pub lines: Vec<usize>,
     /// Header of each joint's command and measured column: (index 1-based, name).
     pub columns: Vec<((usize, String), (usize, String))>,
     /// True for a `pursuit rsi --log` file (degrees converted to rad).
@@ -272,7 +270,6 @@ pub fn parse_response(text: &str, file: &str) -> Result<Response, IdentifyError>
         t: Vec::new(),
         cmd: vec![Vec::new(); n],
         q: vec![Vec::new(); n],
-        lines: Vec::new(),
         columns,
         rsi_log,
     };
@@ -326,7 +323,6 @@ pub fn parse_response(text: &str, file: &str) -> Result<Response, IdentifyError>
             }
         }
         out.t.push(t);
-        out.lines.push(line);
         let meas: Vec<f64> = q_cols.iter().map(|&c| num(c)).collect::<Result<_, _>>()?;
         let mut cmds: Vec<f64> = cmd_cols.iter().map(|&c| num(c)).collect::<Result<_, _>>()?;
         if rsi_log {
@@ -839,7 +835,7 @@ pub fn report_json(file: &str, fits: &[JointFit]) -> serde_json::Value {
         "file": file,
         "joints": joints,
         "drive": s.map(|s| json!({"model": "servo2", "T": s.t, "zeta": s.zeta})),
-        "governing_joint": s.map(|s| s.name.clone()),
+        "slowest_joint": s.map(|s| s.name.clone()),
         "delay_s": s.map(|s| s.delay_s),
     })
 }
