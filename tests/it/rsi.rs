@@ -1405,6 +1405,82 @@ mod live {
         assert!(rms < 0.05, "{rms}");
     }
 
+    /// `pursuit identify` reads a `pursuit rsi --log` directly: from the pursuit's own motion it
+    /// recovers the simulated robot's servo (T, ζ) and the cycle between a reply and its use.
+    #[test]
+    fn identify_recovers_the_servo_from_an_rsi_log() {
+        let dir = temp_dir("identify");
+        let path = scenario_path();
+        let scenario = Scenario::from_file(&path).unwrap();
+        let log = dir.join("log.csv");
+        let (mut server, addr, server_err) = spawn_server(&[
+            "--robot",
+            "kr30-3",
+            "--scenario",
+            path.to_str().unwrap(),
+            "--log",
+            log.to_str().unwrap(),
+        ]);
+        let sim = rsi_sim(
+            &addr,
+            &scenario,
+            &[
+                "--no-pacing",
+                "--duration",
+                "3",
+                "--T",
+                "0.03",
+                "--zeta",
+                "0.6",
+            ],
+        )
+        .stderr(Stdio::null())
+        .status()
+        .expect("runs pursuit rsi-sim");
+        assert!(sim.success());
+        let status = wait(&mut server, "pursuit rsi");
+        let err = server_err.join().unwrap();
+        assert!(status.success(), "{err}");
+        // A6 does not move in a position task that holds the wrist: refused by name, then left
+        // out.
+        let out = Command::new(bin())
+            .args(["identify", log.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let msg = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{msg}");
+        assert!(
+            msg.contains("joint 6 (columns 15 ak6, 9 a6): no excitation"),
+            "{msg}"
+        );
+        let out = Command::new(bin())
+            .args([
+                "identify",
+                log.to_str().unwrap(),
+                "--joints",
+                "1,2,3",
+                "--json",
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        for j in v["joints"].as_array().unwrap() {
+            let (t, z, d) = (
+                j["T"].as_f64().unwrap(),
+                j["zeta"].as_f64().unwrap(),
+                j["delay_s"].as_f64().unwrap(),
+            );
+            assert!((t / 0.03 - 1.0).abs() < 0.05, "{v}");
+            assert!((z / 0.6 - 1.0).abs() < 0.05, "{v}");
+            assert!((d - 0.004).abs() < 1e-9, "one cycle: {v}");
+        }
+    }
+
     /// The reply's names follow the options (dialect, SENTYPE, correction element); a robot
     /// configured for other names accepts no reply and stops RSI after 100 cycles, as a real
     /// controller with `Timeout = 100` would.
