@@ -59,7 +59,10 @@ def load_ur5(t: float = 0.03, zeta: float = 0.6) -> "mujoco.MjModel":
     names = [j.name for j in spec.joints]
     for j, arm, damp in zip(spec.joints, _UR5_ARMATURE, _UR5_DAMPING):
         j.armature = arm
-        j.damping = np.array([damp, 0.0, 0.0])  # MuJoCo 4: [linear, ...] coefficients
+        if np.ndim(j.damping) == 0:  # MuJoCo 3: a number; 4: coefficients, linear first
+            j.damping = damp
+        else:
+            j.damping = np.array([damp] + [0.0] * (len(j.damping) - 1))
         j.actgravcomp = True
     for b in spec.bodies:
         if b.name != "world":
