@@ -852,7 +852,7 @@ pub fn report_toml(file: &str, fits: &[JointFit]) -> String {
     }
     if let Some(s) = slowest(fits) {
         o += &format!(
-            "# the slowest joint ({}) governs; its delay {:.4} s goes to [controller] delay (ticks)\n\
+            "# the slowest joint ({}, largest T); its delay {:.4} s belongs to [controller] delay (ticks)\n\
              [drive]\nmodel = \"servo2\"\nT = {:.6}\nzeta = {:.6}\n",
             s.name, s.delay_s, s.t, s.zeta
         );
