@@ -8,6 +8,7 @@ mod cli;
 mod common;
 mod estimation;
 mod golden;
+mod identify;
 mod kinematics;
 mod pose;
 mod replay;
