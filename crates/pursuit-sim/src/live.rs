@@ -27,7 +27,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use nalgebra::{Quaternion, Rotation3, UnitQuaternion, Vector3};
 use pursuit_core::control::controller::{
-    ControllerParams, PhiOn, ProgramState, PursuitController, TickOutput, TickStatus,
+    ControllerParams, PhiOn, PursuitController, TickOutput, TickStatus,
 };
 use pursuit_core::control::drive::DriveParams;
 use pursuit_core::control::lambda::LambdaPolicy;
@@ -37,6 +37,7 @@ use pursuit_core::control::tracking::{
     DEFAULT_STOP_DECEL,
 };
 use pursuit_core::estimator::{Counters, EstimatorParams, Measurement};
+use pursuit_core::plant::{DelayLine, DrivePlant, Plant, ProgramSegment};
 use pursuit_core::{forward_kinematics, Data, Model, MAX_DOF};
 use serde::{Deserialize, Serialize};
 
@@ -44,6 +45,9 @@ use crate::measured::REST_SPEED;
 use crate::measurement::{MeasurementParams, MeasurementStream};
 use crate::scenario::{Hold, Mode, Scenario};
 use crate::target_law::TargetLaw;
+
+/// The longest simulated measurement delay of `live`'s robot simulator `[ticks]`.
+const MAX_LIVE_DELAY: usize = 15;
 
 /// How the `t` of a measurement line maps to the loop's clock.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -560,94 +564,6 @@ enum OutMsg {
     Stats(TimingStats),
 }
 
-/// The simulated drives: the discrete mode of the simulator over one period.
-struct RobotSim {
-    drive: DriveParams,
-    n: usize,
-    y: [f64; MAX_DOF],
-    yd: [f64; MAX_DOF],
-    substeps: usize,
-    hs: f64,
-}
-
-impl RobotSim {
-    fn new(cfg: &LiveConfig) -> RobotSim {
-        let n = cfg.model.nq();
-        let substeps = (cfg.period / cfg.step).ceil().max(1.0) as usize;
-        let mut y = [0.0; MAX_DOF];
-        let mut yd = [0.0; MAX_DOF];
-        y[..n].copy_from_slice(&cfg.q0[..n]);
-        yd[..n].copy_from_slice(&cfg.qd0[..n]);
-        RobotSim {
-            drive: cfg.drive,
-            n,
-            y,
-            yd,
-            substeps,
-            hs: cfg.period / substeps as f64,
-        }
-    }
-
-    /// Advance over one period from the program `before` with the tick's output.
-    fn step(&mut self, before: &ProgramState, out: &TickOutput, hold: Hold) {
-        let n = self.n;
-        let DriveParams::Servo2(s) = self.drive else {
-            self.y = out.q_program;
-            self.yd = out.qd_program;
-            return;
-        };
-        let u_at = |tau: f64| -> [f64; MAX_DOF] {
-            let mut u = [0.0; MAX_DOF];
-            for i in 0..n {
-                u[i] = match hold {
-                    Hold::Acceleration => {
-                        before.q[i] + before.qd[i] * tau + 0.5 * out.qdd[i] * tau * tau
-                    }
-                    Hold::Position => out.q_program[i],
-                };
-            }
-            u
-        };
-        let f = |y: &[f64; MAX_DOF], yd: &[f64; MAX_DOF], tau: f64| {
-            let u = u_at(tau);
-            let mut a = [0.0; MAX_DOF];
-            for i in 0..n {
-                let (t, z) = (s[i].t, s[i].zeta);
-                a[i] = (u[i] - y[i] - 2.0 * z * t * yd[i]) / (t * t);
-            }
-            (*yd, a)
-        };
-        let hs = self.hs;
-        for k in 0..self.substeps {
-            let tau0 = k as f64 * hs;
-            let add = |y: &[f64; MAX_DOF], d: &[f64; MAX_DOF], h: f64| {
-                let mut o = *y;
-                for i in 0..n {
-                    o[i] += h * d[i];
-                }
-                o
-            };
-            let (y0, v0) = (self.y, self.yd);
-            let k1 = f(&y0, &v0, tau0);
-            let k2 = f(
-                &add(&y0, &k1.0, 0.5 * hs),
-                &add(&v0, &k1.1, 0.5 * hs),
-                tau0 + 0.5 * hs,
-            );
-            let k3 = f(
-                &add(&y0, &k2.0, 0.5 * hs),
-                &add(&v0, &k2.1, 0.5 * hs),
-                tau0 + 0.5 * hs,
-            );
-            let k4 = f(&add(&y0, &k3.0, hs), &add(&v0, &k3.1, hs), tau0 + hs);
-            for i in 0..n {
-                self.y[i] += hs / 6.0 * (k1.0[i] + 2.0 * k2.0[i] + 2.0 * k3.0[i] + k4.0[i]);
-                self.yd[i] += hs / 6.0 * (k1.1[i] + 2.0 * k2.1[i] + 2.0 * k3.1[i] + k4.1[i]);
-            }
-        }
-    }
-}
-
 /// UNIX time now `[s]`.
 pub fn unix_now() -> f64 {
     SystemTime::now()
@@ -677,9 +593,9 @@ impl Live {
                 "initial state: expected {n} joint values"
             )));
         }
-        if cfg.delay > 15 {
+        if cfg.delay > MAX_LIVE_DELAY {
             return Err(LiveError::Config(format!(
-                "delay of {} ticks exceeds the supported 15",
+                "delay of {} ticks exceeds the supported {MAX_LIVE_DELAY}",
                 cfg.delay
             )));
         }
@@ -869,9 +785,9 @@ pub struct LiveCore<'c> {
     tracker: Tracker<'c>,
     cs: pursuit_core::control::controller::ControllerState,
     ts: pursuit_core::control::tracking::TrackingState,
-    robot: RobotSim,
+    robot: DrivePlant,
     fk: Data,
-    line: [([f64; MAX_DOF], [f64; MAX_DOF]); 16],
+    line: DelayLine<([f64; MAX_DOF], [f64; MAX_DOF]), { MAX_LIVE_DELAY + 2 }>,
     k: u64,
     stop_requested: bool,
     stop_since: Option<f64>,
@@ -901,12 +817,14 @@ pub struct LiveTick {
 impl<'c> LiveCore<'c> {
     /// Set up for `cfg` (validated by [`Live::bind`] or here).
     pub fn new(cfg: &'c LiveConfig) -> Result<LiveCore<'c>, LiveError> {
-        if cfg.delay > 15 {
+        let n = cfg.model.nq();
+        let robot = DrivePlant::new(cfg.drive, n, &cfg.q0, &cfg.qd0, cfg.step);
+        let Some(line) = DelayLine::new(cfg.delay, robot.measure()) else {
             return Err(LiveError::Config(format!(
-                "delay of {} ticks exceeds the supported 15",
+                "delay of {} ticks exceeds the supported {MAX_LIVE_DELAY}",
                 cfg.delay
             )));
-        }
+        };
         let ctrl = PursuitController::new(&cfg.model, cfg.controller);
         let tracker =
             Tracker::new(ctrl, cfg.tracking).map_err(|e| LiveError::Config(e.to_string()))?;
@@ -914,8 +832,6 @@ impl<'c> LiveCore<'c> {
         let ts = tracker
             .init(&cs)
             .map_err(|e| LiveError::Config(e.to_string()))?;
-        let robot = RobotSim::new(cfg);
-        let line = [(robot.y, robot.yd); 16];
         Ok(LiveCore {
             cfg,
             tracker,
@@ -962,10 +878,9 @@ impl<'c> LiveCore<'c> {
             self.request_stop();
         }
         // The measured joint state.
-        let cap = cfg.delay + 1;
         let (mq, mqd) = if cfg.robot_sim {
-            self.line[(k as usize) % cap] = (self.robot.y, self.robot.yd);
-            self.line[((k as usize) + 1) % cap]
+            self.line.push(self.robot.measure());
+            self.line.get(cfg.delay)
         } else {
             (self.cs.program.q, self.cs.program.qd)
         };
@@ -978,7 +893,19 @@ impl<'c> LiveCore<'c> {
             self.request_stop();
         }
         if cfg.robot_sim {
-            self.robot.step(&before, &tick.out, cfg.hold);
+            let segment = match cfg.hold {
+                Hold::Acceleration => ProgramSegment::Acceleration {
+                    q: before.q,
+                    qd: before.qd,
+                    qdd: tick.out.qdd,
+                },
+                Hold::Position => ProgramSegment::Position {
+                    q: tick.out.q_program,
+                    qd: tick.out.qd_program,
+                },
+            };
+            // The drive model only fails on non-finite values, which the tick has refused.
+            let _ = self.robot.advance(&segment, h);
         }
         // End: stopped and at rest (or the stop took too long).
         let mut done = matches!(tick.phase, Phase::Stopped(_)) && self.at_rest();
@@ -1013,7 +940,10 @@ impl<'c> LiveCore<'c> {
     pub fn at_rest(&self) -> bool {
         let n = self.cfg.model.nq();
         self.cs.program.qd[..n].iter().all(|&v| v == 0.0)
-            && (!self.cfg.robot_sim || self.robot.yd[..n].iter().all(|v| v.abs() < REST_SPEED))
+            && (!self.cfg.robot_sim
+                || self.robot.measure().1[..n]
+                    .iter()
+                    .all(|v| v.abs() < REST_SPEED))
     }
 
     /// Why the robot is stopping or stopped (`"target_lost"`, `"requested"`), if it is.
