@@ -23,6 +23,7 @@ use super::write::write_rob;
 use super::{Element, RsiError, TagNames, DEFAULT_DECIMALS};
 use crate::control::drive::{DriveParams, DriveState};
 use crate::model::MAX_DOF;
+use crate::plant::DelayLine;
 
 /// How late replies add up to a stop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -177,7 +178,7 @@ pub struct RobotControllerSim {
     ipoc: u64,
     correction_deg: [f64; 6],
     /// Corrections received in the last `pipeline_delay + 1` cycles (ring, by cycle count).
-    pipeline: [[f64; 6]; MAX_PIPELINE_DELAY as usize + 1],
+    pipeline: DelayLine<[f64; 6], { MAX_PIPELINE_DELAY as usize + 2 }>,
     /// The correction the setpoint uses this cycle.
     applied_deg: [f64; 6],
     pending: Option<[f64; 6]>,
@@ -210,6 +211,11 @@ impl RobotControllerSim {
                 what: "window must be finite and contain 0; start pose and offset finite",
             });
         }
+        let Some(pipeline) = DelayLine::new(cfg.pipeline_delay as usize, [0.0; 6]) else {
+            return Err(RsiError::BadConfig {
+                what: "pipeline_delay must be at most 7 and drive_substeps positive",
+            });
+        };
         let mut drive = DriveState::default();
         for i in 0..6 {
             drive.y[i] = cfg.start_deg[i].to_radians();
@@ -219,7 +225,7 @@ impl RobotControllerSim {
             drive,
             ipoc: cfg.ipoc_start,
             correction_deg: [0.0; 6],
-            pipeline: [[0.0; 6]; MAX_PIPELINE_DELAY as usize + 1],
+            pipeline,
             applied_deg: [0.0; 6],
             pending: None,
             reply: SenFrame::default(),
@@ -321,10 +327,8 @@ impl RobotControllerSim {
             }
         }
         // The pipeline: what was received `pipeline_delay` cycles ago drives this cycle.
-        let cap = self.cfg.pipeline_delay as usize + 1;
-        let slot = (self.stats.cycles % cap as u64) as usize;
-        self.pipeline[slot] = self.correction_deg;
-        self.applied_deg = self.pipeline[(slot + 1) % cap];
+        self.pipeline.push(self.correction_deg);
+        self.applied_deg = self.pipeline.get(self.cfg.pipeline_delay as usize);
         let setpoint = self.setpoint_rad();
         // Joints beyond the sixth (unused) hold where they are.
         let mut u = self.drive.y;
