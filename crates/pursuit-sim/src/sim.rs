@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use nalgebra::{Rotation3, Vector3};
 use pursuit_core::control::controller::{
-    accelerate, ControllerState, ProgramLimits, PursuitController, TickInput, TickStatus,
+    accelerate, ControllerState, ProgramLimits, PursuitController, Shaping, TickInput, TickStatus,
 };
 use pursuit_core::control::drive::{DriveParams, DriveState};
 use pursuit_core::control::lambda::{angle_between, LambdaTuner};
@@ -502,13 +502,15 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                     &mut law_state,
                     &p,
                     lambda,
-                    ctrl.params.limits.as_ref().map(|l| ProgramLimits {
-                        limits: l,
-                        q: &pq,
-                        qd: &pqd,
-                        dt: h,
-                    }),
-                    ctrl.ramp_scale(t),
+                    Shaping {
+                        limits: ctrl.params.limits.as_ref().map(|l| ProgramLimits {
+                            limits: l,
+                            q: &pq,
+                            qd: &pqd,
+                            dt: h,
+                        }),
+                        ramp: ctrl.ramp_scale(t),
+                    },
                 )
                 .map_err(|e| e.to_string())?;
                 let (qdd, saturated, out) = (acc.qdd, acc.saturation.is_some(), acc.law);

@@ -207,6 +207,16 @@ pub struct ProgramLimits<'a> {
     pub dt: f64,
 }
 
+/// What shapes the law's acceleration in [`accelerate`]: the limits of the program and the
+/// approach ramp.
+#[derive(Debug, Clone, Copy)]
+pub struct Shaping<'a> {
+    /// The joint limits and the program state they are enforced for (`None`: unlimited).
+    pub limits: Option<ProgramLimits<'a>>,
+    /// The approach ramp's scale of the task demand now (1: none).
+    pub ramp: f64,
+}
+
 /// What [`accelerate`] returns.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Accelerated {
@@ -229,9 +239,9 @@ pub fn accelerate(
     state: &mut LawState,
     p: &Prepared,
     lambda: f64,
-    limits: Option<ProgramLimits>,
-    ramp: f64,
+    shaping: Shaping,
 ) -> Result<Accelerated, LawError> {
+    let Shaping { limits, ramp } = shaping;
     let out = finish(law, model, data, state, p, lambda)?;
     let n = model.nq();
     // The approach ramp (`ramp` < 1) scales the task part (the drift part is the arm's own
@@ -379,13 +389,15 @@ impl<'m> PursuitController<'m> {
                     &mut state.law,
                     &p,
                     t.lambda,
-                    self.params.limits.as_ref().map(|l| ProgramLimits {
-                        limits: l,
-                        q: &state.program.q,
-                        qd: &state.program.qd,
-                        dt,
-                    }),
-                    self.ramp_scale(state.elapsed),
+                    Shaping {
+                        limits: self.params.limits.as_ref().map(|l| ProgramLimits {
+                            limits: l,
+                            q: &state.program.q,
+                            qd: &state.program.qd,
+                            dt,
+                        }),
+                        ramp: self.ramp_scale(state.elapsed),
+                    },
                 )
                 .map(|o| (o, t))
             });
