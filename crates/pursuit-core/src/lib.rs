@@ -36,6 +36,7 @@
 // Index loops over joints and matrix rows read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
 
+pub mod check;
 pub mod control;
 pub mod estimator;
 pub mod ik;

@@ -7,6 +7,7 @@
 //! measurement that has arrived by `t_now`, in arrival order. See `docs/estimation.md`.
 
 use nalgebra::{Rotation3, Vector3};
+use pursuit_core::check::{self, RangeError};
 use pursuit_core::estimator::Measurement;
 use pursuit_core::math::so3_exp;
 use pursuit_core::TargetState;
@@ -168,20 +169,21 @@ pub enum MeasurementError {
     BadDirection,
 }
 
-fn positive(name: &'static str, value: f64) -> Result<(), MeasurementError> {
-    if value > 0.0 && value.is_finite() {
-        Ok(())
-    } else {
-        Err(MeasurementError::NotPositive { name, value })
+impl RangeError for MeasurementError {
+    fn not_positive(name: &'static str, value: f64) -> Self {
+        MeasurementError::NotPositive { name, value }
+    }
+    fn negative(name: &'static str, value: f64) -> Self {
+        MeasurementError::Negative { name, value }
     }
 }
 
+fn positive(name: &'static str, value: f64) -> Result<(), MeasurementError> {
+    check::positive(name, value)
+}
+
 fn non_negative(name: &'static str, value: f64) -> Result<(), MeasurementError> {
-    if value >= 0.0 && value.is_finite() {
-        Ok(())
-    } else {
-        Err(MeasurementError::Negative { name, value })
-    }
+    check::non_negative(name, value)
 }
 
 fn finite(name: &'static str, value: f64) -> Result<(), MeasurementError> {

@@ -31,6 +31,7 @@
 //! A measurement not newer than the filter time (out of order, duplicate) is rejected and
 //! counted as [`UpdateOutcome::Stale`]; replaying it would need a measurement history.
 
+use crate::check::{self, RangeError};
 use crate::math::{so3_exp, so3_log, so3_renormalize};
 use crate::target::TargetState;
 use nalgebra::{Matrix3, Rotation3, Vector3};
@@ -221,20 +222,21 @@ pub enum EstimatorError {
     BadDirection,
 }
 
-fn positive(name: &'static str, value: f64) -> Result<(), EstimatorError> {
-    if value > 0.0 && value.is_finite() {
-        Ok(())
-    } else {
-        Err(EstimatorError::NotPositive { name, value })
+impl RangeError for EstimatorError {
+    fn not_positive(name: &'static str, value: f64) -> Self {
+        EstimatorError::NotPositive { name, value }
+    }
+    fn negative(name: &'static str, value: f64) -> Self {
+        EstimatorError::Negative { name, value }
     }
 }
 
+fn positive(name: &'static str, value: f64) -> Result<(), EstimatorError> {
+    check::positive(name, value)
+}
+
 fn non_negative(name: &'static str, value: f64) -> Result<(), EstimatorError> {
-    if value >= 0.0 && value.is_finite() {
-        Ok(())
-    } else {
-        Err(EstimatorError::Negative { name, value })
-    }
+    check::non_negative(name, value)
 }
 
 /// Tuning of the constant-acceleration Kalman filter. Defaults: a 30 Hz camera with 1 mm
