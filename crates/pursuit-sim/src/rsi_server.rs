@@ -28,6 +28,7 @@
 use pursuit_core::control::controller::{
     ControllerState, PursuitController, TickInput, TickStatus,
 };
+use pursuit_core::control::stop::StopRamp;
 use pursuit_core::rsi::{
     DatagramBuf, Incoming, RsiError, RsiSession, SessionConfig, SessionStats, TagNames,
 };
@@ -96,8 +97,8 @@ enum Phase {
     Waiting,
     /// Pursuing the target.
     Tracking,
-    /// Ramping the program velocity to zero (per-joint deceleration `[rad/s²]`).
-    Stopping { decel: [f64; 6] },
+    /// Ramping the program velocity to zero.
+    Stopping { ramp: StopRamp },
     /// Holding the program position.
     Holding,
 }
@@ -638,8 +639,8 @@ impl<'s> RsiServer<'s> {
             }
             Phase::Stopping { .. } => {}
         }
-        if let Phase::Stopping { decel } = self.phase {
-            self.ramp(&decel, dt, t);
+        if let Phase::Stopping { ramp } = self.phase {
+            self.ramp(&ramp, dt, t);
         }
         self.command(t);
     }
@@ -653,43 +654,22 @@ impl<'s> RsiServer<'s> {
         if v[..6].iter().any(|x| !x.is_finite()) {
             v[..6].fill(0.0);
         }
-        // Stop time of the joint that needs longest; every joint decelerates to stop then.
-        let mut t_stop: f64 = 0.0;
-        for i in 0..6 {
-            t_stop = t_stop.max(v[i].abs() / self.stop_decel[i]);
-        }
-        if t_stop > 0.0 {
-            let mut decel = [0.0; 6];
-            for i in 0..6 {
-                decel[i] = v[i].abs() / t_stop;
-            }
-            self.phase = Phase::Stopping { decel };
+        // Every joint decelerates to arrive at rest together (the one stop ramp of the project).
+        if v[..6].iter().any(|&x| x != 0.0) {
+            let mut limit = [1.0; MAX_DOF];
+            limit[..6].copy_from_slice(&self.stop_decel);
+            self.phase = Phase::Stopping {
+                ramp: StopRamp::plan(v, &limit, 6),
+            };
         } else {
             self.phase = Phase::Holding;
             self.stopped_at = Some(t);
         }
     }
 
-    fn ramp(&mut self, decel: &[f64; 6], dt: f64, t: f64) {
-        let p = &mut self.state.program;
-        let mut moving = false;
-        for i in 0..6 {
-            let v = p.qd[i];
-            let dv = decel[i] * dt;
-            if v.abs() <= dv || decel[i] == 0.0 {
-                // Stops within this step: the exact remaining distance v²/2a.
-                if decel[i] > 0.0 {
-                    p.q[i] += v * v.abs() / (2.0 * decel[i]);
-                }
-                p.qd[i] = 0.0;
-            } else {
-                let v_new = v - v.signum() * dv;
-                p.q[i] += 0.5 * (v + v_new) * dt;
-                p.qd[i] = v_new;
-                moving = true;
-            }
-        }
-        if !moving {
+    fn ramp(&mut self, ramp: &StopRamp, dt: f64, t: f64) {
+        ramp.step(&mut self.state.program, 6, dt);
+        if StopRamp::done(&self.state.program, 6) {
             self.phase = Phase::Holding;
             self.stopped_at = Some(t);
         }

@@ -8,4 +8,5 @@ pub mod drive;
 pub mod lambda;
 pub mod law;
 pub mod limits;
+pub mod stop;
 pub mod tracking;

@@ -42,6 +42,7 @@ use nalgebra::Vector3;
 
 use super::baseline::{self, BaselineParams};
 use super::controller::{ControllerState, PursuitController, TickInput, TickOutput, TickStatus};
+use super::stop::StopRamp;
 use crate::estimator::{
     BeltTracker, Estimate, Estimator, EstimatorError, EstimatorParams, Measurement, TrackStatus,
     UpdateOutcome,
@@ -148,8 +149,8 @@ pub struct TrackingState {
     blend: Option<Blend>,
     latest: Option<Measurement>,
     phase: Phase,
-    /// Per-joint deceleration of the current stop ramp `[rad/s²]`.
-    ramp: [f64; MAX_DOF],
+    /// The current stop ramp.
+    ramp: StopRamp,
     template: TickOutput,
     /// Time the target was declared lost `[s]`.
     pub target_lost_at: Option<f64>,
@@ -274,7 +275,9 @@ impl<'m> Tracker<'m> {
             blend: None,
             latest: None,
             phase: Phase::Waiting,
-            ramp: [0.0; MAX_DOF],
+            ramp: StopRamp {
+                decel: [0.0; MAX_DOF],
+            },
             template,
             target_lost_at: None,
             stopped_at: None,
@@ -349,17 +352,7 @@ impl<'m> Tracker<'m> {
     /// Time-synchronised deceleration rates from the current program velocity.
     fn plan_ramp(&self, st: &mut TrackingState, cs: &ControllerState) {
         let n = self.controller.model.nq();
-        let mut t_stop: f64 = 0.0;
-        for i in 0..n {
-            t_stop = t_stop.max(cs.program.qd[i].abs() / self.params.stop_decel[i]);
-        }
-        for i in 0..n {
-            st.ramp[i] = if t_stop > 0.0 {
-                cs.program.qd[i].abs() / t_stop
-            } else {
-                self.params.stop_decel[i]
-            };
-        }
+        st.ramp = StopRamp::plan(&cs.program.qd, &self.params.stop_decel, n);
     }
 
     /// The target the law is given at `t` (estimate, blended after a re-acquisition).
@@ -491,26 +484,8 @@ impl<'m> Tracker<'m> {
         let mut out = st.template;
         out.lambda = cs.lambda.lambda;
         out.tuner.lambda = cs.lambda.lambda;
-        let mut qdd = [0.0; MAX_DOF];
-        if dt.is_finite() && dt > 0.0 {
-            for i in 0..n {
-                let v = cs.program.qd[i];
-                let step = st.ramp[i] * dt;
-                qdd[i] = if v.abs() <= step {
-                    -v / dt
-                } else {
-                    -v.signum() * st.ramp[i]
-                };
-            }
-            cs.program.integrate(&qdd, n, dt);
-            for i in 0..n {
-                // Exactly zero once stopped (no rounding residue).
-                if cs.program.qd[i].abs() <= 1e-15 {
-                    cs.program.qd[i] = 0.0;
-                }
-            }
-        }
-        let at_rest = cs.program.qd[..n].iter().all(|&v| v == 0.0);
+        let qdd = st.ramp.step(&mut cs.program, n, dt);
+        let at_rest = StopRamp::done(&cs.program, n);
         if let Phase::Stopping(r) = st.phase {
             if at_rest {
                 st.phase = Phase::Stopped(r);
