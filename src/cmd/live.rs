@@ -12,9 +12,8 @@ use clap::{Args, ValueEnum};
 use pursuit_core::control::baseline::BaselineParams;
 use pursuit_core::control::tracking::{TrackingLaw, TrackingParams};
 use pursuit_core::{ChainSpec, Model};
-use pursuit_sim::live::{
-    format_stats, send, ClockMode, CommandOut, Live, LiveConfig, LiveReport, SendConfig,
-};
+use pursuit_rt::live::{send, Live, SendConfig};
+use pursuit_sim::live::{format_stats, ClockMode, CommandOut, LiveConfig, LiveReport};
 use pursuit_sim::measured::baseline_gain_rule;
 use pursuit_sim::measurement::MeasurementParams;
 use pursuit_sim::scenario::{Scenario, TargetSource};

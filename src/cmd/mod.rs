@@ -265,7 +265,7 @@ pub fn interrupts() -> Result<&'static std::sync::atomic::AtomicU32> {
     Ok(&COUNT)
 }
 
-pub use pursuit_sim::rt::{pin_to_cpu, realtime};
+pub use pursuit_rt::host::{pin_to_cpu, realtime};
 
 /// `--cpu` and `--rt-priority` of a real-time command (`who` names it in the warning): pin to
 /// the CPU (refused: an error), then `SCHED_FIFO` with locked memory (out of range: an error;

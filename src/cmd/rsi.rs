@@ -14,9 +14,9 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use pursuit_core::rsi::{StartSource, TagNames};
 use pursuit_core::{ChainSpec, Model};
-use pursuit_sim::live::{unix_now, MeasurementReceiver};
+use pursuit_rt::live::{unix_now, MeasurementReceiver};
+use pursuit_sim::latency::LatencyHistogram;
 use pursuit_sim::rsi_server::{RsiServer, ServerOptions};
-use pursuit_sim::rt::LatencyHistogram;
 use pursuit_sim::scenario::{Mode, Scenario};
 
 use super::{interrupts, parse_axis_values, realtime_options, write_json};

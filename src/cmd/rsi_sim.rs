@@ -21,7 +21,7 @@ use pursuit_core::rsi::{
     MAX_PIPELINE_DELAY,
 };
 use pursuit_core::{ChainSpec, Model};
-use pursuit_sim::rt::LatencyHistogram;
+use pursuit_sim::latency::LatencyHistogram;
 use serde_json::json;
 
 use super::rsi::{fmt_deg, TagArgs};

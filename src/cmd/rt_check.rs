@@ -1,6 +1,6 @@
 //! `pursuit rt-check`: can this host keep the RSI cycle? Wake-up latency and stalls of a
 //! running real-time thread, measured at the priority and on the CPU the server would use
-//! (see `pursuit_sim::rt`).
+//! (see `pursuit_rt::host`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use anyhow::{bail, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use pursuit_sim::rt::{host_check, CheckParams, HostReport};
+use pursuit_rt::host::{host_check, CheckParams, HostReport};
 
 use super::{pin_to_cpu, realtime, write_json};
 

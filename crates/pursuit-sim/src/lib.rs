@@ -26,6 +26,7 @@
 // Index loops over joints and matrix rows read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
 pub mod identify;
+pub mod latency;
 pub mod live;
 pub mod measured;
 pub mod measurement;
@@ -36,7 +37,7 @@ pub mod plot_locus;
 pub mod plot_sweep;
 pub mod replay;
 pub mod rsi_server;
-pub mod rt;
+
 pub mod scenario;
 pub mod sim;
 pub mod sweep;

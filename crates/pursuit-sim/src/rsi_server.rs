@@ -35,8 +35,8 @@ use pursuit_core::rsi::{
 use pursuit_core::{forward_kinematics, Data, Model, MAX_DOF};
 use serde::Serialize;
 
+use crate::latency::LatencyHistogram;
 use crate::measured::{MeasuredRun, Truth};
-use crate::rt::LatencyHistogram;
 use crate::scenario::{Hold, Mode, Scenario, TargetSource, Velocity};
 
 /// Options of the server beyond the scenario.

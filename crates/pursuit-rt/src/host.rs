@@ -20,6 +20,7 @@
 
 use std::time::Duration;
 
+use pursuit_sim::latency::LatencyHistogram;
 use serde::Serialize;
 
 /// Give the calling thread real-time priority (`SCHED_FIFO` at `priority`, 1..=99) and lock
@@ -171,105 +172,16 @@ impl HostReport {
     }
 }
 
-/// Latencies in 1 µs bins (allocated once), with an exact maximum: the reply latencies of
-/// `pursuit rsi` and `rsi-sim`, the wake-ups and stalls of [`host_check`].
-#[derive(Debug, Clone)]
-pub struct LatencyHistogram {
-    bins: Vec<u32>,
-    overflow: u64,
-    count: u64,
-    max_ns: u64,
-    sum_ns: u128,
-    late: u64,
-    cycle_ns: u64,
-}
-
-impl LatencyHistogram {
-    /// Bins up to `max_us` µs; latencies above `cycle_ns` count as late.
-    pub fn new(max_us: usize, cycle_ns: u64) -> LatencyHistogram {
-        LatencyHistogram {
-            bins: vec![0; max_us.max(1)],
-            overflow: 0,
-            count: 0,
-            max_ns: 0,
-            sum_ns: 0,
-            late: 0,
-            cycle_ns,
-        }
-    }
-
-    /// Record one latency `[ns]` (allocation-free).
-    pub fn record(&mut self, ns: u64) {
-        self.count += 1;
-        self.max_ns = self.max_ns.max(ns);
-        self.sum_ns += u128::from(ns);
-        if ns > self.cycle_ns {
-            self.late += 1;
-        }
-        match self.bins.get_mut((ns / 1000) as usize) {
-            Some(b) => *b = b.saturating_add(1),
-            None => self.overflow += 1,
-        }
-    }
-
-    /// Latencies recorded.
-    pub fn count(&self) -> u64 {
-        self.count
-    }
-
-    /// Latencies longer than the cycle.
-    pub fn late(&self) -> u64 {
-        self.late
-    }
-
-    /// Largest latency `[µs]`.
-    pub fn max_us(&self) -> f64 {
-        self.max_ns as f64 / 1000.0
-    }
-
-    /// Mean latency `[µs]`.
-    pub fn mean_us(&self) -> f64 {
-        if self.count == 0 {
-            return 0.0;
-        }
-        self.sum_ns as f64 / self.count as f64 / 1000.0
-    }
-
-    /// Latencies of at least `ns` (the bin holding `ns` counted whole: conservative by under
-    /// 1 µs; beyond the bins, every overflow).
-    pub fn at_least(&self, ns: u64) -> u64 {
-        let from = ((ns / 1000) as usize).min(self.bins.len());
-        self.bins[from..].iter().map(|&b| u64::from(b)).sum::<u64>() + self.overflow
-    }
-
-    /// The figures of a [`host_check`] phase.
-    fn figures(&self, cycle_ns: u64) -> LatencyFigures {
-        LatencyFigures {
-            samples: self.count(),
-            p50_us: self.quantile_us(0.5),
-            p99_us: self.quantile_us(0.99),
-            p999_us: self.quantile_us(0.999),
-            max_us: self.max_us(),
-            over_tenth_cycle: self.at_least(cycle_ns / 10),
-            over_cycle: self.at_least(cycle_ns),
-        }
-    }
-
-    /// The `p`-quantile (0 < p ≤ 1) `[µs]`: the upper edge of the bin holding it (so never
-    /// below the true value by more than 1 µs), capped at the maximum; 0 when empty.
-    pub fn quantile_us(&self, p: f64) -> f64 {
-        if self.count == 0 {
-            return 0.0;
-        }
-        let rank = ((p.clamp(0.0, 1.0) * self.count as f64).ceil() as u64).max(1);
-        let mut seen = 0u64;
-        for (i, &b) in self.bins.iter().enumerate() {
-            seen += u64::from(b);
-            if seen >= rank {
-                return ((i + 1) as f64).min(self.max_us());
-            }
-        }
-        self.max_us()
+/// The figures of a [`host_check`] phase.
+fn figures(h: &LatencyHistogram, cycle_ns: u64) -> LatencyFigures {
+    LatencyFigures {
+        samples: h.count(),
+        p50_us: h.quantile_us(0.5),
+        p99_us: h.quantile_us(0.99),
+        p999_us: h.quantile_us(0.999),
+        max_us: h.max_us(),
+        over_tenth_cycle: h.at_least(cycle_ns / 10),
+        over_cycle: h.at_least(cycle_ns),
     }
 }
 
@@ -414,10 +326,10 @@ pub fn host_check(
         _ => None,
     };
     let spin_seconds = spun_ns as f64 / 1e9;
-    let stall_figures = stall.figures(cycle_ns);
+    let stall_figures = figures(&stall, cycle_ns);
     Ok(HostReport {
         cycle_ms: params.cycle * 1e3,
-        wake: wake.figures(cycle_ns),
+        wake: figures(&wake, cycle_ns),
         cycle_stalls_per_minute: if spin_seconds > 0.0 {
             stall_figures.over_cycle as f64 * 60.0 / spin_seconds
         } else {
@@ -437,41 +349,6 @@ pub fn host_check(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn histogram_quantiles() {
-        let mut h = LatencyHistogram::new(1000, 4_000_000);
-        for us in 1..=100u64 {
-            h.record(us * 1000 - 500);
-        }
-        assert_eq!(h.count(), 100);
-        assert_eq!(h.quantile_us(0.5), 50.0);
-        assert_eq!(h.quantile_us(0.99), 99.0);
-        assert!((h.max_us() - 99.5).abs() < 1e-9);
-        h.record(5_000_000);
-        assert_eq!(h.late(), 1);
-        assert_eq!(h.max_us(), 5000.0);
-        assert_eq!(h.quantile_us(1.0), 5000.0);
-        assert_eq!(LatencyHistogram::new(10, 1).quantile_us(0.5), 0.0);
-    }
-
-    #[test]
-    fn histogram_quantiles_and_counts() {
-        let mut h = LatencyHistogram::new(20_000, 4_000_000);
-        for us in 1..=100u64 {
-            h.record(us * 1_000 + 500);
-        }
-        h.record(30_000_000); // 30 ms: overflow, exact max
-        assert_eq!(h.count(), 101);
-        assert_eq!(h.quantile_us(0.5), 52.0); // upper edge of the 51.5 µs bucket
-        assert_eq!(h.quantile_us(1.0), 30_000.0);
-        assert_eq!(h.at_least(4_000_000), 1);
-        assert_eq!(h.at_least(50_000), 52); // 50.5 … 100.5 µs and the 30 ms one
-        let f = h.figures(4_000_000);
-        assert_eq!(f.over_cycle, 1);
-        assert_eq!(f.over_tenth_cycle, 1);
-        assert_eq!(f.max_us, 30_000.0);
-    }
 
     #[test]
     fn short_check_reports_sane_figures() {
