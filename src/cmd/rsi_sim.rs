@@ -22,7 +22,7 @@ use pursuit_core::rsi::{
 };
 use pursuit_core::{ChainSpec, Model};
 use pursuit_sim::latency::LatencyHistogram;
-use serde_json::json;
+use serde::Serialize;
 
 use super::rsi::{fmt_deg, TagArgs};
 use super::{interrupts, parse_axis_values, parse_values, realtime_options, write_json};
@@ -127,6 +127,26 @@ pub struct RsiSimArgs {
 }
 
 pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
+    let cfg = sim_config(&a)?;
+    let mut sim = RobotControllerSim::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (socket, target) = connect(&a)?;
+    let mut trace = open_trace(&a)?;
+    let interrupts = interrupts()?;
+    realtime_options("pursuit rsi-sim", a.cpu, a.rt_priority)?;
+    eprintln!(
+        "pursuit rsi-sim: sending to udp {target} every {} ms from [{}] deg",
+        a.cycle_ms,
+        fmt_deg(&cfg.start_deg)
+    );
+    let figures = exchange(&a, &mut sim, &socket, trace.as_mut(), interrupts)?;
+    if let Some(mut w) = trace {
+        w.flush()?;
+    }
+    report(&a, &sim, &figures)
+}
+
+/// The robot controller the options describe, validated.
+fn sim_config(a: &RsiSimArgs) -> Result<SimConfig> {
     let robot = Model::load(&a.robot, &ChainSpec::default())
         .with_context(|| format!("--robot {}", a.robot))?;
     if robot.nq() != 6 {
@@ -188,7 +208,6 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
         bail!("--window-deg: values must be positive");
     }
     let actual_offset_deg = parse_axis_values(&a.actual_offset_deg, "--actual-offset-deg")?;
-    let cycle = Duration::from_millis(a.cycle_ms);
     let cfg = SimConfig {
         actual_offset_deg,
         tags: a.tags.names()?,
@@ -209,7 +228,11 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
         ipoc_step: a.ipoc_step,
         ..SimConfig::default()
     };
-    let mut sim = RobotControllerSim::new(cfg).map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(cfg)
+}
+
+/// The UDP socket, connected to the server.
+fn connect(a: &RsiSimArgs) -> Result<(UdpSocket, SocketAddr)> {
     let target: SocketAddr = a
         .connect
         .to_socket_addrs()
@@ -225,7 +248,12 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
     socket
         .connect(target)
         .with_context(|| format!("--connect {}", a.connect))?;
-    let mut trace = match &a.trace {
+    Ok((socket, target))
+}
+
+/// The `--trace` file, header written.
+fn open_trace(a: &RsiSimArgs) -> Result<Option<BufWriter<File>>> {
+    Ok(match &a.trace {
         Some(p) => {
             let f = File::create(p).with_context(|| format!("--trace {}", p.display()))?;
             let mut w = BufWriter::with_capacity(1 << 16, f);
@@ -233,19 +261,37 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
             Some(w)
         }
         None => None,
-    };
-    let interrupts = interrupts()?;
-    realtime_options("pursuit rsi-sim", a.cpu, a.rt_priority)?;
+    })
+}
+
+/// What the exchange measured on this side.
+struct Figures {
+    /// Lateness of our own sends against the ideal deadline.
+    lateness: LatencyHistogram,
+    /// The robot-side round trip of accepted replies.
+    rtt: LatencyHistogram,
+    period_dev_max_ns: u64,
+    send_errors: u64,
+    overruns: u64,
+    interrupted: bool,
+    elapsed: f64,
+}
+
+/// One datagram a cycle to the server, replies taken as the robot controller takes them, until
+/// the duration, an interrupt, or RSI stops.
+fn exchange(
+    a: &RsiSimArgs,
+    sim: &mut RobotControllerSim,
+    socket: &UdpSocket,
+    mut trace: Option<&mut BufWriter<File>>,
+    interrupts: &std::sync::atomic::AtomicU32,
+) -> Result<Figures> {
+    let cycle = Duration::from_millis(a.cycle_ms);
+    let ipoc_start = sim.config().ipoc_start;
     let cycles_max = a
         .duration
         .map(|d| (d * 1000.0 / a.cycle_ms as f64).round() as u64);
     let spin = Duration::from_micros(a.spin_us);
-    eprintln!(
-        "pursuit rsi-sim: sending to udp {target} every {} ms from [{}] deg",
-        a.cycle_ms,
-        fmt_deg(&start_deg)
-    );
-
     let (mut rob, mut buf) = (DatagramBuf::<2048>::new(), [0u8; 65536]);
     // Lateness of our own sends against the ideal deadline, and the robot-side round trip.
     let mut lateness = LatencyHistogram::new(50_000, u64::MAX);
@@ -301,7 +347,7 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
         prev_send = Some(sent_at);
         if let Some(w) = trace.as_mut() {
             let d = sim.actual_deg();
-            let t = (sim.ipoc() - cfg.ipoc_start) as f64 * 1e-3;
+            let t = (sim.ipoc() - ipoc_start) as f64 * 1e-3;
             let unix = std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
                 .map_or(0.0, |d| d.as_secs_f64());
@@ -317,9 +363,9 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
         // gets that much more time, up to a cycle, and the schedule shifts (an overrun).
         if a.lockstep {
             await_reply(
-                &socket,
+                socket,
                 &mut buf,
-                &mut sim,
+                sim,
                 sent_at,
                 Duration::from_millis(a.reply_timeout_ms),
                 |rtt_ns| rtt.record(rtt_ns),
@@ -341,7 +387,7 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
             } else {
                 end - spin
             };
-            let got = recv_within(&socket, &mut buf, wake.saturating_duration_since(now));
+            let got = recv_within(socket, &mut buf, wake.saturating_duration_since(now));
             let overslept = Instant::now().saturating_duration_since(wake);
             match got {
                 Some(Ok(n)) => {
@@ -370,15 +416,53 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
             break;
         }
     }
-    if let Some(mut w) = trace {
-        w.flush()?;
-    }
+    Ok(Figures {
+        lateness,
+        rtt,
+        period_dev_max_ns,
+        send_errors,
+        overruns,
+        interrupted,
+        elapsed: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// The `--stats-json` report.
+#[derive(Serialize)]
+struct Stats {
+    cycles: u64,
+    accepted: u64,
+    missing_replies: u64,
+    late_replies: u64,
+    malformed_replies: u64,
+    duplicate_replies: u64,
+    type_mismatch: u64,
+    window_clamped: u64,
+    stopped_after_late: Option<u64>,
+    interrupted: bool,
+    lockstep: bool,
+    send_errors: u64,
+    elapsed_s: f64,
+    send_lateness_p50_us: f64,
+    send_lateness_p99_us: f64,
+    send_lateness_max_us: f64,
+    period_jitter_max_us: f64,
+    overruns: u64,
+    round_trip_p50_us: f64,
+    round_trip_p99_us: f64,
+    round_trip_max_us: f64,
+    final_deg: [f64; 6],
+}
+
+/// The closing line on stderr, `--stats-json`, and the exit code (1 if RSI stopped).
+fn report(a: &RsiSimArgs, sim: &RobotControllerSim, f: &Figures) -> Result<ExitCode> {
+    let (lateness, rtt, overruns, interrupted, elapsed) =
+        (&f.lateness, &f.rtt, f.overruns, f.interrupted, f.elapsed);
     let s = *sim.stats();
     let stopped = match sim.status() {
         SimStatus::Running => None,
         SimStatus::Stopped(StopReason::LateReplies { count }) => Some(count),
     };
-    let elapsed = t0.elapsed().as_secs_f64();
     eprintln!(
         "pursuit rsi-sim: {} cycles in {elapsed:.3} s, {} accepted, {} missing, {} late, {} \
          malformed; send lateness p99 {:.0} us, max {:.0} us ({overruns} overruns); round trip \
@@ -400,31 +484,31 @@ pub fn run(a: RsiSimArgs) -> Result<ExitCode> {
         }
     );
     if let Some(path) = &a.stats_json {
-        let v = json!({
-            "cycles": s.cycles,
-            "accepted": s.accepted,
-            "missing_replies": s.late_total,
-            "late_replies": s.stale,
-            "malformed_replies": s.malformed,
-            "duplicate_replies": s.duplicates,
-            "type_mismatch": s.type_mismatch,
-            "window_clamped": s.window_clamped,
-            "stopped_after_late": stopped,
-            "interrupted": interrupted,
-            "lockstep": a.lockstep,
-            "send_errors": send_errors,
-            "elapsed_s": elapsed,
-            "send_lateness_p50_us": lateness.quantile_us(0.5),
-            "send_lateness_p99_us": lateness.quantile_us(0.99),
-            "send_lateness_max_us": lateness.max_us(),
-            "period_jitter_max_us": period_dev_max_ns as f64 / 1000.0,
-            "overruns": overruns,
-            "round_trip_p50_us": rtt.quantile_us(0.5),
-            "round_trip_p99_us": rtt.quantile_us(0.99),
-            "round_trip_max_us": rtt.max_us(),
-            "final_deg": sim.actual_deg(),
-        });
-        write_json(path, &v)?;
+        let v = Stats {
+            cycles: s.cycles,
+            accepted: s.accepted,
+            missing_replies: s.late_total,
+            late_replies: s.stale,
+            malformed_replies: s.malformed,
+            duplicate_replies: s.duplicates,
+            type_mismatch: s.type_mismatch,
+            window_clamped: s.window_clamped,
+            stopped_after_late: stopped,
+            interrupted,
+            lockstep: a.lockstep,
+            send_errors: f.send_errors,
+            elapsed_s: elapsed,
+            send_lateness_p50_us: lateness.quantile_us(0.5),
+            send_lateness_p99_us: lateness.quantile_us(0.99),
+            send_lateness_max_us: lateness.max_us(),
+            period_jitter_max_us: f.period_dev_max_ns as f64 / 1000.0,
+            overruns,
+            round_trip_p50_us: rtt.quantile_us(0.5),
+            round_trip_p99_us: rtt.quantile_us(0.99),
+            round_trip_max_us: rtt.max_us(),
+            final_deg: sim.actual_deg(),
+        };
+        write_json(path, &serde_json::to_value(&v)?)?;
     }
     Ok(if stopped.is_some() {
         ExitCode::from(1)
