@@ -10,6 +10,7 @@ use std::sync::Arc;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use pursuit_core::control::baseline::BaselineParams;
+use pursuit_core::control::servo_ff::{ServoFfParams, DEFAULT_SERVO_GAIN};
 use pursuit_core::control::tracking::{TrackingLaw, TrackingParams};
 use pursuit_core::{ChainSpec, Model};
 use pursuit_sim::live::{
@@ -41,6 +42,7 @@ impl ClockArg {
 enum LawArg {
     Pursuit,
     ServoBaseline,
+    ServoFf,
 }
 
 #[derive(Args)]
@@ -147,6 +149,12 @@ pub fn run(a: LiveArgs) -> Result<ExitCode> {
                 gain: baseline_gain_rule(&cfg.controller.lambda),
                 law: cfg.controller.law,
                 limit_velocity: true,
+            })
+        }
+        Some(LawArg::ServoFf) => {
+            cfg.tracking.law = TrackingLaw::ServoFf(ServoFfParams {
+                gain: DEFAULT_SERVO_GAIN,
+                law: cfg.controller.law,
             })
         }
         None => {}

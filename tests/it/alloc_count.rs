@@ -96,3 +96,45 @@ fn controller_tick_allocates_nothing() {
         );
     }
 }
+
+#[test]
+fn servo_ff_tick_allocates_nothing() {
+    use nalgebra::Vector3;
+    use pursuit_core::control::controller::{ControllerParams, ProgramState};
+    use pursuit_core::control::servo_ff::{step, ServoFfInput, ServoFfParams, DEFAULT_SERVO_GAIN};
+    for model in crate::common::example_robots_and_mimic() {
+        let params = ControllerParams::default_for(&model);
+        let sp = ServoFfParams {
+            gain: DEFAULT_SERVO_GAIN,
+            law: params.law,
+        };
+        let limits = params.limits.expect("default limits");
+        let n = model.nq();
+        let q: Vec<f64> = (0..n).map(|i| 0.2 + 0.1 * i as f64).collect();
+        let qd: Vec<f64> = (0..n).map(|i| 0.1 - 0.03 * i as f64).collect();
+        let mut data = pursuit_core::Data::new(&model);
+        let mut program = ProgramState::new(&q, &qd);
+        let mut target = pursuit_core::TargetState::at_rest(Vector3::new(0.5, 0.2, 0.6));
+        target.velocity = Vector3::new(0.1, -0.3, 0.0);
+        target.angular_velocity = Vector3::new(0.0, 0.2, 0.1);
+        let count = allocations_in(|| {
+            for k in 0..1000 {
+                let input = ServoFfInput {
+                    q: &q,
+                    qd: &qd,
+                    target: &target,
+                    // Both paths: with and without the limits block.
+                    limits: (k % 2 == 0).then_some(&limits),
+                    dt: 0.004,
+                };
+                let out = step(&sp, &model, &mut data, &mut program, &input);
+                std::hint::black_box(out.ok());
+            }
+        });
+        assert_eq!(
+            count, 0,
+            "{}: {count} allocations per 1000 ticks",
+            model.name
+        );
+    }
+}

@@ -201,12 +201,59 @@ fn permanent_loss_ends_at_rest_within_limits() {
     assert!(peak_acc <= 2.0 + 1e-9, "stop acceleration {peak_acc}");
 }
 
+/// servo-ff on the same camera estimate as the pursuit law: it tracks, the program and the
+/// actual joints stay inside the model's limits, and the summary carries the effort beside the
+/// error (figures printed for the docs).
+#[test]
+fn servo_ff_on_the_camera_estimate_tracks_within_the_limits() {
+    let (p, _) = simulate(&paper_measured("", CAMERA, 8.0));
+    let (f, rec) = simulate(&paper_measured("law = \"servo-ff\"", CAMERA, 8.0));
+    let (f8, _) = simulate(&paper_measured(
+        "law = \"servo-ff\"\nservo_gain = 8.0",
+        CAMERA,
+        8.0,
+    ));
+    for (name, s) in [
+        ("pursuit", &p),
+        ("servo-ff K=24", &f),
+        ("servo-ff K=8", &f8),
+    ] {
+        eprintln!(
+            "{name}: rms {:.3} mm from 2 s; program accel rms {:.3} / peak {:.3} rad/s², actual accel rms {:.3} / peak {:.3} rad/s², program jerk rms {:.1} rad/s³, time at limit {:.3} s",
+            s.rms_error_after_settle_m.unwrap() * 1e3,
+            s.program_accel_rms_max_rad_s2.unwrap(),
+            s.program_accel_peak_max_rad_s2.unwrap(),
+            s.actual_accel_rms_max_rad_s2.unwrap(),
+            s.actual_accel_peak_max_rad_s2.unwrap(),
+            s.program_jerk_rms_max_rad_s3.unwrap(),
+            s.time_at_limit_s,
+        );
+        assert_eq!(
+            (s.limit_violations, s.actual_limit_violations),
+            (0, 0),
+            "{name}"
+        );
+        assert!(!s.target_lost, "{name}");
+    }
+    // Tracking: the camera's 1 mm noise and 50 ms latency leave a few mm at most.
+    let rms = f.rms_error_after_settle_m.unwrap();
+    assert!(rms < 0.01, "servo-ff rms {rms}");
+    assert!(rec.e.last().unwrap() < &0.01);
+    // Effort beside the error: per joint, and the worst joint is the largest entry.
+    let per_joint = f.program_accel_rms_rad_s2.as_ref().unwrap();
+    assert_eq!(per_joint.len(), 3);
+    let worst = per_joint.iter().map(|v| v.unwrap()).fold(0.0, f64::max);
+    assert_eq!(Some(worst), f.program_accel_rms_max_rad_s2);
+    assert!(f.program_accel_peak_max_rad_s2 >= f.program_accel_rms_max_rad_s2);
+    assert!((f.time_at_limit_s - f.saturated_ticks as f64 * 0.004).abs() < 1e-12);
+}
+
 #[test]
 fn measured_tick_allocates_nothing() {
     use pursuit_core::control::controller::PursuitController;
     use pursuit_sim::measured::MeasuredRun;
     use pursuit_sim::scenario::TargetSource;
-    for law in ["pursuit", "servo-baseline"] {
+    for law in ["pursuit", "servo-baseline", "servo-ff"] {
         let drop = format!("{CAMERA}dropouts = [{{ start = 1.0, duration = 2.0 }}]\n");
         let sc = load(&paper_measured(&format!("law = \"{law}\""), &drop, 4.0));
         let TargetSource::Law(target) = &sc.target;
@@ -249,6 +296,9 @@ fn measured_scenario_errors_name_file_line_and_key() {
         ("cunk.toml", "[conveyor]\nspeed = 0.2\nbelt = 1\n[controller]\nperiod = 0.004\n", "cunk.toml:7: [conveyor] belt: unknown field"),
         ("cmeas.toml", "[measurement]\n[conveyor]\nspeed = 0.2\n[controller]\nperiod = 0.004\n", "cmeas.toml:5: [measurement]: not used with [conveyor]"),
         ("ccont.toml", "[conveyor]\nspeed = 0.2\n", "ccont.toml:5: [conveyor]: needs a discrete controller"),
+        ("sgain.toml", "[controller]\nperiod = 0.004\nlaw = \"servo-ff\"\nservo_gain = -2.0\n", "sgain.toml:8: [controller] servo_gain:"),
+        ("sglaw.toml", "[measurement]\n[controller]\nperiod = 0.004\nservo_gain = 10.0\n", "sglaw.toml:8: [controller] servo_gain: only used with law = \"servo-ff\""),
+        ("sgbase.toml", "[controller]\nperiod = 0.004\nlaw = \"servo-ff\"\nbaseline_gain = 10.0\n", "sgbase.toml:8: [controller] baseline_gain: only used with law = \"servo-baseline\""),
     ];
     for (name, text, needle) in cases {
         let p = dir.join(name);

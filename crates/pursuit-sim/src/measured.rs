@@ -1,5 +1,5 @@
 //! The measured-target mode of the simulator: scenario keys `[measurement]`, `[estimator]`,
-//! `[controller] law / baseline_gain / stop_decel`, their resolution, and the per-tick hook of
+//! `[controller] law / baseline_gain / servo_gain / stop_decel`, their resolution, and the per-tick hook of
 //! the discrete loop (poll the measurement stream up to the tick → estimator → tracker).
 //!
 //! The controller sees only the estimate; the metrics keep using the true target.
@@ -9,6 +9,7 @@ use std::ops::Range;
 use pursuit_core::control::baseline::BaselineParams;
 use pursuit_core::control::controller::{ControllerParams, ControllerState, TickOutput};
 use pursuit_core::control::lambda::LambdaPolicy;
+use pursuit_core::control::servo_ff::ServoFfParams;
 use pursuit_core::control::tracking::{
     Phase, StopReason, Tracker, TrackingLaw, TrackingParams, TrackingState,
     DEFAULT_REACQUIRE_BLEND, DEFAULT_STOP_DECEL,
@@ -48,6 +49,8 @@ pub enum LawKey {
     Pursuit,
     /// The velocity servo baseline.
     ServoBaseline,
+    /// The feed-forward velocity servo.
+    ServoFf,
 }
 
 /// `[estimator]` as written: [`EstimatorConfig`]'s keys plus `reacquire_blend`.
@@ -80,6 +83,8 @@ pub struct ControllerKeys<'a> {
     pub law: Option<&'a Spanned<LawKey>>,
     /// `baseline_gain` `[1/s]`.
     pub baseline_gain: Option<&'a Spanned<f64>>,
+    /// `servo_gain` `[1/s]` (servo-ff).
+    pub servo_gain: Option<&'a Spanned<f64>>,
     /// `stop_decel` `[rad/s²]`.
     pub stop_decel: Option<&'a Spanned<f64>>,
 }
@@ -235,13 +240,14 @@ pub fn resolve(
     {
         for (key, v) in [
             ("baseline_gain", keys.baseline_gain),
+            ("servo_gain", keys.servo_gain),
             ("stop_decel", keys.stop_decel),
         ] {
             if let Some(v) = v {
                 return Err(fail(
                     line_at(text, &v.span()),
                     format!(
-                        "[controller] {key}: only used with [measurement] or law = \"servo-baseline\""
+                        "[controller] {key}: only used with [measurement] or law = \"servo-baseline\" / \"servo-ff\""
                     ),
                 ));
             }
@@ -401,11 +407,24 @@ pub fn resolve(
         "baseline_gain",
         baseline_gain_rule(&controller.lambda),
     )?;
-    if law == LawKey::Pursuit {
+    let servo_gain = positive(
+        keys.servo_gain,
+        "servo_gain",
+        pursuit_core::control::servo_ff::DEFAULT_SERVO_GAIN,
+    )?;
+    if law != LawKey::ServoBaseline {
         if let Some(g) = keys.baseline_gain {
             return Err(fail(
                 line_at(text, &g.span()),
                 "[controller] baseline_gain: only used with law = \"servo-baseline\"".into(),
+            ));
+        }
+    }
+    if law != LawKey::ServoFf {
+        if let Some(g) = keys.servo_gain {
+            return Err(fail(
+                line_at(text, &g.span()),
+                "[controller] servo_gain: only used with law = \"servo-ff\"".into(),
             ));
         }
     }
@@ -415,6 +434,10 @@ pub fn resolve(
             gain,
             law: controller.law,
             limit_velocity: true,
+        }),
+        LawKey::ServoFf => TrackingLaw::ServoFf(ServoFfParams {
+            gain: servo_gain,
+            law: controller.law,
         }),
     };
     Ok(Some(MeasuredSetup {

@@ -115,6 +115,7 @@ const MEASURED_RANGES: &[(&str, &str, f64, f64, bool)] = &[
         true,
     ),
     ("controller", "baseline_gain", 0.0, MAX_LAMBDA, true),
+    ("controller", "servo_gain", 0.0, MAX_LAMBDA, true),
 ];
 
 /// The keys of [`MEASURED_RANGES`] within their ranges, and `[conveyor] direction` of exactly
@@ -309,6 +310,7 @@ struct ControllerSection {
     xi: f64,
     law: Option<Spanned<crate::measured::LawKey>>,
     baseline_gain: Option<Spanned<f64>>,
+    servo_gain: Option<Spanned<f64>>,
     stop_decel: Option<Spanned<f64>>,
     #[serde(default)]
     period: f64,
@@ -359,6 +361,7 @@ impl Default for ControllerSection {
             xi: default_xi(),
             law: None,
             baseline_gain: None,
+            servo_gain: None,
             stop_decel: None,
             period: 0.0,
             delay: 0,
@@ -1503,6 +1506,7 @@ fn resolve(
         crate::measured::ControllerKeys {
             law: c.law.as_ref(),
             baseline_gain: c.baseline_gain.as_ref(),
+            servo_gain: c.servo_gain.as_ref(),
             stop_decel: c.stop_decel.as_ref(),
         },
     )?;

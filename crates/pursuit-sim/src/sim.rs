@@ -145,6 +145,189 @@ pub struct Summary {
     /// λ bounds resolved from `"auto"` by the stability analysis, with λcrit, the damping at
     /// the recommended λmax and the governing joint (`null` if no λ key was `"auto"`).
     pub lambda_bounds: Option<LambdaBounds>,
+    /// Time a joint limit scaled or clamped the demand: `saturated_ticks` × the tick (the
+    /// controller period; continuous mode: the integration step) `[s]`.
+    pub time_at_limit_s: f64,
+    /// RMS program acceleration per joint `[rad/s²]` (m/s² for prismatic joints), over the
+    /// effort window (from `[sim] rms_from` if given, else the whole run); `null` without
+    /// samples.
+    pub program_accel_rms_rad_s2: Option<Vec<Option<f64>>>,
+    /// Largest of `program_accel_rms_rad_s2` `[rad/s²]`.
+    pub program_accel_rms_max_rad_s2: Option<f64>,
+    /// Peak |program acceleration| per joint `[rad/s²]`.
+    pub program_accel_peak_rad_s2: Option<Vec<Option<f64>>>,
+    /// Largest of `program_accel_peak_rad_s2` `[rad/s²]`.
+    pub program_accel_peak_max_rad_s2: Option<f64>,
+    /// RMS program jerk per joint: consecutive ticks' accelerations differenced `[rad/s³]`.
+    pub program_jerk_rms_rad_s3: Option<Vec<Option<f64>>>,
+    /// Largest of `program_jerk_rms_rad_s3` `[rad/s³]`.
+    pub program_jerk_rms_max_rad_s3: Option<f64>,
+    /// Peak |program jerk| per joint `[rad/s³]`.
+    pub program_jerk_peak_rad_s3: Option<Vec<Option<f64>>>,
+    /// Largest of `program_jerk_peak_rad_s3` `[rad/s³]`.
+    pub program_jerk_peak_max_rad_s3: Option<f64>,
+    /// RMS actual joint acceleration per joint: the plant's velocities at the ticks differenced
+    /// (backward, over one tick) `[rad/s²]`.
+    pub actual_accel_rms_rad_s2: Option<Vec<Option<f64>>>,
+    /// Largest of `actual_accel_rms_rad_s2` `[rad/s²]`.
+    pub actual_accel_rms_max_rad_s2: Option<f64>,
+    /// Peak |actual acceleration| per joint `[rad/s²]`.
+    pub actual_accel_peak_rad_s2: Option<Vec<Option<f64>>>,
+    /// Largest of `actual_accel_peak_rad_s2` `[rad/s²]`.
+    pub actual_accel_peak_max_rad_s2: Option<f64>,
+    /// RMS actual joint jerk per joint: the differenced accelerations differenced again
+    /// `[rad/s³]`.
+    pub actual_jerk_rms_rad_s3: Option<Vec<Option<f64>>>,
+    /// Largest of `actual_jerk_rms_rad_s3` `[rad/s³]`.
+    pub actual_jerk_rms_max_rad_s3: Option<f64>,
+    /// Peak |actual jerk| per joint `[rad/s³]`.
+    pub actual_jerk_peak_rad_s3: Option<Vec<Option<f64>>>,
+    /// Largest of `actual_jerk_peak_rad_s3` `[rad/s³]`.
+    pub actual_jerk_peak_max_rad_s3: Option<f64>,
+}
+
+/// RMS and peak of |x| per joint over a window of samples.
+#[derive(Debug, Clone, Copy, Default)]
+struct JointStat {
+    sum_sq: [f64; MAX_DOF],
+    peak: [f64; MAX_DOF],
+    count: u64,
+}
+
+impl JointStat {
+    fn add(&mut self, x: &[f64]) {
+        for (i, &v) in x.iter().enumerate().take(MAX_DOF) {
+            self.sum_sq[i] += v * v;
+            // NaN propagates into the peak (and is reported as null).
+            self.peak[i] = if v.is_nan() {
+                f64::NAN
+            } else {
+                self.peak[i].max(v.abs())
+            };
+        }
+        self.count += 1;
+    }
+
+    /// (RMS per joint, worst RMS, peak per joint, worst peak) of the first `n` joints.
+    #[allow(clippy::type_complexity)]
+    fn report(
+        &self,
+        n: usize,
+    ) -> (
+        Option<Vec<Option<f64>>>,
+        Option<f64>,
+        Option<Vec<Option<f64>>>,
+        Option<f64>,
+    ) {
+        if self.count == 0 {
+            return (None, None, None, None);
+        }
+        let finite = |v: f64| v.is_finite().then_some(v);
+        let worst = |v: &[f64]| {
+            if v.iter().all(|x| x.is_finite()) {
+                finite(v.iter().fold(0.0f64, |m, &x| m.max(x)))
+            } else {
+                None
+            }
+        };
+        let rms: Vec<f64> = self.sum_sq[..n]
+            .iter()
+            .map(|s| (s / self.count as f64).sqrt())
+            .collect();
+        let peak = &self.peak[..n];
+        (
+            Some(rms.iter().map(|&v| finite(v)).collect()),
+            worst(&rms),
+            Some(peak.iter().map(|&v| finite(v)).collect()),
+            worst(peak),
+        )
+    }
+}
+
+/// Effort of a run: the program's and the actual joints' acceleration and jerk.
+///
+/// Program: the acceleration each tick holds (continuous mode: the law's at each step's
+/// start), its jerk the difference of consecutive ticks over the tick. Actual: the plant's
+/// joint velocities at the ticks (continuous: the steps) differenced backward over one tick,
+/// and those accelerations differenced again for the jerk. The window is `[sim] rms_from` on
+/// (the window of `rms_error_after_settle_m` when given), otherwise the whole run; a sample
+/// counts at the time of its tick.
+struct Effort {
+    from: f64,
+    program_accel: JointStat,
+    program_jerk: JointStat,
+    actual_accel: JointStat,
+    actual_jerk: JointStat,
+    last_qdd: Option<[f64; MAX_DOF]>,
+    last_qd: Option<[f64; MAX_DOF]>,
+    last_accel: Option<[f64; MAX_DOF]>,
+}
+
+impl Effort {
+    fn new(from: Option<f64>) -> Effort {
+        Effort {
+            from: from.unwrap_or(f64::NEG_INFINITY),
+            program_accel: JointStat::default(),
+            program_jerk: JointStat::default(),
+            actual_accel: JointStat::default(),
+            actual_jerk: JointStat::default(),
+            last_qdd: None,
+            last_qd: None,
+            last_accel: None,
+        }
+    }
+
+    fn in_window(&self, t: f64) -> bool {
+        t + 1e-12 >= self.from
+    }
+
+    /// The program acceleration held over the tick `[t, t + dt]`.
+    fn program(&mut self, t: f64, qdd: &[f64], dt: f64) {
+        let mut a = [0.0; MAX_DOF];
+        a[..qdd.len()].copy_from_slice(qdd);
+        let on = self.in_window(t);
+        if on {
+            self.program_accel.add(qdd);
+        }
+        if let Some(prev) = self.last_qdd {
+            if on {
+                let mut j = [0.0; MAX_DOF];
+                for i in 0..qdd.len() {
+                    j[i] = (a[i] - prev[i]) / dt;
+                }
+                self.program_jerk.add(&j[..qdd.len()]);
+            }
+        }
+        self.last_qdd = Some(a);
+    }
+
+    /// The actual joint velocities at `t`, one tick `dt` after the previous call.
+    fn actual(&mut self, t: f64, qd: &[f64], dt: f64) {
+        let n = qd.len();
+        let mut v = [0.0; MAX_DOF];
+        v[..n].copy_from_slice(qd);
+        let on = self.in_window(t);
+        if let Some(prev) = self.last_qd {
+            let mut a = [0.0; MAX_DOF];
+            for i in 0..n {
+                a[i] = (v[i] - prev[i]) / dt;
+            }
+            if on {
+                self.actual_accel.add(&a[..n]);
+            }
+            if let Some(pa) = self.last_accel {
+                if on {
+                    let mut j = [0.0; MAX_DOF];
+                    for i in 0..n {
+                        j[i] = (a[i] - pa[i]) / dt;
+                    }
+                    self.actual_jerk.add(&j[..n]);
+                }
+            }
+            self.last_accel = Some(a);
+        }
+        self.last_qd = Some(v);
+    }
 }
 
 /// What went wrong before a run could start, or a trace write failed.
@@ -421,6 +604,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
     let mut obs_data = Data::new(model);
     let mut metrics = Metrics::new(scenario.settle_threshold);
     metrics.rms_from = scenario.rms_from;
+    let mut effort = Effort::new(scenario.rms_from);
     let mut measured_report = crate::measured::MeasuredReport::default();
     let h = scenario.step;
     sink.begin(model, pose)?;
@@ -569,6 +753,8 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                     &qdd[..n],
                     saturated,
                 );
+                effort.program(t, &qdd[..n], h);
+                effort.actual(t, &actual(&ode).1[..n], h);
                 if let Some(reason) = observe_and_trace(
                     t,
                     &actual(&ode),
@@ -687,6 +873,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                     diverged = Some((reason, t));
                     break;
                 }
+                effort.actual(t, &now.1[..n], period);
                 if k == ticks_total {
                     break;
                 }
@@ -718,6 +905,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                     &out.qdd[..n],
                     out.saturation.is_some(),
                 );
+                effort.program(t, &out.qdd[..n], period);
                 last_status_sigma = out.law.map_or(f64::INFINITY, |l| l.sigma_min);
                 // Plant over [t, t + period].
                 let segment = match hold {
@@ -742,6 +930,14 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
         }
     }
     sink.end()?;
+    let tick = match scenario.mode {
+        Mode::Continuous => h,
+        Mode::Discrete { period, .. } => period,
+    };
+    let (pa_rms, pa_rms_max, pa_peak, pa_peak_max) = effort.program_accel.report(n);
+    let (pj_rms, pj_rms_max, pj_peak, pj_peak_max) = effort.program_jerk.report(n);
+    let (aa_rms, aa_rms_max, aa_peak, aa_peak_max) = effort.actual_accel.report(n);
+    let (aj_rms, aj_rms_max, aj_peak, aj_peak_max) = effort.actual_jerk.report(n);
     let settle_time_s =
         if metrics.settled_once && metrics.final_error < metrics.threshold && diverged.is_none() {
             Some(metrics.last_above.unwrap_or(0.0))
@@ -783,5 +979,22 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
         duration_s: scenario.duration,
         wall_time_s: wall.elapsed().as_secs_f64(),
         lambda_bounds: scenario.lambda_bounds.clone(),
+        time_at_limit_s: metrics.saturated as f64 * tick,
+        program_accel_rms_rad_s2: pa_rms,
+        program_accel_rms_max_rad_s2: pa_rms_max,
+        program_accel_peak_rad_s2: pa_peak,
+        program_accel_peak_max_rad_s2: pa_peak_max,
+        program_jerk_rms_rad_s3: pj_rms,
+        program_jerk_rms_max_rad_s3: pj_rms_max,
+        program_jerk_peak_rad_s3: pj_peak,
+        program_jerk_peak_max_rad_s3: pj_peak_max,
+        actual_accel_rms_rad_s2: aa_rms,
+        actual_accel_rms_max_rad_s2: aa_rms_max,
+        actual_accel_peak_rad_s2: aa_peak,
+        actual_accel_peak_max_rad_s2: aa_peak_max,
+        actual_jerk_rms_rad_s3: aj_rms,
+        actual_jerk_rms_max_rad_s3: aj_rms_max,
+        actual_jerk_peak_rad_s3: aj_peak,
+        actual_jerk_peak_max_rad_s3: aj_peak_max,
     })
 }

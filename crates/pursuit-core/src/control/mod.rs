@@ -8,5 +8,6 @@ pub mod drive;
 pub mod lambda;
 pub mod law;
 pub mod limits;
+pub mod servo_ff;
 pub mod stop;
 pub mod tracking;

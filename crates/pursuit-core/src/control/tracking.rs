@@ -10,7 +10,9 @@
 //!    Ctrl-C) → `Stopping`, then `Stopped` once the program is at rest. A stop is final: the
 //!    robot does not resume by itself after a loss.
 //! 3. **Law**: the pursuit law (5) on the estimate (with its `ṙ_d, r̈_d` feed-forward), or the
-//!    [`baseline`] servo on the latest used measurement (no feed-forward).
+//!    [`baseline`] servo on the latest used measurement (no feed-forward), or the
+//!    [`servo_ff`] feed-forward servo on the same (blended) estimate as the pursuit law, under
+//!    the controller's joint limits.
 //! 4. **Stop** (`Waiting`, `Stopping`, `Stopped`): the program velocity of every joint is brought
 //!    to zero at a constant rate, time-synchronised (all joints stop together, so the joint-space
 //!    path stays straight): with `T = maxᵢ |q̇ᵢ|/aᵢ`, joint i decelerates at `|q̇ᵢ|/T ≤ aᵢ`;
@@ -42,6 +44,7 @@ use nalgebra::Vector3;
 
 use super::baseline::{self, BaselineParams};
 use super::controller::{ControllerState, PursuitController, TickInput, TickOutput, TickStatus};
+use super::servo_ff::{self, ServoFfInput, ServoFfParams};
 use super::stop::StopRamp;
 use crate::estimator::{
     BeltTracker, Estimate, Estimator, EstimatorError, EstimatorParams, Measurement, TrackStatus,
@@ -67,6 +70,8 @@ pub enum TrackingLaw {
     Pursuit,
     /// The velocity servo `q̇ = J⁺ K e` on the latest measurement.
     ServoBaseline(BaselineParams),
+    /// The feed-forward servo `q̇ = J⁺(v̂ + K e)` on the estimate.
+    ServoFf(ServoFfParams),
 }
 
 /// Parameters of the measured-target pursuit.
@@ -421,6 +426,18 @@ impl<'m> Tracker<'m> {
                     };
                     self.baseline_tick(cs, st, q, qd, &goal, &bp, dt)
                 }
+                TrackingLaw::ServoFf(sp) => self.servo_ff_tick(
+                    cs,
+                    st,
+                    &sp,
+                    &ServoFfInput {
+                        q,
+                        qd,
+                        target: &target,
+                        limits: self.controller.params.limits.as_ref(),
+                        dt,
+                    },
+                ),
             },
             Phase::Waiting | Phase::Stopping(_) | Phase::Stopped(_) => {
                 self.ramp_tick(cs, st, t, dt)
@@ -468,6 +485,46 @@ impl<'m> Tracker<'m> {
                 out.status = TickStatus::Fault(e);
             }
         }
+        out.q_program = cs.program.q;
+        out.qd_program = cs.program.qd;
+        out
+    }
+
+    fn servo_ff_tick(
+        &self,
+        cs: &mut ControllerState,
+        st: &TrackingState,
+        sp: &ServoFfParams,
+        input: &ServoFfInput,
+    ) -> TickOutput {
+        let model = self.controller.model;
+        let mut out = st.template;
+        out.lambda = sp.gain;
+        out.tuner.lambda = sp.gain;
+        match servo_ff::step(sp, model, &mut cs.data, &mut cs.program, input) {
+            Ok(o) => {
+                out.qdd = o.qdd;
+                out.saturation = o.saturation;
+                out.status = match (o.saturation, o.damping > 0.0) {
+                    (Some(s), _) => TickStatus::Saturated {
+                        joint: s.joint,
+                        kind: s.kind,
+                    },
+                    (None, true) => TickStatus::NearSingular {
+                        sigma_min: o.sigma_min,
+                    },
+                    (None, false) => TickStatus::Ok,
+                };
+            }
+            Err(e) => {
+                out.qdd = [0.0; MAX_DOF];
+                if input.dt.is_finite() && input.dt > 0.0 {
+                    cs.program.integrate(&out.qdd, model.nq(), input.dt);
+                }
+                out.status = TickStatus::Fault(e);
+            }
+        }
+        cs.last_qdd = out.qdd;
         out.q_program = cs.program.q;
         out.qd_program = cs.program.qd;
         out
