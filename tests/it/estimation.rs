@@ -248,6 +248,34 @@ fn servo_ff_on_the_camera_estimate_tracks_within_the_limits() {
     assert!((f.time_at_limit_s - f.saturated_ticks as f64 * 0.004).abs() < 1e-12);
 }
 
+/// servo-ff on a 6-D pose task (the KR 30-3 conveyor example: one tick of delay, position hold,
+/// the preset's speed limits and the example's acceleration limits) converges in position and
+/// orientation, inside the limits.
+#[test]
+fn servo_ff_pose_task_converges_within_the_limits() {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("examples/scenarios/kr30_conveyor_pose.toml"),
+    )
+    .unwrap()
+    .replace(
+        "hold = \"position\"",
+        "hold = \"position\"\nlaw = \"servo-ff\"",
+    );
+    let (s, _) = simulate(&text);
+    eprintln!(
+        "servo-ff pose: final {:.3} mm, {:.3} mrad; time at limit {:.3} s",
+        s.final_error_m * 1e3,
+        s.orientation_final_error_rad.unwrap() * 1e3,
+        s.time_at_limit_s
+    );
+    assert_eq!((s.limit_violations, s.actual_limit_violations), (0, 0));
+    assert!(s.settle_time_s.is_some());
+    // The lag of one tick of delay at 0.25 m/s (1 mm) and 0.15 rad/s (0.6 mrad), plus margin.
+    assert!(s.final_error_m < 2e-3, "{}", s.final_error_m);
+    assert!(s.orientation_final_error_rad.unwrap() < 1.5e-3);
+}
+
 #[test]
 fn measured_tick_allocates_nothing() {
     use pursuit_core::control::controller::PursuitController;
