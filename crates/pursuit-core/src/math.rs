@@ -18,7 +18,9 @@ pub fn iso_from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Iso {
 
 /// `(sin x, cos x)` for the kinematic hot loop: Cody–Waite reduction by π/2 and the fdlibm/musl
 /// minimax kernels (< 1 ulp on [−π/4, π/4]); about twice as fast as libm's `sincos` here.
-/// Falls back to the standard library for |x| > 1e5 and non-finite x.
+/// Falls back to the standard library for |x| > 1e5 and non-finite x. Hand-written because
+/// the kinematic pass takes one `(sin, cos)` per joint per call and libm has no inlinable
+/// `sincos`; the kernels are fdlibm's, checked against the standard library in the tests.
 #[inline]
 #[allow(clippy::excessive_precision)] // fdlibm's constants, verbatim
 pub fn sin_cos(x: f64) -> (f64, f64) {

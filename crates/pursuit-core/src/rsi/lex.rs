@@ -6,6 +6,10 @@
 //! an internal subset, a UTF-8 BOM, trailing NULs/whitespace after the root. Not supported (an
 //! error): CDATA sections, DTD internal subsets. Entities are not expanded (RSI numbers never
 //! contain any; a value with `&` simply fails to parse as a number).
+//!
+//! Hand-written on purpose: it runs inside the 4 ms RSI cycle, so it may not allocate, and the
+//! well-kept XML crates (quick-xml, roxmltree, xml-rs) either allocate per event or build a
+//! tree; this one walks the datagram's bytes in place, depth-limited, and never panics.
 
 use super::{RsiError, MAX_DATAGRAM_LEN, MAX_DEPTH};
 
