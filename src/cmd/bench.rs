@@ -1,14 +1,17 @@
-//! `pursuit bench`: median time per FK + J + J̇ of the tool point on seeded random
-//! configurations.
+//! `pursuit bench`: median time per FK + J + J̇ of the tool point and per controller tick (and
+//! per stage of the tick) on seeded random configurations; `--ticks N --stage S` runs N calls of
+//! one stage untimed, for an instruction count by callgrind (`scripts/tick-instructions.sh`).
 
 use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Result;
-use clap::Args;
+use clap::{Args, ValueEnum};
 use nalgebra::{Rotation3, Vector3};
+use pursuit_core::control::controller::{accelerate, ControllerState, Shaping};
 use pursuit_core::control::controller::{ControllerParams, PursuitController, TickInput};
-use pursuit_core::control::law::Task;
+use pursuit_core::control::lambda::LambdaTuner;
+use pursuit_core::control::law::{prepare, LawInput, Task};
 use pursuit_core::{forward_kinematics, kinematics, Data, Model, TargetState};
 use serde_json::json;
 
@@ -27,6 +30,125 @@ pub struct BenchArgs {
     /// Print JSON.
     #[arg(long)]
     json: bool,
+    /// Run this many calls of `--stage` untimed and print nothing else (for an external
+    /// instruction count: `scripts/tick-instructions.sh`).
+    #[arg(long, value_name = "N")]
+    ticks: Option<usize>,
+    /// The stage `--ticks` runs.
+    #[arg(long, value_enum, default_value_t = Stage::Tick)]
+    stage: Stage,
+}
+
+/// The stages of a tick, each timed cumulatively (a stage includes the ones before it, so that
+/// each runs on the inputs the real tick gives it; the cost of a stage is the difference).
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum, Debug)]
+pub enum Stage {
+    /// Nothing per call but the loop and the input selection (the floor to subtract).
+    Empty,
+    /// FK + J + J̇ of the tool point (and the tool twist).
+    Kinematics,
+    /// The law's first half: kinematics, errors, feed-forward, J̇q̇.
+    Prepare,
+    /// + the λ tuner.
+    Tune,
+    /// + the law's second half (the damped solve) without limits.
+    Law,
+    /// The whole controller tick (+ the joint limits, the program integrator).
+    Tick,
+}
+
+impl Stage {
+    const ALL: [Stage; 6] = [
+        Stage::Empty,
+        Stage::Kinematics,
+        Stage::Prepare,
+        Stage::Tune,
+        Stage::Law,
+        Stage::Tick,
+    ];
+
+    fn name(self) -> &'static str {
+        match self {
+            Stage::Empty => "empty",
+            Stage::Kinematics => "kinematics",
+            Stage::Prepare => "prepare",
+            Stage::Tune => "tune",
+            Stage::Law => "law",
+            Stage::Tick => "tick",
+        }
+    }
+}
+
+/// The seeded inputs of the tick benchmark.
+struct TickBench<'m> {
+    ctrl: PursuitController<'m>,
+    states: Vec<(Vec<f64>, Vec<f64>)>,
+    targets: Vec<TargetState>,
+    state: ControllerState,
+}
+
+impl TickBench<'_> {
+    /// One call of `stage` on input `i`.
+    fn call(&mut self, stage: Stage, i: usize) {
+        let (q, qd) = &self.states[i % self.states.len()];
+        let target = &self.targets[i % self.targets.len()];
+        let ctrl = &self.ctrl;
+        let st = &mut self.state;
+        let law = &ctrl.params.law;
+        let law_in = LawInput {
+            q,
+            qd,
+            target,
+            lambda: st.lambda.lambda,
+        };
+        let tuner = LambdaTuner {
+            policy: ctrl.params.lambda,
+        };
+        match stage {
+            Stage::Empty => {
+                std::hint::black_box((q, qd, target));
+            }
+            Stage::Kinematics => {
+                let r = kinematics(ctrl.model, &mut st.data, std::hint::black_box(q), qd);
+                std::hint::black_box(r.is_ok());
+            }
+            Stage::Prepare => {
+                let p = prepare(law, ctrl.model, &mut st.data, std::hint::black_box(&law_in));
+                std::hint::black_box(p.ok());
+            }
+            Stage::Tune => {
+                let p = prepare(law, ctrl.model, &mut st.data, std::hint::black_box(&law_in));
+                if let Ok(p) = p {
+                    let t = tuner.step(&mut st.lambda, &ctrl.tuner_input(&p), 0.004);
+                    std::hint::black_box(t);
+                }
+            }
+            Stage::Law => {
+                let p = prepare(law, ctrl.model, &mut st.data, std::hint::black_box(&law_in));
+                if let Ok(p) = p {
+                    let t = tuner.step(&mut st.lambda, &ctrl.tuner_input(&p), 0.004);
+                    let shaping = Shaping {
+                        limits: None,
+                        ramp: 1.0,
+                    };
+                    let o = accelerate(
+                        law,
+                        ctrl.model,
+                        &st.data,
+                        &mut st.law,
+                        &p,
+                        t.lambda,
+                        shaping,
+                    );
+                    std::hint::black_box(o.ok());
+                }
+            }
+            Stage::Tick => {
+                let out = ctrl.step(st, &TickInput { q, qd, target }, 0.004);
+                std::hint::black_box(out);
+            }
+        }
+    }
 }
 
 /// SplitMix64: a tiny seeded generator for reproducible benchmark inputs.
@@ -89,12 +211,9 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
     let batches = a.batches.max(1);
     let states = random_states(&model, 1024, 42);
     let mut data = Data::new(&model);
-    let fk_ns = median_ns(batch, batches, |i| {
-        let (q, qd) = &states[i % states.len()];
-        let _ = std::hint::black_box(kinematics(&model, &mut data, std::hint::black_box(q), qd));
-    });
-    // A full controller tick: FK + J + J̇ + λ tuning + solve + program integration; a pose task
-    // for robots with ≥ 6 joints, position task otherwise; adaptive λ, targets near the tool.
+    // A full controller tick: FK + J + J̇ + λ tuning + solve + limits + program integration; a
+    // pose task for robots with ≥ 6 joints, position task otherwise; adaptive λ, the model's
+    // joint limits, targets near the tool.
     let params = tick_params(&model);
     let ctrl = PursuitController::new(&model, params);
     let targets: Vec<TargetState> = states
@@ -112,6 +231,23 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
             }
         })
         .collect();
+    let new_bench = |states: Vec<(Vec<f64>, Vec<f64>)>, targets: Vec<TargetState>| TickBench {
+        ctrl,
+        state: ctrl.init(&states[0].0, &states[0].1),
+        states,
+        targets,
+    };
+    if let Some(ticks) = a.ticks {
+        let mut b = new_bench(states, targets);
+        for i in 0..ticks {
+            b.call(a.stage, i);
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let fk_ns = median_ns(batch, batches, |i| {
+        let (q, qd) = &states[i % states.len()];
+        let _ = std::hint::black_box(kinematics(&model, &mut data, std::hint::black_box(q), qd));
+    });
     // Like for like with Pinocchio's fused benchmark: FK + J + J̇, then q̈ = J⁻¹(a − J̇q̇) by a
     // 6×6 LU (square robots only).
     let solve_ns = (model.nq() == 6).then(|| {
@@ -126,13 +262,22 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
             }
         })
     });
-    let mut cstate = ctrl.init(&states[0].0, &states[0].1);
-    let tick_ns = median_ns(batch, batches, |i| {
-        let (q, qd) = &states[i % states.len()];
-        let target = &targets[i % targets.len()];
-        let out = ctrl.step(&mut cstate, &TickInput { q, qd, target }, 0.004);
-        std::hint::black_box(out);
-    });
+    // Each stage from the same start state, cumulatively.
+    let mut stage_ns = Vec::new();
+    for stage in Stage::ALL {
+        let mut b = new_bench(states.clone(), targets.clone());
+        stage_ns.push((stage, median_ns(batch, batches, |i| b.call(stage, i))));
+    }
+    let ns_of = |s: Stage| stage_ns.iter().find(|(t, _)| *t == s).map_or(0.0, |x| x.1);
+    let tick_ns = ns_of(Stage::Tick);
+    let diff = |a: Stage, b: Stage| ns_of(b) - ns_of(a);
+    let stages_delta = [
+        ("kinematics", diff(Stage::Empty, Stage::Kinematics)),
+        ("prepare_rest", diff(Stage::Kinematics, Stage::Prepare)),
+        ("tune", diff(Stage::Prepare, Stage::Tune)),
+        ("solve", diff(Stage::Tune, Stage::Law)),
+        ("limits_integrate", diff(Stage::Law, Stage::Tick)),
+    ];
     let calls = batch * batches;
     if a.json {
         println!(
@@ -144,6 +289,15 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
                 "tick_ns": tick_ns,
                 "fk_j_jdot_solve_ns": solve_ns,
                 "tick_task": if params.law.task == Task::Pose { "pose" } else { "position" },
+                "tick_limits": params.limits.is_some(),
+                "stages_cumulative_ns": stage_ns
+                    .iter()
+                    .map(|(s, ns)| (s.name().to_string(), json!(ns)))
+                    .collect::<serde_json::Map<_, _>>(),
+                "stages_ns": stages_delta
+                    .iter()
+                    .map(|(s, ns)| (s.to_string(), json!(ns)))
+                    .collect::<serde_json::Map<_, _>>(),
                 "calls": calls,
             })
         );
@@ -158,9 +312,12 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
             println!("  FK + J + J̇ + 6×6 LU solve: {ns:.1} ns");
         }
         println!(
-            "  controller tick ({:?} task, adaptive λ): {tick_ns:.1} ns",
+            "  controller tick ({:?} task, adaptive λ, limits): {tick_ns:.1} ns",
             params.law.task
         );
+        for (s, ns) in stages_delta {
+            println!("    {s}: {ns:.1} ns");
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
