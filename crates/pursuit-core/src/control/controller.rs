@@ -16,7 +16,7 @@ use super::lambda::{
 use super::law::{
     finish, prepare, LawError, LawInput, LawOutput, LawParams, LawState, Prepared, Task,
 };
-use super::limits::{enforce, JointLimits, LimitKind, Saturation};
+use super::limits::{enforce, enforce_within, joint_bounds, JointLimits, LimitKind, Saturation};
 use crate::kinematics::Data;
 use crate::model::{Model, MAX_DOF};
 use crate::target::TargetState;
@@ -245,57 +245,61 @@ pub fn accelerate(
     let out = finish(law, model, data, state, p, lambda)?;
     let n = model.nq();
     // The approach ramp (`ramp` < 1) scales the task part (the drift part is the arm's own
-    // motion); at the end of the ramp, the law's demand unchanged.
-    let mut o = out;
+    // motion); at the end of the ramp, the law's demand unchanged. `out` keeps the law's
+    // output; the ramped parts go to `qdd`, `task` and `damp`.
+    let (mut qdd, mut task, mut damp) = (out.qdd, out.qdd_task, out.qdd_damp);
     if ramp < 1.0 {
         for i in 0..n {
-            o.qdd_task[i] *= ramp;
-            o.qdd_damp[i] *= ramp;
-            o.qdd[i] = o.qdd_drift[i] + o.qdd_task[i];
+            task[i] *= ramp;
+            damp[i] *= ramp;
+            qdd[i] = out.qdd_drift[i] + task[i];
         }
     }
-    Ok(match limits {
-        None => Accelerated {
-            qdd: o.qdd,
-            law: out,
-            saturation: None,
-        },
-        Some(pl) => {
-            // During the ramp the acceleration limits ramp up too: a demand far beyond them (a
-            // far start) then reaches them smoothly, not in one tick.
-            let mut ramped = *pl.limits;
-            if ramp < 1.0 {
-                for a in ramped.acceleration.iter_mut().take(n) {
-                    *a *= ramp.max(RAMP_FLOOR);
-                }
+    let mut saturation = None;
+    if let Some(pl) = limits {
+        // During the ramp the acceleration limits ramp up too: a demand far beyond them (a
+        // far start) then reaches them smoothly, not in one tick.
+        let ramped;
+        let lim = if ramp < 1.0 {
+            let mut r = *pl.limits;
+            for a in r.acceleration.iter_mut().take(n) {
+                *a *= ramp.max(RAMP_FLOOR);
             }
-            let pl = ProgramLimits {
-                limits: &ramped,
-                ..pl
-            };
-            let (mut qdd, mut saturation) =
-                enforce(pl.limits, n, pl.q, pl.qd, pl.dt, &o.qdd_drift, &o.qdd_task);
+            ramped = r;
+            &ramped
+        } else {
+            pl.limits
+        };
+        let drift = &out.qdd_drift;
+        if pl.dt > 0.0 && pl.dt.is_finite() {
+            // The bounds of this tick, once for both passes.
+            let b = joint_bounds(lim, n, pl.q, pl.qd, pl.dt);
+            (qdd, saturation) = enforce_within(&b, n, drift, &task);
             if saturation.is_some() {
                 // A limit takes part of the demand: scale only the target's pull and keep the
                 // tool-velocity damping whole (scaled with the pull, nothing would slow a tool
                 // that the limits keep from its target: it would coast on `−J⁺J̇q̇` into the
                 // next limit). If the damping itself is inadmissible, scale both as before.
-                let (mut drift, mut pull) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+                let (mut d2, mut pull) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
                 for i in 0..n {
-                    drift[i] = o.qdd_drift[i] + o.qdd_damp[i];
-                    pull[i] = o.qdd_task[i] - o.qdd_damp[i];
+                    d2[i] = drift[i] + damp[i];
+                    pull[i] = task[i] - damp[i];
                 }
-                let (q2, s2) = enforce(pl.limits, n, pl.q, pl.qd, pl.dt, &drift, &pull);
+                let (q2, s2) = enforce_within(&b, n, &d2, &pull);
                 if !s2.is_some_and(|s| s.clamped) {
                     (qdd, saturation) = (q2, s2);
                 }
             }
-            Accelerated {
-                qdd,
-                law: out,
-                saturation,
-            }
+        } else {
+            // No step to enforce over: the demand as it is.
+            (qdd, saturation) = enforce(lim, n, pl.q, pl.qd, pl.dt, drift, &task);
         }
+    }
+    // The law's output as `finish` gave it (the ramp and the limits act on `qdd` only).
+    Ok(Accelerated {
+        qdd,
+        law: out,
+        saturation,
     })
 }
 

@@ -589,22 +589,29 @@ fn solve_rows<const M: usize>(
         // Every direction within reach (βᵢ = 1 ⟺ |uᵢᵀe|/σᵢ ≤ δ·min(1, σᵢ/σ_r)²) if the whole
         // joint motion the error asks for, eᵀ(JJᵀ)⁻¹e = Σ (uᵢᵀe/σᵢ)², is within the bound of
         // the weakest direction (σ_est, an upper estimate of σ_min, taken with the margin).
-        let reachable = !rhs.attenuate || {
-            let e_m = SVector::<f64, M>::from_fn(|r, _| rhs.error[r]);
-            let dq2 = e_m.dot(&chol.solve(&e_m));
-            let bound = delta
-                * (sigma_est / (params.reach_sigma * FAST_PATH_MARGIN))
-                    .min(1.0)
-                    .powi(2);
-            dq2.is_finite() && dq2 <= bound * bound
-        };
-        if regular && reachable {
-            let b = SMatrix::<f64, M, 3>::from_fn(|r, c| match c {
-                0 => rhs.drift[r],
-                1 => rhs.commanded[r],
+        if regular {
+            // One 4-column solve for the reach test's `(JJᵀ)⁻¹e` and the three right-hand
+            // sides (column by column the same arithmetic as four separate solves).
+            let b = SMatrix::<f64, M, 4>::from_fn(|r, c| match c {
+                0 => rhs.error[r],
+                1 => rhs.drift[r],
+                2 => rhs.commanded[r],
                 _ => rhs.damp[r],
             });
-            return Ok((widen2(chol.solve(&b)), sigma_est, 0.0));
+            let y = chol.solve(&b);
+            let reachable = !rhs.attenuate || {
+                let dq2 = SVector::<f64, M>::from_fn(|r, _| rhs.error[r]).dot(&y.column(0));
+                let bound = delta
+                    * (sigma_est / (params.reach_sigma * FAST_PATH_MARGIN))
+                        .min(1.0)
+                        .powi(2);
+                dq2.is_finite() && dq2 <= bound * bound
+            };
+            if reachable {
+                let mut o = SMatrix::<f64, 6, 3>::zeros();
+                o.fixed_rows_mut::<M>(0).copy_from(&y.fixed_columns::<3>(1));
+                return Ok((o, sigma_est, 0.0));
+            }
         }
     }
     // Spectral path.

@@ -398,6 +398,30 @@ impl JointLimits {
     }
 }
 
+/// The admissible acceleration interval of each joint for one tick (see [`joint_bounds`]):
+/// `((lo, kind), (hi, kind))`, the first n used.
+pub type Bounds = [((f64, LimitKind), (f64, LimitKind)); MAX_DOF];
+
+/// The admissible acceleration interval of each of the first n joints at the program state
+/// `(q, q̇)` over `dt > 0` (what [`enforce`] enforces): computed once per tick and shared by
+/// every [`enforce_within`] of the tick.
+pub fn joint_bounds(
+    l: &JointLimits,
+    n: usize,
+    q: &[f64; MAX_DOF],
+    qd: &[f64; MAX_DOF],
+    dt: f64,
+) -> Bounds {
+    let mut b = [(
+        (0.0, LimitKind::Acceleration),
+        (0.0, LimitKind::Acceleration),
+    ); MAX_DOF];
+    for i in 0..n.min(MAX_DOF) {
+        b[i] = bounds(l, i, q[i], qd[i], dt);
+    }
+    b
+}
+
 /// Enforce the limits on `q̈ = drift + s·task` for the program state `(q, q̇)` over `dt`.
 /// Returns the acceleration to integrate and the active limit, if any.
 pub fn enforce(
@@ -410,24 +434,31 @@ pub fn enforce(
     task: &[f64; MAX_DOF],
 ) -> ([f64; MAX_DOF], Option<Saturation>) {
     let n = n.min(MAX_DOF);
-    let mut out = [0.0; MAX_DOF];
     if !(dt > 0.0 && dt.is_finite()) {
+        let mut out = [0.0; MAX_DOF];
         for i in 0..n {
             out[i] = drift[i] + task[i];
         }
         return (out, None);
     }
-    let mut b = [(
-        (0.0, LimitKind::Acceleration),
-        (0.0, LimitKind::Acceleration),
-    ); MAX_DOF];
+    enforce_within(&joint_bounds(l, n, q, qd, dt), n, drift, task)
+}
+
+/// [`enforce`] with the tick's bounds already computed ([`joint_bounds`], `dt > 0`).
+pub fn enforce_within(
+    b: &Bounds,
+    n: usize,
+    drift: &[f64; MAX_DOF],
+    task: &[f64; MAX_DOF],
+) -> ([f64; MAX_DOF], Option<Saturation>) {
+    let n = n.min(MAX_DOF);
+    let mut out = [0.0; MAX_DOF];
     // s ∈ [s_lo, s_hi]; the joint that sets s_hi is reported.
     let (mut s_lo, mut s_hi) = (0.0f64, 1.0f64);
     let mut binding: Option<(usize, LimitKind)> = None;
     let mut feasible = true;
     for i in 0..n {
-        let ((lo, klo), (hi, khi)) = bounds(l, i, q[i], qd[i], dt);
-        b[i] = ((lo, klo), (hi, khi));
+        let ((lo, klo), (hi, khi)) = b[i];
         if lo > hi {
             feasible = false;
             continue;
