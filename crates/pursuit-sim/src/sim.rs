@@ -18,7 +18,7 @@ use pursuit_core::control::controller::{
 };
 use pursuit_core::control::drive::{DriveParams, DriveState};
 use pursuit_core::control::lambda::{angle_between, LambdaTuner};
-use pursuit_core::control::law::{prepare, LawInput, LawState, Task};
+use pursuit_core::control::law::{prepare, LawInput, LawState, Prepared, Task};
 use pursuit_core::control::limits::{JointLimits, ProgramHold};
 use pursuit_core::plant::{rk4, DelayLine, DrivePlant, Plant, ProgramSegment};
 use pursuit_core::{kinematics, Data, Model, TargetState, MAX_DOF};
@@ -173,6 +173,11 @@ fn observe(
     pose: bool,
 ) -> Option<Observation> {
     kinematics(model, data, q, qd).ok()?;
+    Some(observation(data, target, pose))
+}
+
+/// The observation from kinematics already evaluated at the actual state (see [`observe`]).
+fn observation(data: &Data, target: &TargetState, pose: bool) -> Observation {
     let tool = data.world_from_tool();
     let e = target.position - tool.translation.vector;
     let twist = data.tool_twist();
@@ -186,12 +191,20 @@ fn observe(
     let e_rot = pose.then(|| {
         pursuit_core::math::so3_log(&(target.orientation * tool.rotation.inverse())).norm()
     });
-    Some(Observation {
+    Observation {
         e_norm: e.norm(),
         e_rot,
         phi: angle_between(&u, &v, 1e-6),
         tool: tool.translation.vector,
-    })
+    }
+}
+
+/// The continuous mode's workspace of the law's evaluations (RK4 stages).
+struct StageWork {
+    data: Data,
+    law_state: LawState,
+    /// The target of the last evaluation and its time.
+    last_target: Option<(f64, TargetState)>,
 }
 
 /// Running metrics.
@@ -430,6 +443,8 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
     let mut last_qdd = [0.0; MAX_DOF];
 
     // Record metrics and (maybe) a trace row for the current actual state.
+    // `seen`: the target at `t` and the observation, when the caller has them already (the
+    // kinematics of the actual state evaluated for the law).
     let mut observe_and_trace = |t: f64,
                                  (q, qd): &([f64; MAX_DOF], [f64; MAX_DOF]),
                                  qdd: &[f64; MAX_DOF],
@@ -437,12 +452,20 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                                  sigma: f64,
                                  metrics: &mut Metrics,
                                  sink: &mut dyn TraceSink,
-                                 next_trace: &mut f64|
+                                 next_trace: &mut f64,
+                                 seen: Option<(TargetState, Observation)>|
      -> Result<Option<String>, SimError> {
         let (q, qd) = (*q, *qd);
-        let target = target_at(t);
-        let Some(obs) = observe(model, &mut obs_data, &q[..n], &qd[..n], &target, pose) else {
-            return Ok(Some("non-finite value".into()));
+        let (target, obs) = match seen {
+            Some(s) => s,
+            None => {
+                let target = target_at(t);
+                let Some(obs) = observe(model, &mut obs_data, &q[..n], &qd[..n], &target, pose)
+                else {
+                    return Ok(Some("non-finite value".into()));
+                };
+                (target, obs)
+            }
         };
         metrics.record(t, &obs, &qd[..n], &qdd[..n], lambda, sigma);
         if (0..n).any(|i| !limits_check.admits(i, q[i], qd[i], 0.0)) {
@@ -474,33 +497,30 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
             let tuner = LambdaTuner {
                 policy: scenario.controller.lambda,
             };
-            let mut law_state = LawState::default();
-            let mut data = Data::new(model);
-            // The law at ODE state `o`, time `t`, gain λ: returns q̈ (and the law's σ_min).
-            let mut rhs = |o: &Ode,
-                           t: f64,
-                           lambda: f64,
-                           d: &mut Ode|
+            let mut w = StageWork {
+                data: Data::new(model),
+                law_state: LawState::default(),
+                last_target: None,
+            };
+            // The law's second half at ODE state `o`, time `t`, gain λ, from `p` prepared on
+            // `data` at the actual state of `o`: returns q̈ (and the law's σ_min).
+            let finish_rhs = |data: &Data,
+                              law_state: &mut LawState,
+                              p: &Prepared,
+                              o: &Ode,
+                              t: f64,
+                              lambda: f64,
+                              d: &mut Ode|
              -> Result<([f64; MAX_DOF], f64, bool), String> {
-                let (q, qd) = actual(o);
-                let target = target_at(t);
-                let input = LawInput {
-                    q: &q[..n],
-                    qd: &qd[..n],
-                    target: &target,
-                    lambda,
-                };
-                let p = prepare(&scenario.controller.law, model, &mut data, &input)
-                    .map_err(|e| e.to_string())?;
                 let (mut pq, mut pqd) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
                 pq[..n].copy_from_slice(&o.x[..n]);
                 pqd[..n].copy_from_slice(&o.x[n..2 * n]);
                 let acc = accelerate(
                     &scenario.controller.law,
                     model,
-                    &data,
-                    &mut law_state,
-                    &p,
+                    data,
+                    law_state,
+                    p,
                     lambda,
                     Shaping {
                         limits: ctrl.params.limits.as_ref().map(|l| ProgramLimits {
@@ -523,37 +543,65 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                 drive_rhs(o, &u, d);
                 Ok((qdd, out.sigma_min, saturated))
             };
+            // The law at ODE state `o`, time `t`, gain λ (an RK4 stage); the last stage's
+            // target is kept (two stages share their time).
+            let rhs = |w: &mut StageWork,
+                       o: &Ode,
+                       t: f64,
+                       lambda: f64,
+                       d: &mut Ode|
+             -> Result<([f64; MAX_DOF], f64, bool), String> {
+                let (q, qd) = actual(o);
+                let target = match w.last_target {
+                    Some((tl, tg)) if tl.to_bits() == t.to_bits() => tg,
+                    _ => target_at(t),
+                };
+                w.last_target = Some((t, target));
+                let input = LawInput {
+                    q: &q[..n],
+                    qd: &qd[..n],
+                    target: &target,
+                    lambda,
+                };
+                let p = prepare(&scenario.controller.law, model, &mut w.data, &input)
+                    .map_err(|e| e.to_string())?;
+                finish_rhs(&w.data, &mut w.law_state, &p, o, t, lambda, d)
+            };
             for k in 0..=steps {
                 let t = k as f64 * h;
-                // λ for this step from the state at its start.
+                // λ for this step from the state at its start; the same evaluation of the
+                // kinematics and of the target serves the first RK4 stage and the observation.
                 let (q, qd) = actual(&ode);
                 let target = target_at(t);
+                w.last_target = Some((t, target));
                 let input = LawInput {
                     q: &q[..n],
                     qd: &qd[..n],
                     target: &target,
                     lambda: state.lambda.lambda,
                 };
-                let lambda = match prepare(&scenario.controller.law, model, &mut state.data, &input)
-                {
-                    Ok(p) => {
-                        tuner
-                            .step(
-                                &mut state.lambda,
-                                &ctrl.tuner_input(&p),
-                                if k == 0 { 0.0 } else { h },
-                            )
-                            .lambda
-                    }
-                    Err(e) => {
-                        diverged = Some((format!("controller fault: {e}"), t));
-                        break;
-                    }
-                };
                 let mut k1 = Ode {
                     x: [0.0; 4 * MAX_DOF],
                 };
-                let first = rhs(&ode, t, lambda, &mut k1);
+                let (lambda, first) =
+                    match prepare(&scenario.controller.law, model, &mut w.data, &input) {
+                        Ok(p) => {
+                            let lambda = tuner
+                                .step(
+                                    &mut state.lambda,
+                                    &ctrl.tuner_input(&p),
+                                    if k == 0 { 0.0 } else { h },
+                                )
+                                .lambda;
+                            let first =
+                                finish_rhs(&w.data, &mut w.law_state, &p, &ode, t, lambda, &mut k1);
+                            (lambda, first)
+                        }
+                        Err(e) => {
+                            diverged = Some((format!("controller fault: {e}"), t));
+                            break;
+                        }
+                    };
                 let (qdd, sigma, saturated) = match first {
                     Ok(v) => v,
                     Err(e) => {
@@ -569,6 +617,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                     &qdd[..n],
                     saturated,
                 );
+                let seen = (target, observation(&w.data, &target, pose));
                 if let Some(reason) = observe_and_trace(
                     t,
                     &actual(&ode),
@@ -578,6 +627,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                     &mut metrics,
                     sink,
                     &mut next_trace,
+                    Some(seen),
                 )? {
                     diverged = Some((reason, t));
                     break;
@@ -588,7 +638,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                 ticks += 1;
                 let stages = rk4(&mut ode.x, len, t, h, &k1.x, |x, tau, d| {
                     let mut o = Ode { x: *d };
-                    rhs(&Ode { x: *x }, tau, lambda, &mut o)?;
+                    rhs(&mut w, &Ode { x: *x }, tau, lambda, &mut o)?;
                     *d = o.x;
                     Ok::<(), String>(())
                 });
@@ -683,6 +733,7 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                     &mut metrics,
                     sink,
                     &mut next_trace,
+                    None,
                 )? {
                     diverged = Some((reason, t));
                     break;
