@@ -129,14 +129,7 @@ pub(super) fn changed_box(
         if ra == rb {
             continue;
         }
-        let first = ra.iter().zip(rb).position(|(p, q)| p != q).unwrap_or(0);
-        let last = stride
-            - 1
-            - ra.iter()
-                .rev()
-                .zip(rb.iter().rev())
-                .position(|(p, q)| p != q)
-                .unwrap_or(0);
+        let (first, last) = (first_difference(ra, rb), last_difference(ra, rb));
         x0 = x0.min(first / bpp);
         x1 = x1.max(last / bpp);
         y0 = y0.min(y);
@@ -147,6 +140,43 @@ pub(super) fn changed_box(
     } else {
         (x0, y0, x1, y1)
     }
+}
+
+/// Index of the first byte where two slices of equal length differ (0 if none), eight bytes
+/// at a time.
+fn first_difference(a: &[u8], b: &[u8]) -> usize {
+    let n = a.len().min(b.len());
+    let mut i = 0;
+    while i + 8 <= n {
+        let (x, y) = (word(a, i), word(b, i));
+        if x != y {
+            return i + ((x ^ y).trailing_zeros() / 8) as usize;
+        }
+        i += 8;
+    }
+    (i..n).find(|&k| a[k] != b[k]).unwrap_or(0)
+}
+
+/// Index of the last byte where two slices of equal length differ (`len − 1` if none), eight
+/// bytes at a time.
+fn last_difference(a: &[u8], b: &[u8]) -> usize {
+    let n = a.len().min(b.len());
+    let mut end = n;
+    while end >= 8 {
+        let (x, y) = (word(a, end - 8), word(b, end - 8));
+        if x != y {
+            return end - 1 - ((x ^ y).leading_zeros() / 8) as usize;
+        }
+        end -= 8;
+    }
+    (0..end).rev().find(|&k| a[k] != b[k]).unwrap_or(n - 1)
+}
+
+/// The eight bytes at `i`, little-endian (byte `i` the lowest).
+fn word(s: &[u8], i: usize) -> u64 {
+    let mut w = [0u8; 8];
+    w.copy_from_slice(&s[i..i + 8]);
+    u64::from_le_bytes(w)
 }
 
 pub(super) fn write_png(path: &Path, rgb: &[u8], w: u32, h: u32) -> Result<(), ReplayError> {

@@ -166,15 +166,16 @@ impl Replay {
                 if x1 < x0 {
                     sub.push(TRANSPARENT);
                 } else {
-                    for y in y0..=y1 {
+                    let bw = x1 - x0 + 1;
+                    sub.resize((y1 - y0 + 1) * bw, TRANSPARENT);
+                    for (y, out) in (y0..=y1).zip(sub.chunks_exact_mut(bw)) {
                         let row = 3 * (y * w + x0)..3 * (y * w + x1 + 1);
                         let (a, b) = (&rgb[row.clone()], &prev[row]);
-                        for (pa, pb) in a.chunks_exact(3).zip(b.chunks_exact(3)) {
-                            sub.push(if pa == pb {
-                                TRANSPARENT
-                            } else {
-                                quant.index([pa[0], pa[1], pa[2]])
-                            });
+                        for ((pa, pb), o) in a.chunks_exact(3).zip(b.chunks_exact(3)).zip(out) {
+                            let (ca, cb) = ([pa[0], pa[1], pa[2]], [pb[0], pb[1], pb[2]]);
+                            if ca != cb {
+                                *o = quant.index(ca);
+                            }
                         }
                     }
                 }
