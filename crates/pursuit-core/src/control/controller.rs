@@ -232,6 +232,7 @@ pub struct Accelerated {
 /// on the program ([`enforce`]: the Cartesian demand scaled so that every joint stays
 /// admissible, the direction of the commanded acceleration kept). The one place both the
 /// controller tick and the simulator's continuous mode take it from. Allocation-free.
+#[inline]
 pub fn accelerate(
     law: &LawParams,
     model: &Model,

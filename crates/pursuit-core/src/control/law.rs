@@ -350,6 +350,7 @@ pub fn prepare(
 
 /// Second half of [`evaluate`]: `q̈` for gain `lambda`, from a [`Prepared`] made on the same
 /// `data`.
+#[inline]
 pub fn finish(
     params: &LawParams,
     model: &Model,
