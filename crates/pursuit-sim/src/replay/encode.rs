@@ -144,7 +144,7 @@ pub(super) fn changed_box(
 
 /// Index of the first byte where two slices of equal length differ (0 if none), eight bytes
 /// at a time.
-fn first_difference(a: &[u8], b: &[u8]) -> usize {
+pub(super) fn first_difference(a: &[u8], b: &[u8]) -> usize {
     let n = a.len().min(b.len());
     let mut i = 0;
     while i + 8 <= n {
@@ -159,7 +159,7 @@ fn first_difference(a: &[u8], b: &[u8]) -> usize {
 
 /// Index of the last byte where two slices of equal length differ (`len − 1` if none), eight
 /// bytes at a time.
-fn last_difference(a: &[u8], b: &[u8]) -> usize {
+pub(super) fn last_difference(a: &[u8], b: &[u8]) -> usize {
     let n = a.len().min(b.len());
     let mut end = n;
     while end >= 8 {

@@ -171,6 +171,13 @@ impl Replay {
                     for (y, out) in (y0..=y1).zip(sub.chunks_exact_mut(bw)) {
                         let row = 3 * (y * w + x0)..3 * (y * w + x1 + 1);
                         let (a, b) = (&rgb[row.clone()], &prev[row]);
+                        // only the row's changed span needs a look (the rest stays transparent)
+                        if a == b {
+                            continue;
+                        }
+                        let (f, l) = (first_difference(a, b) / 3, last_difference(a, b) / 3);
+                        let (a, b) = (&a[3 * f..3 * (l + 1)], &b[3 * f..3 * (l + 1)]);
+                        let out = &mut out[f..=l];
                         for ((pa, pb), o) in a.chunks_exact(3).zip(b.chunks_exact(3)).zip(out) {
                             let (ca, cb) = ([pa[0], pa[1], pa[2]], [pb[0], pb[1], pb[2]]);
                             if ca != cb {
