@@ -572,7 +572,12 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
                 // λ for this step from the state at its start; the same evaluation of the
                 // kinematics and of the target serves the first RK4 stage and the observation.
                 let (q, qd) = actual(&ode);
-                let target = target_at(t);
+                // (the last stage of the step before was at `t` too when `(k−1)·h + h` rounds
+                // to `k·h`)
+                let target = match w.last_target {
+                    Some((tl, tg)) if tl.to_bits() == t.to_bits() => tg,
+                    _ => target_at(t),
+                };
                 w.last_target = Some((t, target));
                 let input = LawInput {
                     q: &q[..n],
