@@ -14,10 +14,11 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use pursuit_core::rsi::{StartSource, TagNames};
 use pursuit_core::{ChainSpec, Model};
-use pursuit_rt::live::{unix_now, MeasurementReceiver};
+use pursuit_rt::live::{unix_now, MeasurementReceiver, ReceiverCounters};
 use pursuit_sim::latency::LatencyHistogram;
-use pursuit_sim::rsi_server::{RsiServer, ServerOptions};
+use pursuit_sim::rsi_server::{RsiServer, ServerOptions, ServerStats};
 use pursuit_sim::scenario::{Mode, Scenario};
+use serde::Serialize;
 
 use super::{interrupts, parse_axis_values, realtime_options, write_json};
 
@@ -133,90 +134,8 @@ pub struct RsiArgs {
 }
 
 pub fn run(a: RsiArgs) -> Result<ExitCode> {
-    if !(a.idle_timeout > 0.0 && a.idle_timeout.is_finite()) {
-        bail!(
-            "--idle-timeout: must be positive and finite, got {}",
-            a.idle_timeout
-        );
-    }
-    if !(a.first_timeout >= 0.0 && a.first_timeout.is_finite()) {
-        bail!(
-            "--first-timeout: must be >= 0 (0 = forever), got {}",
-            a.first_timeout
-        );
-    }
-    // At most the models' largest joint acceleration (10⁴ rad/s²), in deg/s².
-    let max_decel = pursuit_core::model::MAX_JOINT_ACCEL.to_degrees();
-    if !(a.stop_decel > 0.0 && a.stop_decel <= max_decel) {
-        bail!(
-            "--stop-decel: must be in (0, {max_decel:.0}] deg/s², got {}",
-            a.stop_decel
-        );
-    }
-    let window = parse_axis_values(&a.window_deg, "--window-deg")?;
-    if window.iter().any(|w| !(*w > 0.0 && *w <= 360.0)) {
-        bail!("--window-deg: values must be in (0, 360] deg");
-    }
-    let scenario = load_for_rsi(&a.scenario)?;
-    // Without --tip/--base, the scenario's chain: the robot must be the same one.
-    let spec = ChainSpec {
-        tip: a
-            .tip
-            .clone()
-            .or_else(|| Some(scenario.model.tip_link.clone())),
-        base: a
-            .base
-            .clone()
-            .or_else(|| Some(scenario.model.base_link.clone())),
-        ..ChainSpec::default()
-    };
-    let robot = Model::load(&a.robot, &spec).with_context(|| {
-        let mut what = format!("--robot {}", a.robot);
-        if let Some(t) = &a.tip {
-            what.push_str(&format!(" --tip {t}"));
-        }
-        if let Some(b) = &a.base {
-            what.push_str(&format!(" --base {b}"));
-        }
-        what
-    })?;
-    if let Some(base) = &a.base {
-        if robot.base_link != scenario.model.base_link {
-            bail!(
-                "--base {base}: {} starts the chain at '{}' ([robot] base); give the same base",
-                a.scenario.display(),
-                scenario.model.base_link
-            );
-        }
-    }
-    super::tell_tip(&scenario.model);
-    if let Some(tip) = &a.tip {
-        if robot.tip_link != scenario.model.tip_link {
-            bail!(
-                "--tip {tip}: {} ends the chain at '{}' ([robot] tip); give the same tip",
-                a.scenario.display(),
-                scenario.model.tip_link
-            );
-        }
-    }
-    let same = robot.name == scenario.model.name
-        && robot.nq() == scenario.model.nq()
-        && robot
-            .joints()
-            .iter()
-            .zip(scenario.model.joints())
-            .all(|(x, y)| x.name == y.name);
-    if !same {
-        bail!(
-            "--robot {} ({}, {} joints) is not the robot of {} ({}, {} joints)",
-            a.robot,
-            robot.name,
-            robot.nq(),
-            a.scenario.display(),
-            scenario.model.name,
-            scenario.model.nq()
-        );
-    }
+    let window = check_args(&a)?;
+    let (scenario, robot) = scenario_and_robot(&a)?;
     let opts = ServerOptions {
         tags: a.tags.names()?,
         window_deg: window,
@@ -286,10 +205,7 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
     let mut send_errors = 0u64;
     let mut recv_errors = 0u64;
     let mut stop_seen = false;
-    let mut announced = 0u64;
-    let mut announced_stop = false;
-    let mut warned_unusable = false;
-    let mut announced_step = false;
+    let mut said = Said::default();
     let exit = loop {
         let sigints = interrupts.load(Ordering::Relaxed);
         if sigints >= 1 && !stop_seen {
@@ -337,73 +253,7 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
                     Some(Err(_)) => send_errors += 1,
                     None => {}
                 }
-                let runs = server.session().stats().runs;
-                if runs > announced {
-                    if let Some(s) = server.session().start_deg() {
-                        announced = runs;
-                        let which = if runs > 1 {
-                            format!("new RSI run (#{runs}), ")
-                        } else {
-                            String::new()
-                        };
-                        let source = match server.session().start_source() {
-                            Some(StartSource::AIPos) => {
-                                " from AIPos (the datagrams carry no ASPos: corrections are \
-                                 relative to the measured pose)"
-                            }
-                            _ => " from ASPos",
-                        };
-                        eprintln!(
-                            "pursuit rsi: robot {from}: {which}start pose latched{source} [{}] deg",
-                            fmt_deg(&s)
-                        );
-                        announced_stop = false;
-                    }
-                }
-                // Datagrams arrive but none is usable: say so at once, not at exit.
-                let st = server.session().stats();
-                if !announced_step && st.ipoc_units_per_cycle > 0 {
-                    announced_step = true;
-                    let cycle_ms = (period_s(&scenario) * 1e3).round() as u64;
-                    let u = st.ipoc_units_per_cycle;
-                    if u == 1 && cycle_ms > 1 {
-                        eprintln!(
-                            "pursuit rsi: IPOC steps by 1 per cycle (a cycle counter, as on a KR C2 \
-                             and the public simulators): timing the law at {cycle_ms} ms per step"
-                        );
-                    } else if st.ipoc_step_mismatch {
-                        eprintln!(
-                            "pursuit rsi: WARNING: IPOC steps by {u} ms but the scenario's period \
-                             (--cycle) is {cycle_ms} ms: the robot's interpolation cycle is {u} ms; \
-                             the law is timed by the IPOC, the controller gains assume {cycle_ms} ms \
-                             (set [controller] period = {:.3})",
-                            u as f64 * 1e-3
-                        );
-                    }
-                }
-                if !warned_unusable && st.runs == 0 && st.datagrams >= UNUSABLE_WARN_AFTER {
-                    warned_unusable = true;
-                    eprintln!(
-                        "pursuit rsi: WARNING: {} datagrams from {from} and none usable (the \
-                         last: {}); the robot is held with zero correction. Check the \
-                         ETHERNET configuration's names (--tags, --axis-tag, --sen-type) and \
-                         that it sends AIPos",
-                        st.datagrams,
-                        server
-                            .session()
-                            .last_error()
-                            .map_or("?".to_string(), |e| e.to_string())
-                    );
-                }
-                if !announced_stop {
-                    if let Some(cause) = server.stop_cause() {
-                        announced_stop = true;
-                        eprintln!(
-                            "pursuit rsi: {}: ramping to a stop, then holding",
-                            cause.as_str()
-                        );
-                    }
-                }
+                said.after_datagram(&server, &scenario, from);
             }
             Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
             Err(e) if e.kind() == ErrorKind::Interrupted => {}
@@ -433,10 +283,259 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
     if log_dropped > 0 {
         eprintln!("pursuit rsi: --log: {log_dropped} records dropped (the disk fell behind)");
     }
+    let end = SessionEnd {
+        exit,
+        stamped,
+        from_arrival: &from_arrival,
+        rx_counters,
+        log_dropped: a.log.is_some().then_some(log_dropped),
+        send_errors,
+        recv_errors,
+        listen: local.to_string(),
+    };
+    report(&server, &end, a.stats_json.as_deref())?;
+    // A run that never started is a failure, whatever ended the wait.
+    if server.session().stats().runs == 0 {
+        eprintln!(
+            "pursuit rsi: no RSI run started ({exit}; {} datagrams, none usable)",
+            server.session().stats().datagrams
+        );
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The options that need more than their type: timeouts, the stop deceleration, the window.
+fn check_args(a: &RsiArgs) -> Result<[f64; 6]> {
+    if !(a.idle_timeout > 0.0 && a.idle_timeout.is_finite()) {
+        bail!(
+            "--idle-timeout: must be positive and finite, got {}",
+            a.idle_timeout
+        );
+    }
+    if !(a.first_timeout >= 0.0 && a.first_timeout.is_finite()) {
+        bail!(
+            "--first-timeout: must be >= 0 (0 = forever), got {}",
+            a.first_timeout
+        );
+    }
+    // At most the models' largest joint acceleration (10⁴ rad/s²), in deg/s².
+    let max_decel = pursuit_core::model::MAX_JOINT_ACCEL.to_degrees();
+    if !(a.stop_decel > 0.0 && a.stop_decel <= max_decel) {
+        bail!(
+            "--stop-decel: must be in (0, {max_decel:.0}] deg/s², got {}",
+            a.stop_decel
+        );
+    }
+    let window = parse_axis_values(&a.window_deg, "--window-deg")?;
+    if window.iter().any(|w| !(*w > 0.0 && *w <= 360.0)) {
+        bail!("--window-deg: values must be in (0, 360] deg");
+    }
+    Ok(window)
+}
+
+/// The scenario and the `--robot` it must agree with (chain, tip, base, joints).
+fn scenario_and_robot(a: &RsiArgs) -> Result<(Scenario, Model)> {
+    let scenario = load_for_rsi(&a.scenario)?;
+    // Without --tip/--base, the scenario's chain: the robot must be the same one.
+    let spec = ChainSpec {
+        tip: a
+            .tip
+            .clone()
+            .or_else(|| Some(scenario.model.tip_link.clone())),
+        base: a
+            .base
+            .clone()
+            .or_else(|| Some(scenario.model.base_link.clone())),
+        ..ChainSpec::default()
+    };
+    let robot = Model::load(&a.robot, &spec).with_context(|| {
+        let mut what = format!("--robot {}", a.robot);
+        if let Some(t) = &a.tip {
+            what.push_str(&format!(" --tip {t}"));
+        }
+        if let Some(b) = &a.base {
+            what.push_str(&format!(" --base {b}"));
+        }
+        what
+    })?;
+    if let Some(base) = &a.base {
+        if robot.base_link != scenario.model.base_link {
+            bail!(
+                "--base {base}: {} starts the chain at '{}' ([robot] base); give the same base",
+                a.scenario.display(),
+                scenario.model.base_link
+            );
+        }
+    }
+    super::tell_tip(&scenario.model);
+    if let Some(tip) = &a.tip {
+        if robot.tip_link != scenario.model.tip_link {
+            bail!(
+                "--tip {tip}: {} ends the chain at '{}' ([robot] tip); give the same tip",
+                a.scenario.display(),
+                scenario.model.tip_link
+            );
+        }
+    }
+    let same = robot.name == scenario.model.name
+        && robot.nq() == scenario.model.nq()
+        && robot
+            .joints()
+            .iter()
+            .zip(scenario.model.joints())
+            .all(|(x, y)| x.name == y.name);
+    if !same {
+        bail!(
+            "--robot {} ({}, {} joints) is not the robot of {} ({}, {} joints)",
+            a.robot,
+            robot.name,
+            robot.nq(),
+            a.scenario.display(),
+            scenario.model.name,
+            scenario.model.nq()
+        );
+    }
+    Ok((scenario, robot))
+}
+
+/// What has been said on stderr during the session (each said once, as it happens).
+#[derive(Default)]
+struct Said {
+    announced: u64,
+    announced_stop: bool,
+    warned_unusable: bool,
+    announced_step: bool,
+}
+
+impl Said {
+    /// After a datagram: a new run's start pose, the IPOC step, unusable datagrams, a stop.
+    fn after_datagram(
+        &mut self,
+        server: &RsiServer,
+        scenario: &Scenario,
+        from: std::net::SocketAddr,
+    ) {
+        let runs = server.session().stats().runs;
+        if runs > self.announced {
+            if let Some(s) = server.session().start_deg() {
+                self.announced = runs;
+                let which = if runs > 1 {
+                    format!("new RSI run (#{runs}), ")
+                } else {
+                    String::new()
+                };
+                let source = match server.session().start_source() {
+                    Some(StartSource::AIPos) => {
+                        " from AIPos (the datagrams carry no ASPos: corrections are \
+                         relative to the measured pose)"
+                    }
+                    _ => " from ASPos",
+                };
+                eprintln!(
+                    "pursuit rsi: robot {from}: {which}start pose latched{source} [{}] deg",
+                    fmt_deg(&s)
+                );
+                self.announced_stop = false;
+            }
+        }
+        // Datagrams arrive but none is usable: say so at once, not at exit.
+        let st = server.session().stats();
+        if !self.announced_step && st.ipoc_units_per_cycle > 0 {
+            self.announced_step = true;
+            let cycle_ms = (period_s(scenario) * 1e3).round() as u64;
+            let u = st.ipoc_units_per_cycle;
+            if u == 1 && cycle_ms > 1 {
+                eprintln!(
+                    "pursuit rsi: IPOC steps by 1 per cycle (a cycle counter, as on a KR C2 \
+                     and the public simulators): timing the law at {cycle_ms} ms per step"
+                );
+            } else if st.ipoc_step_mismatch {
+                eprintln!(
+                    "pursuit rsi: WARNING: IPOC steps by {u} ms but the scenario's period \
+                     (--cycle) is {cycle_ms} ms: the robot's interpolation cycle is {u} ms; \
+                     the law is timed by the IPOC, the controller gains assume {cycle_ms} ms \
+                     (set [controller] period = {:.3})",
+                    u as f64 * 1e-3
+                );
+            }
+        }
+        if !self.warned_unusable && st.runs == 0 && st.datagrams >= UNUSABLE_WARN_AFTER {
+            self.warned_unusable = true;
+            eprintln!(
+                "pursuit rsi: WARNING: {} datagrams from {from} and none usable (the \
+                 last: {}); the robot is held with zero correction. Check the \
+                 ETHERNET configuration's names (--tags, --axis-tag, --sen-type) and \
+                 that it sends AIPos",
+                st.datagrams,
+                server
+                    .session()
+                    .last_error()
+                    .map_or("?".to_string(), |e| e.to_string())
+            );
+        }
+        if !self.announced_stop {
+            if let Some(cause) = server.stop_cause() {
+                self.announced_stop = true;
+                eprintln!(
+                    "pursuit rsi: {}: ramping to a stop, then holding",
+                    cause.as_str()
+                );
+            }
+        }
+    }
+}
+
+/// How a session ended, for [`report`].
+struct SessionEnd<'a> {
+    exit: &'static str,
+    stamped: bool,
+    from_arrival: &'a LatencyHistogram,
+    rx_counters: Option<ReceiverCounters>,
+    log_dropped: Option<u64>,
+    send_errors: u64,
+    recv_errors: u64,
+    listen: String,
+}
+
+/// The `--stats-json` report: the server's statistics and the session's own figures.
+#[derive(Serialize)]
+struct StatsJson<'a> {
+    #[serde(flatten)]
+    server: &'a ServerStats,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    arrival_to_send_p50_us: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    arrival_to_send_p99_us: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    arrival_to_send_max_us: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    late_from_arrival: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    measurement_lines: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    malformed_measurement_lines: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    measurement_queue_overflow: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    log_records_dropped: Option<u64>,
+    exit_reason: &'a str,
+    send_errors: u64,
+    recv_errors: u64,
+    listen: &'a str,
+}
+
+/// The closing lines on stderr and `--stats-json`.
+fn report(
+    server: &RsiServer,
+    end: &SessionEnd,
+    stats_json: Option<&std::path::Path>,
+) -> Result<()> {
     let stats = server.stats();
     eprintln!(
-        "pursuit rsi: {exit}: {} cycles, {} late replies, {} malformed, {} rejected (out of \
+        "pursuit rsi: {}: {} cycles, {} late replies, {} malformed, {} rejected (out of \
          range); reply latency p50 {:.0} us, p99 {:.0} us, max {:.0} us; robot Delay {}",
+        end.exit,
         stats.cycles,
         stats.late_replies,
         stats.malformed,
@@ -458,7 +557,7 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
         );
     }
     if let Some(used) = stats.measurements_used {
-        let lines = rx_counters.map_or(String::new(), |c| {
+        let lines = end.rx_counters.map_or(String::new(), |c| {
             format!(
                 "; {} lines received, {} malformed, {} dropped (queue full)",
                 c.lines, c.malformed, c.queue_overflow
@@ -469,58 +568,36 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
             stats.measurements_rejected.unwrap_or(0)
         );
     }
-    if stamped {
+    if end.stamped {
         eprintln!(
             "pursuit rsi: from the kernel's arrival time stamp to send: p50 {:.0} us, p99 {:.0} \
              us, max {:.0} us, {} later than the cycle",
-            from_arrival.quantile_us(0.5),
-            from_arrival.quantile_us(0.99),
-            from_arrival.max_us(),
-            from_arrival.late()
+            end.from_arrival.quantile_us(0.5),
+            end.from_arrival.quantile_us(0.99),
+            end.from_arrival.max_us(),
+            end.from_arrival.late()
         );
     }
-    if let Some(path) = &a.stats_json {
-        let mut v = serde_json::to_value(&stats)?;
-        if let Some(m) = v.as_object_mut() {
-            if stamped {
-                m.insert(
-                    "arrival_to_send_p50_us".into(),
-                    from_arrival.quantile_us(0.5).into(),
-                );
-                m.insert(
-                    "arrival_to_send_p99_us".into(),
-                    from_arrival.quantile_us(0.99).into(),
-                );
-                m.insert(
-                    "arrival_to_send_max_us".into(),
-                    from_arrival.max_us().into(),
-                );
-                m.insert("late_from_arrival".into(), from_arrival.late().into());
-            }
-            if let Some(c) = &rx_counters {
-                m.insert("measurement_lines".into(), c.lines.into());
-                m.insert("malformed_measurement_lines".into(), c.malformed.into());
-                m.insert("measurement_queue_overflow".into(), c.queue_overflow.into());
-            }
-            if a.log.is_some() {
-                m.insert("log_records_dropped".into(), log_dropped.into());
-            }
-            m.insert("exit_reason".into(), exit.into());
-            m.insert("send_errors".into(), send_errors.into());
-            m.insert("recv_errors".into(), recv_errors.into());
-            m.insert("listen".into(), local.to_string().into());
-        }
-        write_json(path, &v)?;
+    if let Some(path) = stats_json {
+        let arrival = |v: f64| end.stamped.then_some(v);
+        let v = StatsJson {
+            server: &stats,
+            arrival_to_send_p50_us: arrival(end.from_arrival.quantile_us(0.5)),
+            arrival_to_send_p99_us: arrival(end.from_arrival.quantile_us(0.99)),
+            arrival_to_send_max_us: arrival(end.from_arrival.max_us()),
+            late_from_arrival: end.stamped.then(|| end.from_arrival.late()),
+            measurement_lines: end.rx_counters.map(|c| c.lines),
+            malformed_measurement_lines: end.rx_counters.map(|c| c.malformed),
+            measurement_queue_overflow: end.rx_counters.map(|c| c.queue_overflow),
+            log_records_dropped: end.log_dropped,
+            exit_reason: end.exit,
+            send_errors: end.send_errors,
+            recv_errors: end.recv_errors,
+            listen: &end.listen,
+        };
+        write_json(path, &serde_json::to_value(&v)?)?;
     }
-    // A run that never started is a failure, whatever ended the wait.
-    if server.session().stats().runs == 0 {
-        eprintln!(
-            "pursuit rsi: no RSI run started ({exit}; {} datagrams, none usable)",
-            server.session().stats().datagrams
-        );
-        return Ok(ExitCode::from(1));
-    }
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
 
 /// Unusable datagrams (no run started) before the loud warning: 25 cycles, 0.1 s at 4 ms.
