@@ -9,6 +9,10 @@
 //!
 //! A run is deterministic: the same scenario gives bit-identical traces and metrics (all but
 //! `wall_time_s`). The trace is streamed to a [`TraceSink`], never held in memory.
+//!
+//! [`run`] only wires the blocks; the modes are `continuous.rs` and `discrete.rs`, and
+//! `metrics.rs` observes the true state (metrics, effort, divergence, trace rows) and builds
+//! the [`Summary`].
 
 use std::time::Instant;
 
