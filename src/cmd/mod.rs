@@ -1,6 +1,7 @@
 //! Subcommands of the `pursuit` binary.
 
 mod bench;
+mod eval_estimation;
 mod identify;
 mod kinematics;
 mod live;
@@ -60,6 +61,8 @@ enum Command {
     RtCheck(rt_check::RtCheckArgs),
     /// Run a parameter sweep over scenario keys in parallel: results.csv and a plot.
     Sweep(sweep::SweepArgs),
+    /// Estimator and laws on generated motion classes against a per-class tuned filter (docs/estimation.md).
+    EvalEstimation(eval_estimation::EvalEstimationArgs),
 }
 
 /// Which robot, and how to cut its chain: shared by every subcommand that takes a robot.
@@ -223,6 +226,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::RsiSim(a) => rsi_sim::run(a),
         Command::RtCheck(a) => rt_check::run(a),
         Command::Sweep(a) => sweep::run(a),
+        Command::EvalEstimation(a) => eval_estimation::run(a),
     }
 }
 
