@@ -453,6 +453,7 @@ fn eval_class(class: MotionClass, o: &EvalOptions) -> Result<ClassResult, String
             p.filter = FilterParams::Kalman(KalmanParams {
                 q,
                 gate_chi2: f64::MAX,
+                adapt_max: 1.0,
                 ..match default.filter {
                     FilterParams::Kalman(k) => k,
                     _ => KalmanParams::default(),

@@ -87,6 +87,10 @@ pub(super) struct PosFilter {
     pub(super) cov: Matrix3<f64>,
     /// Samples since initialisation (α-β-γ start-up).
     pub(super) n: u32,
+    /// Adaptive process-noise multiplier (Kalman; 1 = the configured `q`).
+    pub(super) adapt: f64,
+    /// Innovation of the latest gate failure (zero after an accepted measurement).
+    pub(super) failed_y: Vector3<f64>,
 }
 
 /// Orientation part: nominal `R`, rows `[0, ω, ω̇]` of `w`, error covariance.
@@ -201,7 +205,13 @@ impl Estimator {
         let (pc, _) = self.init_cov();
         let mut x = Matrix3::zeros();
         x.set_row(0, &m.position.transpose());
-        self.pos = Some(PosFilter { x, cov: pc, n: 0 });
+        self.pos = Some(PosFilter {
+            x,
+            cov: pc,
+            n: 0,
+            adapt: 1.0,
+            failed_y: Vector3::zeros(),
+        });
         self.rot = m.orientation.map(|r| self.init_rot(m.t_measured, r));
         self.t = m.t_measured;
         self.consecutive_rejections = 0;
@@ -259,9 +269,19 @@ impl Estimator {
 
         match self.params.filter {
             FilterParams::Kalman(k) => {
-                let cov_pred = f * pos.cov * f.transpose() + process_noise(k.q, dt);
-                let s = cov_pred[(0, 0)] + sp * sp;
+                let adapt_max = k.adapt_max.max(1.0);
+                let ff = f * pos.cov * f.transpose();
+                let mut cov_pred = ff + process_noise(k.q * pos.adapt, dt);
+                let mut s = cov_pred[(0, 0)] + sp * sp;
                 let mut pass = y.norm_squared() / s <= k.gate_chi2;
+                let mut adapt = pos.adapt;
+                // A second gate failure in a row pointing the same way: a manoeuvre.
+                if !pass && adapt_max > 1.0 && y.dot(&pos.failed_y) > 0.0 {
+                    adapt = adapt_max;
+                    cov_pred = ff + process_noise(k.q * adapt, dt);
+                    s = cov_pred[(0, 0)] + sp * sp;
+                    pass = true;
+                }
                 let rot_cov = rot_pred.map(|(rf, dtr, ..)| {
                     let fr = transition(dtr);
                     fr * rf.cov * fr.transpose() + process_noise(k.q_rot, dtr)
@@ -270,15 +290,22 @@ impl Estimator {
                     pass &= innov.norm_squared() / (c[(0, 0)] + sr * sr) <= k.gate_chi2;
                 }
                 if !pass {
+                    if let Some(p) = self.pos.as_mut() {
+                        p.failed_y = y;
+                    }
                     return self.reject(m);
                 }
                 let gain = cov_pred.column(0) / s;
                 let x = x_pred + gain * y.transpose();
                 let cov = symmetrise(cov_pred - gain * cov_pred.row(0));
+                let eps = y.norm_squared() / (3.0 * s);
+                let grow = ((0.7 + 0.3 * eps) * 0.9).min(1.5);
                 self.pos = Some(PosFilter {
                     x,
                     cov,
                     n: pos.n.saturating_add(1),
+                    adapt: (adapt * grow * grow).clamp(1.0, adapt_max),
+                    failed_y: Vector3::zeros(),
                 });
                 if let (Some((_, _, r_pred, w_pred, wd_pred, innov)), Some(c)) = (rot_pred, rot_cov)
                 {
@@ -315,6 +342,7 @@ impl Estimator {
                     x,
                     cov: pos.cov,
                     n: pos.n.saturating_add(1),
+                    ..pos
                 });
                 if let Some((rf, _, r_pred, w_pred, wd_pred, innov)) = rot_pred {
                     let g = abg_vector(&abg_gains(&a.gains, rf.n.saturating_add(1)).0, a.period);

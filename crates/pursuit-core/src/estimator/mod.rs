@@ -265,6 +265,13 @@ pub struct KalmanParams {
     /// Gate: a measurement is rejected if the squared Mahalanobis distance of its 3-D
     /// innovation (position, or orientation) exceeds this (default 16.27 = χ²₃ at 99.9 %).
     pub gate_chi2: f64,
+    /// Upper bound of the adaptive process-noise multiplier (default 1000; 1 or less turns
+    /// the adaptation off: a plain constant-acceleration filter with a fixed `q`). The multiplier
+    /// follows the normalised innovations (`m ← m·(0.7 + 0.3·ε)²`, ε = |y|²/(3S), within
+    /// [1, `adapt_max`]): near 1 while the model fits, growing during a manoeuvre. A gate failure
+    /// whose innovation points the same way as the previous failure's is a manoeuvre, not an
+    /// outlier: it is fused with the multiplier at its bound.
+    pub adapt_max: f64,
 }
 
 impl Default for KalmanParams {
@@ -279,6 +286,7 @@ impl Default for KalmanParams {
             init_ang_vel_std: 2.0,
             init_ang_acc_std: 5.0,
             gate_chi2: 16.27,
+            adapt_max: 1e3,
         }
     }
 }
@@ -294,7 +302,8 @@ impl KalmanParams {
         positive("init_acc_std", self.init_acc_std)?;
         positive("init_ang_vel_std", self.init_ang_vel_std)?;
         positive("init_ang_acc_std", self.init_ang_acc_std)?;
-        positive("gate_chi2", self.gate_chi2)
+        positive("gate_chi2", self.gate_chi2)?;
+        positive("adapt_max", self.adapt_max)
     }
 }
 
