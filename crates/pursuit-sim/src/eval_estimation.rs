@@ -536,12 +536,19 @@ pub fn table(r: &EvalReport) -> String {
     s
 }
 
+/// One bar series: name, colour, value of a class.
+type Series = (
+    &'static str,
+    plotters::style::RGBColor,
+    fn(&ClassResult) -> f64,
+);
+
 /// Grouped bars (log scale, mm) per class: the laws' tool RMS, the estimator's and the
 /// reference's own error, as SVG.
 pub fn write_plot(r: &EvalReport, path: &Path) -> Result<(), String> {
     use plotters::prelude::*;
     crate::plot::ensure_font();
-    let series: [(&str, RGBColor, fn(&ClassResult) -> f64); 6] = [
+    let series: [Series; 6] = [
         ("pursuit", RGBColor(31, 119, 180), |c| c.pursuit_mm),
         ("servo-ff K = 24", RGBColor(255, 127, 14), |c| c.servo_ff_mm),
         ("servo-ff best K", RGBColor(44, 160, 44), |c| {

@@ -267,7 +267,8 @@ pub struct KalmanParams {
     pub gate_chi2: f64,
     /// Upper bound of the adaptive process-noise multiplier (default 1000; 1 or less turns
     /// the adaptation off: a plain constant-acceleration filter with a fixed `q`). The multiplier
-    /// follows the normalised innovations (`m ← m·(0.7 + 0.3·ε)²`, ε = |y|²/(3S), within
+    /// follows the normalised innovations (`m ← m·min(0.9·(0.7 + 0.3ε), 1.5)²`, ε = |y|²/(3S),
+    /// within
     /// [1, `adapt_max`]): near 1 while the model fits, growing during a manoeuvre. A gate failure
     /// whose innovation points the same way as the previous failure's is a manoeuvre, not an
     /// outlier: it is fused with the multiplier at its bound.
