@@ -275,8 +275,10 @@ impl Estimator {
                 let mut s = cov_pred[(0, 0)] + sp * sp;
                 let mut pass = y.norm_squared() / s <= k.gate_chi2;
                 let mut adapt = pos.adapt;
-                // A second gate failure in a row pointing the same way: a manoeuvre.
-                if !pass && adapt_max > 1.0 && y.dot(&pos.failed_y) > 0.0 {
+                // A gate failure pointing the same way as the previous one (rejected, or
+                // itself fused as a manoeuvre): a manoeuvre, fused.
+                let manoeuvre = !pass && adapt_max > 1.0 && y.dot(&pos.failed_y) > 0.0;
+                if manoeuvre {
                     adapt = adapt_max;
                     cov_pred = ff + process_noise(k.q * adapt, dt);
                     s = cov_pred[(0, 0)] + sp * sp;
@@ -305,7 +307,7 @@ impl Estimator {
                     cov,
                     n: pos.n.saturating_add(1),
                     adapt: (adapt * grow * grow).clamp(1.0, adapt_max),
-                    failed_y: Vector3::zeros(),
+                    failed_y: if manoeuvre { y } else { Vector3::zeros() },
                 });
                 if let (Some((_, _, r_pred, w_pred, wd_pred, innov)), Some(c)) = (rot_pred, rot_cov)
                 {

@@ -172,16 +172,53 @@ fn outliers_rejected_counted_and_jump_reinitialises() {
             assert_eq!(next(&mut est, Vector3::zeros()), UpdateOutcome::Accepted);
         }
         assert_eq!(est.counters().rejected, 3);
-        // A real jump of 10 cm: rejected four times, then re-initialised.
         let jump = Vector3::new(0.0, 0.1, 0.0);
-        for _ in 0..4 {
+        if matches!(params.filter, FilterParams::Kalman(_)) {
+            // Kalman: a real jump of 10 cm is rejected once; the second failure in the same
+            // direction is a manoeuvre, fused with the process noise at its bound.
             assert_eq!(next(&mut est, jump), UpdateOutcome::Rejected);
-        }
-        assert_eq!(next(&mut est, jump), UpdateOutcome::Reinitialised);
-        assert_eq!(est.counters().reinitialised, 1);
-        assert_eq!(est.counters().rejected, 7);
-        for _ in 0..300 {
-            assert!(next(&mut est, jump).is_used());
+            assert_eq!(next(&mut est, jump), UpdateOutcome::Accepted);
+            assert_eq!(est.counters().rejected, 4);
+            // The filter rings after the step: a few opposite-direction failures (measured: 2)
+            // while it settles, no re-initialisation, then every measurement is used.
+            for i in 0..300 {
+                let o = next(&mut est, jump);
+                assert!(i < 30 || o.is_used(), "{i}: {o:?}");
+            }
+            assert!(est.counters().rejected <= 6, "{:?}", est.counters());
+            assert_eq!(est.counters().reinitialised, 0);
+            let rejected = est.counters().rejected;
+            // Failures that do not point the same way (±x, 10 cm) are outliers: rejected
+            // four times, then the filter is re-initialised.
+            for i in 0..4 {
+                let s = if i % 2 == 0 { 1.0 } else { -1.0 };
+                assert_eq!(
+                    next(&mut est, jump + Vector3::new(0.1 * s, 0.0, 0.0)),
+                    UpdateOutcome::Rejected
+                );
+            }
+            assert_eq!(
+                next(&mut est, jump + Vector3::new(0.1, 0.0, 0.0)),
+                UpdateOutcome::Reinitialised
+            );
+            assert_eq!(est.counters().reinitialised, 1);
+            assert_eq!(est.counters().rejected, rejected + 4);
+            // Back at the jumped position (a 10 cm step from the re-initialisation): settles.
+            for i in 0..300 {
+                let o = next(&mut est, jump);
+                assert!(i < 30 || o.is_used(), "{i}: {o:?}");
+            }
+        } else {
+            // α-β-γ: a real jump of 10 cm is rejected four times, then re-initialised.
+            for _ in 0..4 {
+                assert_eq!(next(&mut est, jump), UpdateOutcome::Rejected);
+            }
+            assert_eq!(next(&mut est, jump), UpdateOutcome::Reinitialised);
+            assert_eq!(est.counters().reinitialised, 1);
+            assert_eq!(est.counters().rejected, 7);
+            for _ in 0..300 {
+                assert!(next(&mut est, jump).is_used());
+            }
         }
         let t = (k - 1) as f64 / 30.0;
         let e = est.estimate(t);
