@@ -253,8 +253,6 @@ fn bad_scenarios_name_file_line_and_key() {
         (write("ns.toml", &format!("{base}[controller]\nnull_space = \"middle\"\n")), "ns.toml:6: [controller] null_space: unknown variant `middle`"),
         (write("nsw.toml", &format!("{base}[controller]\nnull_space_weights = [1.0, 1.0]\n")), "nsw.toml:6: [controller] null_space_weights: expected 3 values"),
         (write("nsw2.toml", &format!("{base}[controller]\nnull_space_weights = [1.0, -1.0, 1.0]\n")), "nsw2.toml:6: [controller] null_space_weights: values must be >= 0"),
-        (write("tw.toml", &format!("{base}[controller]\ntask_weights = [1.0, 1.0]\n")), "tw.toml:6: [controller] task_weights: expected 3 values"),
-        (write("tw2.toml", &format!("{base}[controller]\ntask_weights = [1.0, 0.0, 1.0]\n")), "tw2.toml:6: [controller] task_weights: values must be > 0"),
         (write("nsg.toml", &format!("{base}[controller]\nnull_space_gain = -4.0\n")), "nsg.toml:6: [controller] null_space_gain: must be >= 0"),
         (write("preset.toml", "[robot]\npreset = \"kr99\"\n[target]\nposition = [\"1\", \"0\", \"0.5\"]\n"), "unknown robot 'kr99'"),
     ];

@@ -333,7 +333,6 @@ struct ControllerSection {
     null_space: Option<Spanned<NullSpaceKey>>,
     null_space_gain: Option<Spanned<f64>>,
     null_space_weights: Option<Spanned<Vec<f64>>>,
-    task_weights: Option<Spanned<Vec<f64>>>,
     ramp: Option<Spanned<f64>>,
 }
 
@@ -378,7 +377,6 @@ impl Default for ControllerSection {
             null_space: None,
             null_space_gain: None,
             null_space_weights: None,
-            task_weights: None,
             ramp: None,
         }
     }
@@ -1318,28 +1316,6 @@ fn resolve(
             ));
         }
         law.nullspace.weights[..n].copy_from_slice(v);
-    }
-    if let Some(w) = &c.task_weights {
-        let v = w.get_ref();
-        if v.len() != n {
-            return Err(err_at(
-                Some(w.span()),
-                format!(
-                    "[controller] task_weights: expected {n} values for {}, got {}",
-                    model.name,
-                    v.len()
-                ),
-            ));
-        }
-        if v.iter().any(|x| !(*x > 0.0 && x.is_finite())) {
-            return Err(err_at(
-                Some(w.span()),
-                "[controller] task_weights: values must be > 0 and finite".into(),
-            ));
-        }
-        let mut weights = [1.0; MAX_DOF];
-        weights[..n].copy_from_slice(v);
-        law.task_weights = Some(weights);
     }
     let phi_on = match c.phi_angular_weight {
         None => PhiOn::Twist {

@@ -90,30 +90,6 @@ pub struct LawParams {
     /// the weak direction is reachable (for a stretched elbow ≈ σ²/2κ, κ the curvature), and a
     /// larger pull there throws the arm through the singular configuration. Default 0.3.
     pub reach_sigma: f64,
-    /// How much each joint takes part in the task (`None`: [`auto_task_weights`]): the solve is
-    /// the weighted least-norm one, `q̈ = W·Jᵀ(J·W·Jᵀ)⁻¹·b` with `W = diag(wᵢ²)` (a joint of
-    /// weight `w` moves `w²` as much for the same share of the task; 1 everywhere is the plain
-    /// pseudo-inverse). Only redundant tasks are affected (a square regular `J` has one
-    /// solution).
-    pub task_weights: Option<[f64; MAX_DOF]>,
-}
-
-/// Weight of the wrist joints in a position task on a six- or seven-axis arm (see
-/// [`auto_task_weights`]).
-pub const WRIST_TASK_WEIGHT: f64 = 0.2;
-
-/// The default joint weights of the task solve: for a position task on an arm of six or more
-/// joints the last three (the wrist) get [`WRIST_TASK_WEIGHT`] — the arm joints place the tool
-/// point and the wrist, which the position barely needs, stays nearly where it is instead of
-/// swinging through its range on a long approach; otherwise none (every joint 1).
-pub fn auto_task_weights(task: Task, n: usize) -> Option<[f64; MAX_DOF]> {
-    (task == Task::Position && n >= 6).then(|| {
-        let mut w = [1.0; MAX_DOF];
-        for v in w.iter_mut().take(n).skip(n - 3) {
-            *v = WRIST_TASK_WEIGHT;
-        }
-        w
-    })
 }
 
 /// The posture objective of the spare joints of a redundant task (more joints than task rows).
@@ -177,7 +153,6 @@ impl Default for LawParams {
             reach_angle: std::f64::consts::PI,
             reach_error: 0.05,
             reach_sigma: 0.3,
-            task_weights: None,
         }
     }
 }
@@ -458,36 +433,13 @@ pub fn finish(
     }
     // The singularity slowdown and the reach limit act per singular direction inside the solve
     // (see `solve_rows`): the regular directions keep the full demand.
-    // Joint weights of a redundant task: the columns of J scaled by wᵢ, and wᵢ again on the
-    // way back (the weighted least-norm solution).
-    let weights = match params.task_weights {
-        Some(w) => Some(w),
-        None => auto_task_weights(params.task, n),
-    }
-    .filter(|_| n > m);
-    let mut j_buf = SMatrix::<f64, 6, MAX_DOF>::zeros();
-    let j_task = match &weights {
-        Some(w) => {
-            j_buf.copy_from(j);
-            for c in 0..n {
-                j_buf.column_mut(c).scale_mut(w[c]);
-            }
-            &j_buf
-        }
-        None => j,
-    };
-    let (y, sigma_min, damping) = solve_task(j_task, m, &rhs, params, &mut state.sigma_vector)?;
+    let (y, sigma_min, damping) = solve_task(j, m, &rhs, params, &mut state.sigma_vector)?;
     let mut qdd = [0.0; MAX_DOF];
     let mut qdd_drift = [0.0; MAX_DOF];
     let mut qdd_task = [0.0; MAX_DOF];
     let mut qdd_damp = [0.0; MAX_DOF];
     // Jᵀ·[y₀ y₁ y₂] (rows beyond m of y are zero)
-    let mut jty: SMatrix<f64, MAX_DOF, 3> = j_task.transpose() * y;
-    if let Some(w) = &weights {
-        for c in 0..n {
-            jty.row_mut(c).scale_mut(w[c]);
-        }
-    }
+    let jty: SMatrix<f64, MAX_DOF, 3> = j.transpose() * y;
     for c in 0..n {
         let (d, t) = (z[c] + jty[(c, 0)], jty[(c, 1)]);
         qdd_drift[c] = d;
