@@ -318,3 +318,82 @@ position = [[-1.0, 1.0], [-2.0, 0.5], [-1.5, 2.5]]
     assert!(s.max_joint_accel <= 2.0 + 1e-9 && s.limit_violations == 0);
     let _ = Vector3::<f64>::zeros();
 }
+
+/// Issue 15: in a position task on a six- or seven-axis arm the wrist holds its posture first
+/// (`Nullspace::wrist_first`, a task-priority solve in the null space): on moving targets
+/// (≈ 0.15–0.3 m/s, from a start offset) the wrist joints stay within 1°, where the plain
+/// null-space posture term let them move 7–18°, and the tracking is that of the plain solve.
+#[test]
+fn a_position_task_moves_the_arm_not_the_wrist() {
+    let opts = LoadOptions {
+        base_dir: PathBuf::from(env!("CARGO_MANIFEST_DIR")),
+    };
+    let cases = [
+        (
+            "kr30-3",
+            "preset = \"kr30-3\"",
+            "[\"0.25*sin(0.5*t) + 1.25\", \"-0.3*t + 1.5\", \"0.3\"]",
+            "offset = [0.0, 0.0, 0.1]",
+            6.0,
+        ),
+        (
+            "ur5",
+            "urdf = \"tests/data/pinocchio/ur5_robot.urdf\"",
+            "[\"0.4 + 0.1*sin(0.8*t)\", \"0.15*t - 0.3\", \"0.4 + 0.05*cos(t)\"]",
+            "offset = [0.05, -0.03, 0.05]\nguess = [0.0, -1.2, 1.5, -1.9, -1.57, 0.0]",
+            4.0,
+        ),
+        (
+            "panda",
+            "urdf = \"tests/data/pinocchio/panda.urdf\"\ntip = \"panda_hand_tcp\"",
+            "[\"0.45 + 0.08*cos(0.7*t)\", \"0.3*t - 0.3\", \"0.35 + 0.05*sin(1.4*t)\"]",
+            "offset = [0.03, -0.02, 0.05]\nguess = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785]",
+            2.0,
+        ),
+    ];
+    for (name, robot, position, initial, duration) in cases {
+        let text = format!(
+            "[robot]\n{robot}\n[target]\nposition = {position}\n[initial]\n{initial}\n\
+             [controller]\nxi = 0.8\nperiod = 0.002\nlambda = {{ mode = \"fixed\", value = 10.0 }}\n\
+             [drive]\nmodel = \"servo2\"\nT = 0.012\nzeta = 0.7\n\
+             [sim]\nduration = {duration}\nstep = 0.0005\n"
+        );
+        let mut outcome = Vec::new();
+        for wrist_first in [true, false] {
+            let mut s = Scenario::from_str(&text, "wrist.toml", name, &opts).unwrap();
+            let n = s.model.nq();
+            s.controller.law.nullspace.wrist_first = wrist_first;
+            let mut rows = Rows(Vec::new());
+            let summary = run(&s, &mut rows).unwrap();
+            let range = |i: usize| {
+                let v = rows.0.iter().map(|r| r.q[i]);
+                (v.clone().fold(f64::MIN, f64::max) - v.fold(f64::MAX, f64::min)).to_degrees()
+            };
+            let wrist: Vec<f64> = (n - 3..n).map(range).collect();
+            outcome.push((summary, wrist));
+        }
+        let ((on, w_on), (off, w_off)) = (&outcome[0], &outcome[1]);
+        let rms = |s: &pursuit_sim::sim::Summary| s.rms_error_after_settle_m.unwrap();
+        println!(
+            "{name}: wrist range (deg) wrist-first {w_on:.2?}, plain {w_off:.2?}; rms after \
+             settling {:.4} / {:.4} mm, final |e| {:.2e} / {:.2e} m",
+            rms(on) * 1e3,
+            rms(off) * 1e3,
+            on.final_error_m,
+            off.final_error_m
+        );
+        assert!(
+            w_on.iter().all(|w| *w < 1.0),
+            "{name}: wrist moved {w_on:?}"
+        );
+        assert!(
+            w_off.iter().fold(0.0f64, |a, b| a.max(*b)) > 5.0,
+            "{name}: {w_off:?}"
+        );
+        // The same tracking: the correction moves only in the null space of the task.
+        assert!(
+            rms(on) < 1.02 * rms(off) && on.final_error_m < 1e-3,
+            "{name}: {on:?} against {off:?}"
+        );
+    }
+}

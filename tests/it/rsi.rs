@@ -1478,8 +1478,8 @@ mod live {
         let status = wait(&mut server, "pursuit rsi");
         let err = server_err.join().unwrap();
         assert!(status.success(), "{err}");
-        // A6 does not move in a position task that holds the wrist: refused by name, then left
-        // out.
+        // The wrist (A4..A6) does not move in a position task that holds it (wrist first): the
+        // first of them is refused by name, then they are left out.
         let out = Command::new(bin())
             .args(["identify", log.to_str().unwrap()])
             .output()
@@ -1487,7 +1487,7 @@ mod live {
         let msg = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{msg}");
         assert!(
-            msg.contains("joint 6 (columns 15 ak6, 9 a6): no excitation"),
+            msg.contains("joint 4 (columns 13 ak4, 7 a4): no excitation"),
             "{msg}"
         );
         let out = Command::new(bin())
@@ -2270,7 +2270,7 @@ mod peers {
     /// From the ROS-I home pose 2 m from the target: over the first second the program's
     /// joint accelerations stay within the kr30-3 preset's limits (the limits block scales
     /// the demand), the approach ramp bounds the onset's jerk by 1.5·a_max/ramp, and the tool
-    /// reaches the target; the wrist's motion (A4..A6, A5's range) is printed.
+    /// reaches the target with the wrist (A4..A6) held where it was.
     #[test]
     // Per-axis differences: indices read like the formulas.
     #[allow(clippy::needless_range_loop)]
@@ -2369,9 +2369,14 @@ mod peers {
             "onset jerk over {bound}"
         );
         assert!(jerk(&ramped.qdd, 62) < 0.2 * jerk(&stepped.qdd, 62));
-        // The wrist (A4..A6) is reported, not asserted: the default posture hold (gain 4/s²)
-        // does not keep it from swinging on a 2 m approach (docs/rsi.md §9).
-        assert!(a5_lo.is_finite() && a5_hi <= 119.0);
+        // The wrist (A4..A6) stays where it was: the position task holds it first
+        // (`Nullspace::wrist_first`); with the plain null-space posture term A5 swung from 97°
+        // to 15° and A4 through 110°.
+        assert!(
+            a5_lo.is_finite() && a5_hi - a5_lo < 1.0,
+            "A5 {a5_lo}..{a5_hi}"
+        );
+        assert!(wrist_range(3) < 1.0 && wrist_range(5) < 1.0);
         for st in [&ramped.stats, &stepped.stats] {
             assert_eq!(st.controller_faults, 0, "{st:?}");
             assert!(st.error_final_m < 5e-3, "{st:?}");

@@ -126,6 +126,12 @@ pub struct Nullspace {
     pub damping: f64,
     /// Weight `w_i` of each joint's posture term (≥ 0; 0 leaves a joint free; default 1).
     pub weights: [f64; MAX_DOF],
+    /// Hold the wrist first (default true): in a position task on six or more joints with the
+    /// posture held ([`Posture::Hold`], or [`Posture::Auto`]), the last three joints (the
+    /// wrist; a weight `w_i = 0` leaves one out) are given their posture acceleration before the
+    /// rest of the null space is used — a task-priority solve (the correction is in `law.rs`, `fn wrist_first`) — so that
+    /// the arm joints, not the wrist, make a long approach. The task itself is unchanged.
+    pub wrist_first: bool,
 }
 
 impl Default for Nullspace {
@@ -135,6 +141,7 @@ impl Default for Nullspace {
             gain: 4.0,
             damping: 4.0,
             weights: [1.0; MAX_DOF],
+            wrist_first: true,
         }
     }
 }
@@ -447,6 +454,26 @@ pub fn finish(
         qdd_damp[c] = jty[(c, 2)];
         qdd[c] = d + t;
     }
+    let ns = &params.nullspace;
+    let held = matches!(ns.posture, Posture::Hold | Posture::Auto);
+    if ns.wrist_first && held && m == 3 && n >= 6 {
+        let mut wrist = [None; 3];
+        for (k, slot) in wrist.iter_mut().enumerate() {
+            let i = n - 3 + k;
+            *slot = (ns.weights[i] > 0.0).then_some(i);
+        }
+        wrist_first(
+            j,
+            n,
+            damping,
+            &wrist,
+            &z,
+            [&mut qdd_drift, &mut qdd_task, &mut qdd_damp],
+        );
+        for c in 0..n {
+            qdd[c] = qdd_drift[c] + qdd_task[c];
+        }
+    }
     if qdd.iter().any(|v| !v.is_finite()) {
         return Err(LawError::Singular);
     }
@@ -462,6 +489,93 @@ pub fn finish(
         sigma_min,
         damping,
     })
+}
+
+/// `s₀` of the wrist-first solve: a wrist motion whose share in the null space `s` (an
+/// eigenvalue of `S·N·Sᵀ`, between 0 and 1) falls below `s₀` is needed by the position task (the
+/// arm joints near a singularity of their own): its cancellation fades smoothly to nothing as
+/// `s → 0` instead of buying ever larger arm motion for it.
+pub const WRIST_FIRST_THRESHOLD: f64 = 0.2;
+
+/// The wrist-first correction of a redundant position task (task priority, Nakamura's scheme on
+/// the acceleration level). With `N = I − Jᵀ(JJᵀ + μ²I)⁻¹J` the (damped) null-space projector of
+/// the position Jacobian `J` (3 × n, `μ` the solve's damping) and `S` the selection of the wrist
+/// joints, each part `q̈_c` of the program (drift, task, damping; `z` the posture acceleration,
+/// counted in the drift) is corrected by
+///
+/// ```text
+/// Δq̈_c = N·Sᵀ·(S·N·Sᵀ)⁺_s₀·(S·z·[c = drift] − S·q̈_c)
+/// ```
+///
+/// so that the wrist accelerations become the posture's (`S·q̈ = S·z` exactly while every
+/// eigenvalue `sᵢ` of `S·N·Sᵀ` is at least `s₀`) through null-space motion only (`J·Δq̈ = 0`
+/// while `μ = 0`): the tool's acceleration, and so the tracking, is that of the plain solve.
+/// `(·)⁺_s₀` inverts each eigenvalue `sᵢ ≥ s₀` and damps the smaller ones,
+/// `sᵢ/(sᵢ² + s₀²(1 − (sᵢ/s₀)²))` (continuous at `s₀`, → 0 with `sᵢ`). The correction is linear
+/// in each part, so the joint-limit block, which scales the task part, keeps it consistent. Not
+/// applied when `JJᵀ + μ²I` cannot be factorised (an exactly singular, undamped `J`: the plain
+/// solve stands).
+fn wrist_first(
+    j: &SMatrix<f64, 6, MAX_DOF>,
+    n: usize,
+    mu: f64,
+    wrist: &[Option<usize>; 3],
+    z: &[f64; MAX_DOF],
+    parts: [&mut [f64; MAX_DOF]; 3],
+) {
+    let jp = j.fixed_rows::<3>(0);
+    let a = jp * jp.transpose() + SMatrix::<f64, 3, 3>::identity() * (mu * mu);
+    let Some(chol) = Cholesky::new(a) else {
+        return;
+    };
+    // N = I − Jᵀ·(JJᵀ + μ²)⁻¹·J, on the first n joints (the buffer's columns beyond n are 0).
+    let x: SMatrix<f64, 3, MAX_DOF> = chol.solve(&jp.into_owned());
+    let mut proj: SMatrix<f64, MAX_DOF, MAX_DOF> = -(jp.transpose() * x);
+    for c in 0..n {
+        proj[(c, c)] += 1.0;
+    }
+    // B = S·N·Sᵀ (an unused wrist slot: an identity row, and no column in N·Sᵀ).
+    let mut b = SMatrix::<f64, 3, 3>::identity();
+    let mut ns_t = SMatrix::<f64, MAX_DOF, 3>::zeros();
+    for (k, ik) in wrist.iter().enumerate() {
+        let Some(ik) = *ik else { continue };
+        for (l, il) in wrist.iter().enumerate() {
+            if let Some(il) = *il {
+                b[(k, l)] = proj[(ik, il)];
+            }
+        }
+        ns_t.set_column(k, &proj.column(ik));
+    }
+    if !b.iter().all(|v| v.is_finite()) {
+        return;
+    }
+    let (values, vectors) = symmetric_eigen::<3>(&b);
+    let s0 = WRIST_FIRST_THRESHOLD;
+    let mut inv = SMatrix::<f64, 3, 3>::zeros();
+    for i in 0..3 {
+        let sv = values[i].max(0.0);
+        let w = if sv >= s0 {
+            1.0 / sv
+        } else {
+            let r = sv / s0;
+            sv / (sv * sv + s0 * s0 * (1.0 - r * r))
+        };
+        let u = vectors.column(i);
+        inv += u * u.transpose() * w;
+    }
+    let gain = ns_t * inv;
+    for (p, part) in parts.into_iter().enumerate() {
+        let mut r = SVector::<f64, 3>::zeros();
+        for (k, ik) in wrist.iter().enumerate() {
+            if let Some(ik) = *ik {
+                r[k] = if p == 0 { z[ik] } else { 0.0 } - part[ik];
+            }
+        }
+        let dq = gain * r;
+        for c in 0..n {
+            part[c] += dq[c];
+        }
+    }
 }
 
 /// Solve `(JJᵀ + μ²I) [y₀ y₁] = [b₀ b₁]` on the first `m` rows, the damping `μ` chosen per
@@ -885,5 +999,68 @@ mod tests {
         };
         let out = evaluate(&params, &model, &mut data, &mut st, &input).unwrap();
         assert!(norm(&out.qdd) < 1e-12, "{:?}", out.qdd);
+    }
+
+    /// Wrist first, against its closed form: on a moving target, at a regular configuration
+    /// with the joints moving, the tool's acceleration `J·q̈` is that of the plain solve and the
+    /// wrist's is exactly the posture's, `k_p·(q*_w − q_w) − k_d·q̇_w`.
+    #[test]
+    fn wrist_first_gives_the_wrist_its_posture_and_leaves_the_task() {
+        let model = Model::preset("kr30-3").unwrap();
+        let mut data = Data::new(&model);
+        let q = [0.3, -1.2, 1.5, 0.4, 0.9, -0.5];
+        let qd = [0.2, -0.1, 0.3, 0.5, -0.4, 0.6];
+        let held = [0.0, 0.0, 0.0, 0.5, 0.7, -0.2];
+        let target = TargetState {
+            position: Vector3::new(1.1, 0.3, 1.2),
+            velocity: Vector3::new(0.0, -0.3, 0.1),
+            acceleration: Vector3::new(0.2, 0.0, -0.1),
+            ..TargetState::at_rest(Vector3::zeros())
+        };
+        let input = LawInput {
+            q: &q,
+            qd: &qd,
+            target: &target,
+            lambda: 12.0,
+        };
+        let mut run = |wrist_first: bool| {
+            let params = LawParams {
+                nullspace: Nullspace {
+                    wrist_first,
+                    ..Nullspace::default()
+                },
+                ..LawParams::default()
+            };
+            let mut st = LawState::default();
+            st.set_posture(&held);
+            let out = evaluate(&params, &model, &mut data, &mut st, &input).unwrap();
+            let (j, _) = data.jacobian_buf();
+            let qdd = SVector::<f64, MAX_DOF>::from_column_slice(&out.qdd);
+            (out, (j * qdd).fixed_rows::<3>(0).into_owned())
+        };
+        let (on, tool_on) = run(true);
+        let (off, tool_off) = run(false);
+        assert_eq!(on.damping, 0.0);
+        assert!(
+            (tool_on - tool_off).norm() < 1e-9 * tool_off.norm(),
+            "{tool_on} {tool_off}"
+        );
+        let ns = Nullspace::default();
+        for i in 3..6 {
+            let posture = ns.gain * (held[i] - q[i]) - ns.damping * qd[i];
+            assert!(
+                (on.qdd[i] - posture).abs() < 1e-9,
+                "joint {i}: {} {posture}",
+                on.qdd[i]
+            );
+            assert!(
+                (off.qdd[i] - posture).abs() > 1e-3,
+                "joint {i}: the plain solve differs"
+            );
+        }
+        // The parts stay consistent: drift + task = q̈.
+        for i in 0..6 {
+            assert!((on.qdd_drift[i] + on.qdd_task[i] - on.qdd[i]).abs() < 1e-12);
+        }
     }
 }
