@@ -1,22 +1,37 @@
-//! `pursuit eval-estimation [--json] [--out DIR] [--seed N] [--duration S]`: the default
-//! estimator and the laws on the project's motion classes against a per-class tuned
-//! constant-acceleration Kalman filter (docs/estimation.md).
+//! `pursuit eval-estimation [--json] [--out DIR] [--seed N] [--duration S] [--no-limits]
+//! [--pareto]`: the default estimator and the laws on the project's motion classes against a
+//! per-class tuned constant-acceleration Kalman filter, under the KR 30-3's acceleration
+//! limits; `--pareto` adds the sweep of tool RMS against RMS joint acceleration per class
+//! (docs/estimation.md).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use pursuit_sim::eval_estimation::{evaluate, table, write_plot, EvalOptions, CLASSES};
+use pursuit_sim::eval_estimation::{
+    evaluate, pareto, pareto_csv, pareto_table, table, write_pareto_plot, write_plot, EvalOptions,
+    ParetoGains, CLASSES,
+};
 
 #[derive(Args)]
 pub struct EvalEstimationArgs {
     /// Print the report as JSON instead of the table.
     #[arg(long)]
     json: bool,
-    /// Output directory (created): eval.json, eval.md, eval.svg (grouped bars).
+    /// Output directory (created): eval.json, eval.md, eval.svg (grouped bars); with
+    /// --pareto also pareto.json, pareto.csv, pareto.md (the verdicts) and pareto_<class>.svg.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Run without the acceleration limits (A1..A3 350, 315, 350 °/s², the KR 30-3 preset's):
+    /// only the transport preset's speed and position limits and the servo default v_max/(4T).
+    #[arg(long)]
+    no_limits: bool,
+    /// Also sweep the pursuit law over λ (measured and program feedback, and the adaptive λ)
+    /// and servo-ff over K per class: tool RMS against RMS actual joint acceleration, worst
+    /// joint (files with --out; without it the CSV goes to stderr).
+    #[arg(long)]
+    pareto: bool,
     /// Seed of the measurement noise and the random path.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -29,11 +44,14 @@ pub fn run(a: EvalEstimationArgs) -> Result<ExitCode> {
     if !(a.duration.is_finite() && a.duration > 2.5 && a.duration <= 600.0) {
         bail!("--duration: must be in (2.5, 600] s, got {}", a.duration);
     }
-    let opts = EvalOptions {
+    let mut opts = EvalOptions {
         seed: a.seed,
         duration: a.duration,
         ..EvalOptions::default()
     };
+    if a.no_limits {
+        opts.accel_limits = None;
+    }
     let report = match evaluate(&CLASSES, &opts) {
         Ok(r) => r,
         Err(e) => bail!("eval-estimation: {e}"),
@@ -54,6 +72,36 @@ pub fn run(a: EvalEstimationArgs) -> Result<ExitCode> {
         println!("{json}");
     } else {
         print!("{md}");
+    }
+    if a.pareto {
+        let sweep = match pareto(&CLASSES, &opts, &ParetoGains::default()) {
+            Ok(p) => p,
+            Err(e) => bail!("eval-estimation --pareto: {e}"),
+        };
+        let verdicts = pareto_table(&sweep);
+        match &a.out {
+            Some(dir) => {
+                let pj = serde_json::to_string_pretty(&sweep).context("serialising the sweep")?;
+                for (name, text) in [
+                    ("pareto.json", &pj),
+                    ("pareto.csv", &pareto_csv(&sweep)),
+                    ("pareto.md", &verdicts),
+                ] {
+                    let p = dir.join(name);
+                    std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?;
+                }
+                for c in &sweep {
+                    let p = dir.join(format!("pareto_{}.svg", c.class));
+                    if let Err(e) = write_pareto_plot(c, &opts, &p) {
+                        bail!("{e}");
+                    }
+                }
+            }
+            None => eprint!("{}", pareto_csv(&sweep)),
+        }
+        if !a.json {
+            print!("\n{verdicts}");
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -276,14 +276,59 @@ fn servo_ff_pose_task_converges_within_the_limits() {
     assert!(s.orientation_final_error_rad.unwrap() < 1.5e-3);
 }
 
+/// `feedback = "program"`: the pursuit law closed on its own program (the estimate ahead by
+/// the drives' 2ζT) stays stable at a λ beyond the drives' λcrit, where the measured-feedback
+/// law oscillates; the default (measured) keeps the paper's law, and the limits hold.
+#[test]
+fn program_feedback_is_stable_beyond_the_drives_lambda_crit() {
+    let fast = "lambda = { mode = \"fixed\", value = 40.0 }";
+    let lam12 = "lambda = { mode = \"fixed\", value = 12.0 }";
+    let with =
+        |extra: &str, lambda: &str| paper_measured(extra, CAMERA, 8.0).replace(lam12, lambda);
+    let sc = load(&with("", fast));
+    let mut rec = Rec::default();
+    let measured = run(&sc, &mut rec).unwrap();
+    let (program, _) = simulate(&with("feedback = \"program\"", fast));
+    let (program12, _) = simulate(&with("feedback = \"program\"", lam12));
+    let (default12, _) = simulate(&with("feedback = \"measured\"", lam12));
+    let (plain12, _) = simulate(&paper_measured("", CAMERA, 8.0));
+    let rms = |s: &Summary| s.rms_error_after_settle_m.unwrap_or(f64::INFINITY);
+    eprintln!(
+        "λ = 40: measured feedback {:.2} mm (diverged {}), program feedback {:.2} mm; λ = 12: program {:.2} mm, measured {:.2} mm",
+        rms(&measured) * 1e3,
+        measured.diverged,
+        rms(&program) * 1e3,
+        rms(&program12) * 1e3,
+        rms(&default12) * 1e3
+    );
+    assert!(
+        measured.diverged || rms(&measured) > 0.01,
+        "{}",
+        rms(&measured)
+    );
+    assert!(rms(&program) < 3e-3, "{}", rms(&program));
+    assert!(rms(&program12) < 5e-3, "{}", rms(&program12));
+    assert_eq!(
+        (program.limit_violations, program.actual_limit_violations),
+        (0, 0)
+    );
+    // "measured" is the default: the same run, bit for bit.
+    assert_eq!(rms(&default12).to_bits(), rms(&plain12).to_bits());
+}
+
 #[test]
 fn measured_tick_allocates_nothing() {
     use pursuit_core::control::controller::PursuitController;
     use pursuit_sim::measured::MeasuredRun;
     use pursuit_sim::scenario::TargetSource;
-    for law in ["pursuit", "servo-baseline", "servo-ff"] {
+    for law in [
+        "law = \"pursuit\"",
+        "law = \"servo-baseline\"",
+        "law = \"servo-ff\"",
+        "feedback = \"program\"",
+    ] {
         let drop = format!("{CAMERA}dropouts = [{{ start = 1.0, duration = 2.0 }}]\n");
-        let sc = load(&paper_measured(&format!("law = \"{law}\""), &drop, 4.0));
+        let sc = load(&paper_measured(law, &drop, 4.0));
         let TargetSource::Law(target) = &sc.target;
         let truth = |t: f64| target.sample(t);
         let ctrl = PursuitController::new(&sc.model, sc.controller);
@@ -327,6 +372,9 @@ fn measured_scenario_errors_name_file_line_and_key() {
         ("sgain.toml", "[controller]\nperiod = 0.004\nlaw = \"servo-ff\"\nservo_gain = -2.0\n", "sgain.toml:8: [controller] servo_gain:"),
         ("sglaw.toml", "[measurement]\n[controller]\nperiod = 0.004\nservo_gain = 10.0\n", "sglaw.toml:8: [controller] servo_gain: only used with law = \"servo-ff\""),
         ("sgbase.toml", "[controller]\nperiod = 0.004\nlaw = \"servo-ff\"\nbaseline_gain = 10.0\n", "sgbase.toml:8: [controller] baseline_gain: only used with law = \"servo-baseline\""),
+        ("fblaw.toml", "[measurement]\n[controller]\nperiod = 0.004\nlaw = \"servo-ff\"\nfeedback = \"program\"\n", "fblaw.toml:9: [controller] feedback: only used with law = \"pursuit\""),
+        ("fbknown.toml", "[controller]\nperiod = 0.004\nfeedback = \"program\"\n", "fbknown.toml:7: [controller] feedback: only used with [measurement]"),
+        ("fbval.toml", "[measurement]\n[controller]\nperiod = 0.004\nfeedback = \"actual\"\n", "fbval.toml:8: [controller] feedback: unknown variant `actual`"),
     ];
     for (name, text, needle) in cases {
         let p = dir.join(name);
@@ -623,4 +671,62 @@ fn conveyor_scenario_follows_the_part_on_the_belt() {
         "rms {rms} vs camera error {camera_err}"
     );
     assert!(rms0 <= 5e-4, "rms without camera noise {rms0}");
+}
+
+/// `pursuit eval-estimation --pareto --out DIR` (short runs): the table, the verdicts, and the
+/// files of both; `--no-limits` records that no limits were given.
+#[test]
+fn eval_estimation_cli_writes_the_pareto_files() {
+    let dir = std::env::temp_dir().join(format!("pursuit-evalcli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = crate::cli::pursuit(&[
+        "eval-estimation",
+        "--duration",
+        "3",
+        "--pareto",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("| class | pursuit | pursuit, program feedback |"),
+        "{text}"
+    );
+    assert!(text.contains("servo-ff front at that accel"), "{text}");
+    for name in [
+        "eval.json",
+        "eval.md",
+        "eval.svg",
+        "pareto.json",
+        "pareto.csv",
+        "pareto.md",
+    ] {
+        assert!(dir.join(name).is_file(), "{name}");
+    }
+    for class in ["smooth", "throw", "random-jerk"] {
+        let svg = std::fs::read_to_string(dir.join(format!("pareto_{class}.svg"))).unwrap();
+        assert!(
+            svg.contains("<svg") && svg.contains("servo-ff over K"),
+            "{class}"
+        );
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(json["accel_limits_rad_s2"].as_array().unwrap().len(), 3);
+    let free = crate::cli::pursuit(&[
+        "eval-estimation",
+        "--duration",
+        "3",
+        "--no-limits",
+        "--json",
+    ]);
+    assert!(free.status.success());
+    let json: serde_json::Value = serde_json::from_slice(&free.stdout).unwrap();
+    assert!(json["accel_limits_rad_s2"].is_null());
+    let _ = std::fs::remove_dir_all(&dir);
 }

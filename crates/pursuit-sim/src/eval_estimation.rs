@@ -19,6 +19,8 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use pursuit_core::control::servo_ff::DEFAULT_SERVO_GAIN;
+
 use crate::measurement::MeasurementStream;
 use crate::scenario::{LoadOptions, Scenario, TargetSource};
 use crate::sim::{run, Sample, TraceSink};
@@ -266,6 +268,50 @@ pub struct EvalOptions {
     pub servo_gains: Vec<f64>,
     /// The reference filter's `q` grid `[m²/s⁵]`.
     pub q_grid: Vec<f64>,
+    /// Acceleration limits of A1..A3 `[rad/s²]` enforced on every law (`[limits] accel`;
+    /// `None`: the transport preset's, which has none beyond the servo default `v_max/(4T)`).
+    pub accel_limits: Option<Vec<f64>>,
+    /// The pursuit law as the evaluation runs it by default (issue 14's setup: λ = 8, ξ = 0.8,
+    /// measured feedback).
+    pub pursuit: PursuitConfig,
+    /// The pursuit law closed on its program ([`PursuitFeedback::Program`]): a second row.
+    pub pursuit_program: PursuitConfig,
+}
+
+/// One configuration of the pursuit law in the evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PursuitConfig {
+    /// λ.
+    pub lambda: Lambda,
+    /// Damping ξ.
+    pub xi: f64,
+    /// `[controller] feedback = "program"` (else `"measured"`).
+    pub program: bool,
+}
+
+impl PursuitConfig {
+    /// Issue 14's pursuit law: λ = 8 fixed, ξ = 0.8, measured feedback.
+    pub const DEFAULT: PursuitConfig = PursuitConfig {
+        lambda: Lambda::Fixed(8.0),
+        xi: 0.8,
+        program: false,
+    };
+    /// Closed on its program, λ = 40, ξ = 2 (the best single setting, by the geometric mean
+    /// of the tool RMS over the classes, of λ ∈ 8…56 × ξ ∈ {1, 1.4, 2}; docs/estimation.md).
+    pub const PROGRAM: PursuitConfig = PursuitConfig {
+        lambda: Lambda::Fixed(40.0),
+        xi: 2.0,
+        program: true,
+    };
+}
+
+/// The KR 30-3 six-axis preset's acceleration limits of A1..A3, 350, 315, 350 °/s² (assumed:
+/// data-sheet speed in 0.4 s, docs/robots.md), in rad/s²: the evaluation's default limits.
+pub fn kr30_3_transport_accel() -> Vec<f64> {
+    [350.0f64, 315.0, 350.0]
+        .iter()
+        .map(|d| d.to_radians())
+        .collect()
 }
 
 impl Default for EvalOptions {
@@ -273,12 +319,56 @@ impl Default for EvalOptions {
         EvalOptions {
             seed: 1,
             duration: 8.0,
-            servo_gains: vec![8.0, 16.0, 32.0],
+            servo_gains: vec![4.0, 6.0, 8.0, 12.0, 16.0, 32.0],
             q_grid: (0..=16)
                 .map(|k| 10f64.powf(-5.0 + 0.5 * k as f64))
                 .collect(),
+            accel_limits: Some(kr30_3_transport_accel()),
+            pursuit: PursuitConfig::DEFAULT,
+            pursuit_program: PursuitConfig::PROGRAM,
         }
     }
+}
+
+/// The pursuit law's λ in one run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Lambda {
+    /// Constant λ `[1/s]`.
+    Fixed(f64),
+    /// The paper's online tuning: λ ∈ [3, 21] 1/s, |λ̇| ≤ 80 1/s², λ0 = 12.
+    Adaptive,
+}
+
+/// A law of the comparison.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum LawSpec {
+    Pursuit(PursuitConfig),
+    ServoFf(f64),
+    Baseline,
+}
+
+/// What one run measured; the effort over the RMS window (from 2 s), worst joint.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct RunFigures {
+    /// Tool RMS against the true target `[mm]` (∞, `null` in JSON, if the run diverged).
+    pub tool_mm: f64,
+    /// RMS program joint acceleration of the worst joint `[rad/s²]`.
+    pub program_accel_rms: f64,
+    /// RMS actual (drive output) joint acceleration of the worst joint `[rad/s²]`.
+    pub actual_accel_rms: f64,
+    /// Peak |actual joint acceleration| of the worst joint `[rad/s²]`.
+    pub actual_accel_peak: f64,
+    /// RMS program joint jerk of the worst joint `[rad/s³]`.
+    pub program_jerk_rms: f64,
+    /// RMS actual joint jerk of the worst joint `[rad/s³]`.
+    pub actual_jerk_rms: f64,
+    /// Time a joint limit scaled the demand `[s]` (whole run).
+    pub time_at_limit_s: f64,
+    /// Measurements rejected by the estimator's gate.
+    pub rejected: u64,
+    /// Measurements used.
+    pub used: u64,
 }
 
 /// One class's figures (lengths in mm).
@@ -286,26 +376,24 @@ impl Default for EvalOptions {
 pub struct ClassResult {
     /// Class name.
     pub class: String,
-    /// Tool RMS, pursuit law on the default estimator.
-    pub pursuit_mm: f64,
-    /// Tool RMS, servo-ff at its default K.
-    pub servo_ff_mm: f64,
-    /// Tool RMS, servo-ff at its best K of the sweep.
-    pub servo_ff_best_mm: f64,
+    /// The pursuit law on the default estimator ([`EvalOptions::pursuit`]).
+    pub pursuit: RunFigures,
+    /// The pursuit law closed on its program ([`EvalOptions::pursuit_program`]).
+    pub pursuit_program: RunFigures,
+    /// servo-ff at its default K.
+    pub servo_ff: RunFigures,
+    /// servo-ff at its best K of the sweep.
+    pub servo_ff_best: RunFigures,
     /// That K `[1/s]`.
     pub servo_ff_best_k: f64,
-    /// Tool RMS, the MoveIt-shaped baseline.
-    pub baseline_mm: f64,
+    /// The MoveIt-shaped baseline.
+    pub baseline: RunFigures,
     /// The default estimator's own RMS error at the controller ticks (from 2 s).
     pub estimator_mm: f64,
     /// The reference filter's own RMS error (best `q` of the grid, no gate).
     pub reference_mm: f64,
     /// The reference's `q` `[m²/s⁵]`.
     pub reference_q: f64,
-    /// Measurements rejected by the default estimator in the pursuit run.
-    pub rejected: u64,
-    /// Measurements used in the pursuit run.
-    pub used: u64,
     /// Pursuit tool RMS over the reference's own error.
     pub pursuit_over_reference: f64,
 }
@@ -317,6 +405,12 @@ pub struct EvalReport {
     pub seed: u64,
     /// Duration per run `[s]`.
     pub duration_s: f64,
+    /// The acceleration limits every law ran under `[rad/s²]` (`null`: none given).
+    pub accel_limits_rad_s2: Option<Vec<f64>>,
+    /// The pursuit law's default configuration.
+    pub pursuit: PursuitConfig,
+    /// The pursuit law closed on its program.
+    pub pursuit_program: PursuitConfig,
     /// Per class.
     pub classes: Vec<ClassResult>,
 }
@@ -324,7 +418,47 @@ pub struct EvalReport {
 const PERIOD: f64 = 0.004;
 const RMS_FROM: f64 = 2.0;
 
-fn scenario_text(p0: Vector3<f64>, controller_extra: &str, seed: u64, duration: f64) -> String {
+/// The law of one run: its `[controller]` lines (the λ line included).
+fn law_lines(law: &LawSpec) -> String {
+    let servo = format!("xi = 0.8\n{}", lambda_line(&Lambda::Fixed(8.0)));
+    match law {
+        LawSpec::Pursuit(p) => format!(
+            "xi = {:?}\n{}{}",
+            p.xi,
+            lambda_line(&p.lambda),
+            if p.program {
+                "\nfeedback = \"program\""
+            } else {
+                ""
+            }
+        ),
+        LawSpec::ServoFf(k) => format!("{servo}\nlaw = \"servo-ff\"\nservo_gain = {k:?}"),
+        LawSpec::Baseline => format!("{servo}\nlaw = \"servo-baseline\""),
+    }
+}
+
+fn lambda_line(l: &Lambda) -> String {
+    match l {
+        Lambda::Fixed(v) => format!("lambda = {{ mode = \"fixed\", value = {v:?} }}"),
+        Lambda::Adaptive => {
+            "lambda = { mode = \"adaptive\", min = 3.0, max = 21.0, rate = 80.0, initial = 12.0 }"
+                .into()
+        }
+    }
+}
+
+fn scenario_text(p0: Vector3<f64>, controller_extra: &str, o: &EvalOptions) -> String {
+    let (seed, duration) = (o.seed, o.duration);
+    let limits = match &o.accel_limits {
+        Some(a) => format!(
+            "[limits]\naccel = [{}]\n",
+            a.iter()
+                .map(|v| format!("{v:?}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        None => String::new(),
+    };
     format!(
         r#"
 [robot]
@@ -342,11 +476,9 @@ kind = "kalman"
 [initial]
 offset = [0.0, 0.0, 0.8]
 [controller]
-xi = 0.8
 period = {PERIOD}
 delay = 0
 hold = "acceleration"
-lambda = {{ mode = "fixed", value = 8.0 }}
 {controller_extra}
 [drive]
 model = "servo2"
@@ -357,7 +489,7 @@ duration = {duration}
 step = 0.0004
 trace_every = {PERIOD}
 rms_from = {RMS_FROM}
-"#,
+{limits}"#,
         p0.x, p0.y, p0.z
     )
 }
@@ -379,16 +511,32 @@ fn load(text: &str, law: &TargetLaw) -> Result<Scenario, String> {
     Ok(sc)
 }
 
-/// Tool RMS [m] (∞ if the run diverged), rejected and used measurements.
-fn tool_rms(text: &str, law: &TargetLaw) -> Result<(f64, u64, u64), String> {
-    let sc = load(text, law)?;
+/// One run of `law` on `law_target`'s class.
+fn run_law(
+    p0: Vector3<f64>,
+    spec: &LawSpec,
+    o: &EvalOptions,
+    target: &TargetLaw,
+) -> Result<RunFigures, String> {
+    let sc = load(&scenario_text(p0, &law_lines(spec), o), target)?;
     let s = run(&sc, &mut Discard).map_err(|e| e.to_string())?;
-    let rms = if s.diverged {
+    let tool = if s.diverged {
         f64::INFINITY
     } else {
         s.rms_error_after_settle_m.unwrap_or(f64::INFINITY)
     };
-    Ok((rms, s.rejected_measurements, s.measurements_used))
+    let f = |v: Option<f64>| v.unwrap_or(f64::NAN);
+    Ok(RunFigures {
+        tool_mm: tool * 1e3,
+        program_accel_rms: f(s.program_accel_rms_max_rad_s2),
+        actual_accel_rms: f(s.actual_accel_rms_max_rad_s2),
+        actual_accel_peak: f(s.actual_accel_peak_max_rad_s2),
+        program_jerk_rms: f(s.program_jerk_rms_max_rad_s3),
+        actual_jerk_rms: f(s.actual_jerk_rms_max_rad_s3),
+        time_at_limit_s: s.time_at_limit_s,
+        rejected: s.rejected_measurements,
+        used: s.measurements_used,
+    })
 }
 
 /// The RMS error [m] from 2 s of an estimator fed the scenario's measurement stream, at the
@@ -425,20 +573,24 @@ fn estimator_rms(sc: &Scenario, params: EstimatorParams, law: &TargetLaw) -> Res
 fn eval_class(class: MotionClass, o: &EvalOptions) -> Result<ClassResult, String> {
     let law = class_law(class, o.seed, o.duration)?;
     let p0 = law.sample(0.0).position;
-    let text = |extra: &str| scenario_text(p0, extra, o.seed, o.duration);
-    let mut gains = vec![24.0];
-    gains.extend(o.servo_gains.iter().copied().filter(|&k| k != 24.0));
-    let mut laws: Vec<String> = vec![String::new(), "law = \"servo-baseline\"".into()];
-    laws.extend(
-        gains
+    let mut gains = vec![DEFAULT_SERVO_GAIN];
+    gains.extend(
+        o.servo_gains
             .iter()
-            .map(|k| format!("law = \"servo-ff\"\nservo_gain = {k:?}")),
+            .copied()
+            .filter(|&k| k != DEFAULT_SERVO_GAIN),
     );
-    let runs: Vec<(f64, u64, u64)> = laws
+    let mut laws = vec![
+        LawSpec::Pursuit(o.pursuit),
+        LawSpec::Baseline,
+        LawSpec::Pursuit(o.pursuit_program),
+    ];
+    laws.extend(gains.iter().map(|&k| LawSpec::ServoFf(k)));
+    let runs: Vec<RunFigures> = laws
         .par_iter()
-        .map(|extra| tool_rms(&text(extra), &law))
+        .map(|spec| run_law(p0, spec, o, &law))
         .collect::<Result<_, _>>()?;
-    let sc = load(&text(""), &law)?;
+    let sc = load(&scenario_text(p0, &law_lines(&laws[0]), o), &law)?;
     let default = sc
         .measured
         .as_ref()
@@ -468,30 +620,32 @@ fn eval_class(class: MotionClass, o: &EvalOptions) -> Result<ClassResult, String
             (0, f64::INFINITY),
             |b, (i, r)| if r < b.1 { (i, r) } else { b },
         );
-    let (bi, best) =
-        runs[2..].iter().enumerate().fold(
-            (0, f64::INFINITY),
-            |b, (i, r)| if r.0 < b.1 { (i, r.0) } else { b },
-        );
+    let (bi, _) = runs[3..]
+        .iter()
+        .enumerate()
+        .fold((0, f64::INFINITY), |b, (i, r)| {
+            if r.tool_mm < b.1 {
+                (i, r.tool_mm)
+            } else {
+                b
+            }
+        });
     Ok(ClassResult {
         class: class.name().into(),
-        pursuit_mm: runs[0].0 * 1e3,
-        servo_ff_mm: runs[2].0 * 1e3,
-        servo_ff_best_mm: best * 1e3,
+        pursuit: runs[0],
+        pursuit_program: runs[2],
+        servo_ff: runs[3],
+        servo_ff_best: runs[3 + bi],
         servo_ff_best_k: gains[bi],
-        baseline_mm: runs[1].0 * 1e3,
+        baseline: runs[1],
         estimator_mm: estimator * 1e3,
         reference_mm: reference * 1e3,
         reference_q: o.q_grid.get(ri).copied().unwrap_or(f64::NAN),
-        rejected: runs[0].1,
-        used: runs[0].2,
-        pursuit_over_reference: runs[0].0 / reference,
+        pursuit_over_reference: runs[0].tool_mm / (reference * 1e3),
     })
 }
 
-/// Run the evaluation on `classes` (runs in parallel on rayon; the result does not depend on
-/// the thread count).
-pub fn evaluate(classes: &[MotionClass], o: &EvalOptions) -> Result<EvalReport, String> {
+fn check_duration(o: &EvalOptions) -> Result<(), String> {
     if !(o.duration.is_finite() && o.duration > RMS_FROM + 0.5 && o.duration <= 600.0) {
         return Err(format!(
             "duration: must be in ({}, 600] s, got {}",
@@ -499,6 +653,13 @@ pub fn evaluate(classes: &[MotionClass], o: &EvalOptions) -> Result<EvalReport, 
             o.duration
         ));
     }
+    Ok(())
+}
+
+/// Run the evaluation on `classes` (runs in parallel on rayon; the result does not depend on
+/// the thread count).
+pub fn evaluate(classes: &[MotionClass], o: &EvalOptions) -> Result<EvalReport, String> {
+    check_duration(o)?;
     let classes = classes
         .par_iter()
         .map(|&c| eval_class(c, o))
@@ -506,31 +667,284 @@ pub fn evaluate(classes: &[MotionClass], o: &EvalOptions) -> Result<EvalReport, 
     Ok(EvalReport {
         seed: o.seed,
         duration_s: o.duration,
+        accel_limits_rad_s2: o.accel_limits.clone(),
+        pursuit: o.pursuit,
+        pursuit_program: o.pursuit_program,
         classes,
     })
 }
 
-/// The report as a Markdown table.
+/// One point of a Pareto sweep.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct ParetoPoint {
+    /// `"pursuit"` (measured feedback, [`EvalOptions::pursuit`]'s ξ), `"pursuit-program"`
+    /// (program feedback, [`EvalOptions::pursuit_program`]'s ξ) or `"servo-ff"`.
+    pub law: &'static str,
+    /// λ (pursuit; `null` for the adaptive λ) or K (servo-ff) `[1/s]`.
+    pub gain: Option<f64>,
+    /// The run's figures.
+    pub figures: RunFigures,
+}
+
+/// One class's Pareto sweep.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ParetoClass {
+    /// Class name.
+    pub class: String,
+    /// Pursuit over λ (fixed λ in the order given, then the adaptive λ), pursuit closed on its
+    /// program over λ, then servo-ff over K.
+    pub points: Vec<ParetoPoint>,
+}
+
+/// The gains of a Pareto sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParetoGains {
+    /// Fixed λ of the pursuit law `[1/s]` (the adaptive λ is always added).
+    pub lambdas: Vec<f64>,
+    /// Fixed λ of the pursuit law closed on its program `[1/s]`.
+    pub program_lambdas: Vec<f64>,
+    /// servo-ff K `[1/s]`.
+    pub servo_gains: Vec<f64>,
+}
+
+impl Default for ParetoGains {
+    fn default() -> Self {
+        ParetoGains {
+            lambdas: vec![4.0, 6.0, 8.0, 12.0, 16.0, 20.0, 28.0, 40.0],
+            program_lambdas: vec![8.0, 12.0, 16.0, 20.0, 28.0, 40.0, 56.0],
+            servo_gains: vec![4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0, 48.0, 64.0],
+        }
+    }
+}
+
+/// The Pareto sweep: per class, the pursuit law over λ (and the adaptive λ), the pursuit law
+/// closed on its program over λ, and servo-ff over K, under the same limits and measurements
+/// (parallel on rayon; deterministic).
+pub fn pareto(
+    classes: &[MotionClass],
+    o: &EvalOptions,
+    g: &ParetoGains,
+) -> Result<Vec<ParetoClass>, String> {
+    check_duration(o)?;
+    let with = |base: PursuitConfig, lambda| LawSpec::Pursuit(PursuitConfig { lambda, ..base });
+    let mut specs: Vec<LawSpec> = g
+        .lambdas
+        .iter()
+        .map(|&l| with(o.pursuit, Lambda::Fixed(l)))
+        .collect();
+    specs.push(with(o.pursuit, Lambda::Adaptive));
+    specs.extend(
+        g.program_lambdas
+            .iter()
+            .map(|&l| with(o.pursuit_program, Lambda::Fixed(l))),
+    );
+    specs.extend(g.servo_gains.iter().map(|&k| LawSpec::ServoFf(k)));
+    let laws = classes
+        .iter()
+        .map(|&c| class_law(c, o.seed, o.duration))
+        .collect::<Result<Vec<_>, _>>()?;
+    let jobs: Vec<(usize, LawSpec)> = (0..classes.len())
+        .flat_map(|c| specs.iter().map(move |s| (c, *s)))
+        .collect();
+    let runs: Vec<RunFigures> = jobs
+        .par_iter()
+        .map(|(c, spec)| run_law(laws[*c].sample(0.0).position, spec, o, &laws[*c]))
+        .collect::<Result<_, _>>()?;
+    Ok(classes
+        .iter()
+        .enumerate()
+        .map(|(c, class)| ParetoClass {
+            class: class.name().into(),
+            points: specs
+                .iter()
+                .zip(&runs[c * specs.len()..(c + 1) * specs.len()])
+                .map(|(spec, f)| ParetoPoint {
+                    law: match spec {
+                        LawSpec::ServoFf(_) => "servo-ff",
+                        LawSpec::Pursuit(p) if p.program => "pursuit-program",
+                        _ => "pursuit",
+                    },
+                    gain: match spec {
+                        LawSpec::Pursuit(PursuitConfig {
+                            lambda: Lambda::Fixed(l),
+                            ..
+                        }) => Some(*l),
+                        LawSpec::ServoFf(k) => Some(*k),
+                        _ => None,
+                    },
+                    figures: *f,
+                })
+                .collect(),
+        })
+        .collect())
+}
+
+/// Where a class's pursuit points stand against servo-ff's at equal or lower acceleration.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct ParetoVerdict {
+    /// The pursuit point (either feedback) with the lowest ratio below.
+    pub law: &'static str,
+    /// Its λ (`null`: the adaptive λ).
+    pub gain: Option<f64>,
+    /// Its tool RMS `[mm]`.
+    pub tool_mm: f64,
+    /// Its RMS actual joint acceleration `[rad/s²]`.
+    pub actual_accel_rms: f64,
+    /// servo-ff's front at that acceleration `[mm]` ([`pareto_verdict`]).
+    pub servo_ff_mm: f64,
+    /// `tool_mm / servo_ff_mm`: < 1 where pursuit is lower at equal acceleration.
+    pub ratio: f64,
+}
+
+/// servo-ff's front: the tool RMS it reaches at RMS actual acceleration `x`, from its
+/// non-dominated points (sorted by acceleration), interpolated linearly in log–log between
+/// neighbours (as if K could be tuned between the grid's values); beyond its last point the last
+/// point's RMS (more acceleration bought servo-ff nothing), before its first point the first
+/// point's (servo-ff needs more acceleration for it: conservative for the pursuit law).
+fn servo_front(front: &[(f64, f64)], x: f64) -> f64 {
+    match front {
+        [] => f64::INFINITY,
+        [first, ..] if x <= first.0 => first.1,
+        [.., last] if x >= last.0 => last.1,
+        _ => {
+            let i = front
+                .iter()
+                .position(|p| p.0 > x)
+                .unwrap_or(front.len() - 1);
+            let ((x0, y0), (x1, y1)) = (front[i - 1], front[i]);
+            let u = (x / x0).ln() / (x1 / x0).ln();
+            (y0.ln() + u * (y1 / y0).ln()).exp()
+        }
+    }
+}
+
+/// The pursuit point (either feedback) with the lowest tool RMS relative to servo-ff's front
+/// at the same RMS actual acceleration ([`servo_front`]); `None` if a side has no finite
+/// point.
+pub fn pareto_verdict(c: &ParetoClass) -> Option<ParetoVerdict> {
+    let mut servo: Vec<(f64, f64)> = c
+        .points
+        .iter()
+        .filter(|p| p.law == "servo-ff")
+        .map(|p| (p.figures.actual_accel_rms, p.figures.tool_mm))
+        .filter(|(x, y)| x.is_finite() && y.is_finite() && *x > 0.0 && *y > 0.0)
+        .collect();
+    servo.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut front: Vec<(f64, f64)> = Vec::new();
+    for p in servo {
+        if front.last().is_none_or(|l| p.1 < l.1) {
+            front.push(p);
+        }
+    }
+    let mut best: Option<ParetoVerdict> = None;
+    for p in c.points.iter().filter(|p| p.law != "servo-ff") {
+        let (x, y) = (p.figures.actual_accel_rms, p.figures.tool_mm);
+        if !(x.is_finite() && y.is_finite() && x > 0.0) {
+            continue;
+        }
+        let s = servo_front(&front, x);
+        if !s.is_finite() {
+            continue;
+        }
+        let v = ParetoVerdict {
+            law: p.law,
+            gain: p.gain,
+            tool_mm: y,
+            actual_accel_rms: x,
+            servo_ff_mm: s,
+            ratio: y / s,
+        };
+        if best.is_none_or(|b| v.ratio < b.ratio) {
+            best = Some(v);
+        }
+    }
+    best
+}
+
+/// The verdicts as a Markdown table.
+pub fn pareto_table(p: &[ParetoClass]) -> String {
+    let mut s = String::from(
+        "| class | best pursuit point (λ) | its tool RMS @ RMS accel | servo-ff front at that accel | ratio |\n| --- | --- | --- | --- | --- |\n",
+    );
+    for c in p {
+        match pareto_verdict(c) {
+            Some(v) => {
+                let _ = writeln!(
+                    s,
+                    "| {} | {} ({}) | {:.2} mm @ {:.2} rad/s² | {:.2} mm | {:.2}x |",
+                    c.class,
+                    v.law,
+                    v.gain
+                        .map(|g| format!("{g}"))
+                        .unwrap_or_else(|| "adaptive".into()),
+                    v.tool_mm,
+                    v.actual_accel_rms,
+                    v.servo_ff_mm,
+                    v.ratio
+                );
+            }
+            None => {
+                let _ = writeln!(s, "| {} | – | – | – | – |", c.class);
+            }
+        }
+    }
+    s
+}
+
+/// The sweep as CSV: `class,law,gain,tool_mm,program_accel_rms,actual_accel_rms,
+/// actual_accel_peak,program_jerk_rms,actual_jerk_rms,time_at_limit_s` (gain empty for the
+/// adaptive λ).
+pub fn pareto_csv(p: &[ParetoClass]) -> String {
+    let mut s = String::from(
+        "class,law,gain,tool_mm,program_accel_rms,actual_accel_rms,actual_accel_peak,program_jerk_rms,actual_jerk_rms,time_at_limit_s\n",
+    );
+    for c in p {
+        for pt in &c.points {
+            let f = &pt.figures;
+            let _ = writeln!(
+                s,
+                "{},{},{},{:.4},{:.4},{:.4},{:.4},{:.2},{:.2},{:.3}",
+                c.class,
+                pt.law,
+                pt.gain.map(|g| format!("{g}")).unwrap_or_default(),
+                f.tool_mm,
+                f.program_accel_rms,
+                f.actual_accel_rms,
+                f.actual_accel_peak,
+                f.program_jerk_rms,
+                f.actual_jerk_rms,
+                f.time_at_limit_s
+            );
+        }
+    }
+    s
+}
+
+/// The report as a Markdown table: per law the tool RMS `[mm]` and, after `@`, the RMS
+/// actual joint acceleration of the worst joint `[rad/s²]`.
 pub fn table(r: &EvalReport) -> String {
     let mut s = String::from(
-        "| class | pursuit | servo-ff K = 24 | servo-ff best (K) | baseline | estimator | reference (q) | pursuit / reference | rejected / used |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "| class | pursuit | pursuit, program feedback | servo-ff K = 24 | servo-ff best (K) | baseline | estimator | reference (q) | best pursuit / servo-ff best | rejected / used |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
+    let cell = |f: &RunFigures| format!("{:.2} @ {:.2}", f.tool_mm, f.actual_accel_rms);
     for c in &r.classes {
+        let best = c.pursuit.tool_mm.min(c.pursuit_program.tool_mm);
         let _ = writeln!(
             s,
-            "| {} | {:.2} | {:.2} | {:.2} ({}) | {:.1} | {:.2} | {:.2} ({:.0e}) | {:.2}x | {} / {} |",
+            "| {} | {} | {} | {} | {} ({}) | {} | {:.2} | {:.2} ({:.0e}) | {:.2}x | {} / {} |",
             c.class,
-            c.pursuit_mm,
-            c.servo_ff_mm,
-            c.servo_ff_best_mm,
+            cell(&c.pursuit),
+            cell(&c.pursuit_program),
+            cell(&c.servo_ff),
+            cell(&c.servo_ff_best),
             c.servo_ff_best_k,
-            c.baseline_mm,
+            cell(&c.baseline),
             c.estimator_mm,
             c.reference_mm,
             c.reference_q,
-            c.pursuit_over_reference,
-            c.rejected,
-            c.used
+            best / c.servo_ff_best.tool_mm,
+            c.pursuit.rejected,
+            c.pursuit.used
         );
     }
     s
@@ -548,13 +962,18 @@ type Series = (
 pub fn write_plot(r: &EvalReport, path: &Path) -> Result<(), String> {
     use plotters::prelude::*;
     crate::plot::ensure_font();
-    let series: [Series; 6] = [
-        ("pursuit", RGBColor(31, 119, 180), |c| c.pursuit_mm),
-        ("servo-ff K = 24", RGBColor(255, 127, 14), |c| c.servo_ff_mm),
-        ("servo-ff best K", RGBColor(44, 160, 44), |c| {
-            c.servo_ff_best_mm
+    let series: [Series; 7] = [
+        ("pursuit", RGBColor(31, 119, 180), |c| c.pursuit.tool_mm),
+        ("pursuit, program", RGBColor(23, 190, 207), |c| {
+            c.pursuit_program.tool_mm
         }),
-        ("baseline", RGBColor(214, 39, 40), |c| c.baseline_mm),
+        ("servo-ff K = 24", RGBColor(255, 127, 14), |c| {
+            c.servo_ff.tool_mm
+        }),
+        ("servo-ff best K", RGBColor(44, 160, 44), |c| {
+            c.servo_ff_best.tool_mm
+        }),
+        ("baseline", RGBColor(214, 39, 40), |c| c.baseline.tool_mm),
         ("estimator", RGBColor(148, 103, 189), |c| c.estimator_mm),
         ("reference", RGBColor(127, 127, 127), |c| c.reference_mm),
     ];
@@ -610,6 +1029,159 @@ pub fn write_plot(r: &EvalReport, path: &Path) -> Result<(), String> {
             .label(*name)
             .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], col.filled()));
     }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|x| e(&x))?;
+    root.present().map_err(|x| e(&x))?;
+    Ok(())
+}
+
+/// One class's Pareto plot, SVG (PNG if `path` ends in `.png`): tool RMS `[mm]` against the
+/// RMS actual joint acceleration of the worst joint `[rad/s²]` (both log), the pursuit law
+/// over λ with either feedback (the adaptive λ a separate marker) and servo-ff over K, each
+/// point labelled with its gain.
+pub fn write_pareto_plot(c: &ParetoClass, o: &EvalOptions, path: &Path) -> Result<(), String> {
+    use plotters::prelude::*;
+    crate::plot::ensure_font();
+    let e = |x: String| format!("{}: cannot draw plot: {x}", path.display());
+    let size = (720, 480);
+    if path.extension().is_some_and(|x| x == "png") {
+        draw_pareto(BitMapBackend::new(path, size).into_drawing_area(), c, o).map_err(e)
+    } else {
+        draw_pareto(SVGBackend::new(path, size).into_drawing_area(), c, o).map_err(e)
+    }
+}
+
+/// The power of ten at or below `x > 0`.
+fn decade_below(x: f64) -> f64 {
+    10f64.powf(x.log10().floor())
+}
+
+fn draw_pareto<DB: plotters::prelude::DrawingBackend>(
+    root: plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
+    c: &ParetoClass,
+    o: &EvalOptions,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    use plotters::prelude::*;
+    let e = |x: &dyn std::fmt::Display| x.to_string();
+    let finite = |x: f64, y: f64| x.is_finite() && y.is_finite() && x > 0.0 && y > 0.0;
+    let all: Vec<(f64, f64)> = c
+        .points
+        .iter()
+        .map(|p| (p.figures.actual_accel_rms, p.figures.tool_mm))
+        .filter(|&(x, y)| finite(x, y))
+        .collect();
+    // The tool RMS axis up to 4× the lowest: points beyond (runs that oscillate against the
+    // limits, tens to hundreds of mm) are left out and counted in the legend.
+    let y0 = all.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    let y_cap = 4.0 * y0;
+    let shown = |x: f64, y: f64| finite(x, y) && y <= y_cap;
+    let (mut x0, mut x1, mut y1) = (f64::INFINITY, 0.0f64, 0.0f64);
+    for &(x, y) in all.iter().filter(|p| shown(p.0, p.1)) {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y1 = y1.max(y);
+    }
+    let (y0, x0, x1, y1) = if all.is_empty() {
+        (0.1, 0.1, 10.0, 10.0)
+    } else {
+        (y0, x0, x1, y1)
+    };
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let limits = match &o.accel_limits {
+        Some(_) => "KR 30-3 accel limits",
+        None => "no accel limits",
+    };
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "{}: tool RMS vs joint acceleration, seed {}, {limits}",
+                c.class, o.seed
+            ),
+            ("sans-serif", 17),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        // Each axis from a power of ten (plotters labels a log axis only if it holds one).
+        .build_cartesian_2d(
+            (decade_below(x0 / 1.3)..x1 * 1.3).log_scale(),
+            (decade_below(y0 / 1.3)..y1 * 1.3).log_scale(),
+        )
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc("RMS actual joint acceleration, worst joint [rad/s²]")
+        .y_desc("tool RMS [mm]")
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(|x| e(&x))?;
+    let blue = RGBColor(31, 119, 180);
+    let green = RGBColor(44, 160, 44);
+    let cyan = RGBColor(23, 190, 207);
+    for (law, col, prefix) in [
+        ("pursuit", blue, "λ"),
+        ("pursuit-program", cyan, "λ"),
+        ("servo-ff", green, "K"),
+    ] {
+        let line: Vec<(f64, f64, Option<f64>)> = c
+            .points
+            .iter()
+            .filter(|p| p.law == law && p.gain.is_some())
+            .map(|p| (p.figures.actual_accel_rms, p.figures.tool_mm, p.gain))
+            .collect();
+        let off = line.iter().filter(|p| !shown(p.0, p.1)).count();
+        let line: Vec<_> = line.into_iter().filter(|p| shown(p.0, p.1)).collect();
+        let label = if off > 0 {
+            format!("{law} over {prefix} ({off} off scale)")
+        } else {
+            format!("{law} over {prefix}")
+        };
+        chart
+            .draw_series(LineSeries::new(
+                line.iter().map(|p| (p.0, p.1)),
+                col.stroke_width(2),
+            ))
+            .map_err(|x| e(&x))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(2)));
+        chart
+            .draw_series(line.iter().map(|p| {
+                EmptyElement::at((p.0, p.1))
+                    + Circle::new((0, 0), 3, col.filled())
+                    + Text::new(
+                        format!("{}", p.2.unwrap_or(f64::NAN)),
+                        (4, -14),
+                        ("sans-serif", 11).into_font().color(&col),
+                    )
+            }))
+            .map_err(|x| e(&x))?;
+    }
+    let adaptive: Vec<(f64, f64)> = c
+        .points
+        .iter()
+        .filter(|p| p.law == "pursuit" && p.gain.is_none())
+        .map(|p| (p.figures.actual_accel_rms, p.figures.tool_mm))
+        .filter(|&(x, y)| shown(x, y))
+        .collect();
+    let red = RGBColor(214, 39, 40);
+    chart
+        .draw_series(
+            adaptive
+                .iter()
+                .map(|&p| TriangleMarker::new(p, 7, red.filled())),
+        )
+        .map_err(|x| e(&x))?
+        .label("pursuit, adaptive λ (paper)")
+        .legend(move |(x, y)| TriangleMarker::new((x + 9, y), 6, red.filled()));
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))
@@ -726,15 +1298,21 @@ mod tests {
         assert_eq!(a.classes.len(), CLASSES.len());
         for c in &a.classes {
             for v in [
-                c.pursuit_mm,
-                c.servo_ff_mm,
-                c.baseline_mm,
+                c.pursuit.tool_mm,
+                c.servo_ff.tool_mm,
+                c.baseline.tool_mm,
                 c.estimator_mm,
                 c.reference_mm,
+                c.pursuit.actual_accel_rms,
+                c.pursuit.program_accel_rms,
+                c.servo_ff.actual_accel_rms,
             ] {
                 assert!(v.is_finite() && v > 0.0, "{c:?}");
             }
-            assert!(c.used > 0 && c.servo_ff_best_mm <= c.servo_ff_mm, "{c:?}");
+            assert!(
+                c.pursuit.used > 0 && c.servo_ff_best.tool_mm <= c.servo_ff.tool_mm,
+                "{c:?}"
+            );
         }
         let other = evaluate(
             &[MotionClass::Smooth],
@@ -753,5 +1331,108 @@ mod tests {
         assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
         let _ = std::fs::remove_dir_all(&dir);
         assert!(table(&a).lines().count() == CLASSES.len() + 2);
+    }
+
+    /// A tiny sweep: one class, two gains per law; well-formed points, CSV, plot and verdict.
+    #[test]
+    fn pareto_sweep_is_well_formed_and_deterministic() {
+        let o = EvalOptions {
+            duration: 3.0,
+            ..EvalOptions::default()
+        };
+        let g = ParetoGains {
+            lambdas: vec![8.0, 16.0],
+            program_lambdas: vec![20.0],
+            servo_gains: vec![4.0, 8.0],
+        };
+        let p = pareto(&[MotionClass::Smooth], &o, &g).unwrap();
+        assert_eq!(p, pareto(&[MotionClass::Smooth], &o, &g).unwrap());
+        assert_eq!(p.len(), 1);
+        let laws: Vec<(&str, Option<f64>)> = p[0].points.iter().map(|x| (x.law, x.gain)).collect();
+        assert_eq!(
+            laws,
+            [
+                ("pursuit", Some(8.0)),
+                ("pursuit", Some(16.0)),
+                ("pursuit", None),
+                ("pursuit-program", Some(20.0)),
+                ("servo-ff", Some(4.0)),
+                ("servo-ff", Some(8.0)),
+            ]
+        );
+        for pt in &p[0].points {
+            let f = &pt.figures;
+            assert!(f.tool_mm.is_finite() && f.tool_mm > 0.0, "{pt:?}");
+            assert!(
+                f.actual_accel_rms > 0.0 && f.program_accel_rms > 0.0,
+                "{pt:?}"
+            );
+            assert!(f.actual_accel_peak >= f.actual_accel_rms, "{pt:?}");
+        }
+        // Under the limits (6.1, 5.5, 6.1 rad/s²), no actual RMS beyond the largest limit.
+        let lim = kr30_3_transport_accel();
+        assert!((lim[1] - 315f64.to_radians()).abs() < 1e-12);
+        for pt in &p[0].points {
+            assert!(pt.figures.actual_accel_rms <= lim[0], "{pt:?}");
+        }
+        let csv = pareto_csv(&p);
+        assert_eq!(csv.lines().count(), 1 + laws.len());
+        assert!(csv.lines().all(|l| l.split(',').count() == 10), "{csv}");
+        assert!(csv.contains("\nsmooth,pursuit,,"), "adaptive λ: empty gain");
+        let v = pareto_verdict(&p[0]).unwrap();
+        assert!(v.law != "servo-ff" && (v.ratio - v.tool_mm / v.servo_ff_mm).abs() < 1e-12);
+        assert_eq!(pareto_table(&p).lines().count(), 3);
+        let dir = std::env::temp_dir().join(format!("pursuit-pareto-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for name in ["p.svg", "p.png"] {
+            write_pareto_plot(&p[0], &o, &dir.join(name)).unwrap();
+        }
+        assert!(std::fs::read_to_string(dir.join("p.svg"))
+            .unwrap()
+            .contains("<svg"));
+        assert!(std::fs::metadata(dir.join("p.png")).unwrap().len() > 1000);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// servo-ff's front: dominated points dropped, log–log interpolation between neighbours,
+    /// flat outside; the verdict picks the pursuit point lowest against it.
+    #[test]
+    fn servo_front_and_verdict() {
+        let front = [(1.0, 10.0), (4.0, 2.5)];
+        assert_eq!(servo_front(&front, 0.5), 10.0);
+        assert_eq!(servo_front(&front, 8.0), 2.5);
+        assert!((servo_front(&front, 2.0) - 5.0).abs() < 1e-12);
+        assert_eq!(servo_front(&[], 1.0), f64::INFINITY);
+        let fig = |x: f64, y: f64| RunFigures {
+            tool_mm: y,
+            program_accel_rms: x,
+            actual_accel_rms: x,
+            actual_accel_peak: x,
+            program_jerk_rms: 0.0,
+            actual_jerk_rms: 0.0,
+            time_at_limit_s: 0.0,
+            rejected: 0,
+            used: 1,
+        };
+        let pt = |law, gain, x, y| ParetoPoint {
+            law,
+            gain: Some(gain),
+            figures: fig(x, y),
+        };
+        let c = ParetoClass {
+            class: "t".into(),
+            points: vec![
+                pt("pursuit", 8.0, 2.0, 6.0),
+                pt("pursuit-program", 20.0, 2.0, 4.0),
+                pt("servo-ff", 4.0, 1.0, 10.0),
+                // Dominated (more acceleration, more error): not on the front.
+                pt("servo-ff", 6.0, 3.0, 12.0),
+                pt("servo-ff", 8.0, 4.0, 2.5),
+                pt("servo-ff", 64.0, 5.0, f64::INFINITY),
+            ],
+        };
+        let v = pareto_verdict(&c).unwrap();
+        assert_eq!((v.law, v.gain), ("pursuit-program", Some(20.0)));
+        assert!((v.servo_ff_mm - 5.0).abs() < 1e-12 && (v.ratio - 0.8).abs() < 1e-12);
     }
 }

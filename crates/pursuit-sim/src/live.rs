@@ -28,8 +28,8 @@ use pursuit_core::control::drive::DriveParams;
 use pursuit_core::control::lambda::LambdaPolicy;
 use pursuit_core::control::law::{LawParams, Task};
 use pursuit_core::control::tracking::{
-    Phase, StopReason, Tracker, TrackingLaw, TrackingParams, DEFAULT_REACQUIRE_BLEND,
-    DEFAULT_STOP_DECEL,
+    Phase, PursuitFeedback, StopReason, Tracker, TrackingLaw, TrackingParams,
+    DEFAULT_REACQUIRE_BLEND, DEFAULT_STOP_DECEL,
 };
 use pursuit_core::estimator::{Counters, EstimatorParams, Measurement};
 use pursuit_core::plant::{DelayLine, DrivePlant, Plant, ProgramSegment};
@@ -129,6 +129,7 @@ impl LiveConfig {
             estimator: EstimatorParams::default(),
             stop_decel: TrackingParams::stop_decel_for(&model, DEFAULT_STOP_DECEL),
             reacquire_blend: DEFAULT_REACQUIRE_BLEND,
+            feedback: PursuitFeedback::Measured,
         };
         let n = model.nq();
         let q0 = model.neutral_configuration();

@@ -11,7 +11,7 @@ use pursuit_core::control::controller::{ControllerParams, ControllerState, TickO
 use pursuit_core::control::lambda::LambdaPolicy;
 use pursuit_core::control::servo_ff::ServoFfParams;
 use pursuit_core::control::tracking::{
-    Phase, StopReason, Tracker, TrackingLaw, TrackingParams, TrackingState,
+    Phase, PursuitFeedback, StopReason, Tracker, TrackingLaw, TrackingParams, TrackingState,
     DEFAULT_REACQUIRE_BLEND, DEFAULT_STOP_DECEL,
 };
 use pursuit_core::estimator::{
@@ -53,6 +53,18 @@ pub enum LawKey {
     ServoFf,
 }
 
+/// `[controller] feedback`: what the pursuit law closes its loop on.
+#[derive(Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum FeedbackKey {
+    /// The measured joint state (the paper).
+    #[default]
+    Measured,
+    /// The program state, the estimate ahead by the drives' lag
+    /// ([`PursuitFeedback::Program`]).
+    Program,
+}
+
 /// `[estimator]` as written: [`EstimatorConfig`]'s keys plus `reacquire_blend`.
 #[derive(Deserialize, Debug, Clone, Copy, Default)]
 #[serde(deny_unknown_fields)]
@@ -87,6 +99,8 @@ pub struct ControllerKeys<'a> {
     pub servo_gain: Option<&'a Spanned<f64>>,
     /// `stop_decel` `[rad/s²]`.
     pub stop_decel: Option<&'a Spanned<f64>>,
+    /// `feedback` (pursuit law).
+    pub feedback: Option<&'a Spanned<FeedbackKey>>,
 }
 
 /// The resolved measured mode of a scenario.
@@ -251,6 +265,12 @@ pub fn resolve(
                     ),
                 ));
             }
+        }
+        if let Some(f) = keys.feedback {
+            return Err(fail(
+                line_at(text, &f.span()),
+                "[controller] feedback: only used with [measurement] (the estimated target)".into(),
+            ));
         }
         return Ok(None);
     }
@@ -428,6 +448,16 @@ pub fn resolve(
             ));
         }
     }
+    let feedback = match keys.feedback {
+        Some(f) if *f.get_ref() == FeedbackKey::Program && law != LawKey::Pursuit => {
+            return Err(fail(
+                line_at(text, &f.span()),
+                "[controller] feedback: only used with law = \"pursuit\"".into(),
+            ));
+        }
+        Some(f) if *f.get_ref() == FeedbackKey::Program => PursuitFeedback::Program { lead: None },
+        _ => PursuitFeedback::Measured,
+    };
     let tracking_law = match law {
         LawKey::Pursuit => TrackingLaw::Pursuit,
         LawKey::ServoBaseline => TrackingLaw::ServoBaseline(BaselineParams {
@@ -448,6 +478,7 @@ pub fn resolve(
             estimator: est_params,
             stop_decel: TrackingParams::stop_decel_for(model, stop_decel),
             reacquire_blend: blend,
+            feedback,
         },
     }))
 }

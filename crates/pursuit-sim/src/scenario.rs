@@ -312,6 +312,7 @@ struct ControllerSection {
     baseline_gain: Option<Spanned<f64>>,
     servo_gain: Option<Spanned<f64>>,
     stop_decel: Option<Spanned<f64>>,
+    feedback: Option<Spanned<crate::measured::FeedbackKey>>,
     #[serde(default)]
     period: f64,
     #[serde(default)]
@@ -363,6 +364,7 @@ impl Default for ControllerSection {
             baseline_gain: None,
             servo_gain: None,
             stop_decel: None,
+            feedback: None,
             period: 0.0,
             delay: 0,
             hold: Hold::default(),
@@ -1508,6 +1510,7 @@ fn resolve(
             baseline_gain: c.baseline_gain.as_ref(),
             servo_gain: c.servo_gain.as_ref(),
             stop_decel: c.stop_decel.as_ref(),
+            feedback: c.feedback.as_ref(),
         },
     )?;
     check_measured_ranges(text, &at, false)?;

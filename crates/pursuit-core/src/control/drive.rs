@@ -53,6 +53,20 @@ pub struct DriveState {
 }
 
 impl DriveParams {
+    /// The largest velocity lag of the first `n` joints `[s]`: `2ζT` (a servo2 joint following
+    /// a ramp trails it by that time); 0 for ideal drives.
+    pub fn velocity_lag(&self, n: usize) -> f64 {
+        match self {
+            DriveParams::Ideal => 0.0,
+            DriveParams::Servo2(s) => s
+                .iter()
+                .take(n.min(MAX_DOF))
+                .map(|j| 2.0 * j.zeta * j.t)
+                .filter(|l| l.is_finite())
+                .fold(0.0, f64::max),
+        }
+    }
+
     /// The same servo on every joint ("principle of the slowest link").
     pub fn servo2_uniform(t: f64, zeta: f64) -> Result<DriveParams, DriveError> {
         DriveParams::servo2_per_joint(&[Servo2 { t, zeta }; MAX_DOF])
@@ -187,5 +201,20 @@ mod tests {
     fn bad_parameters_are_rejected() {
         assert!(DriveParams::servo2_uniform(0.0, 0.5).is_err());
         assert!(DriveParams::servo2_uniform(0.01, f64::NAN).is_err());
+    }
+
+    #[test]
+    fn velocity_lag_is_the_largest_two_zeta_t() {
+        assert_eq!(DriveParams::Ideal.velocity_lag(3), 0.0);
+        let mut j = [Servo2 {
+            t: 0.018,
+            zeta: 0.55,
+        }; MAX_DOF];
+        j[1] = Servo2 { t: 0.03, zeta: 0.7 };
+        j[3] = Servo2 { t: 1.0, zeta: 1.0 };
+        let d = DriveParams::servo2_per_joint(&j).unwrap();
+        assert!((d.velocity_lag(3) - 0.042).abs() < 1e-15);
+        assert!((d.velocity_lag(1) - 0.0198).abs() < 1e-15);
+        assert!((d.velocity_lag(4) - 2.0).abs() < 1e-15);
     }
 }

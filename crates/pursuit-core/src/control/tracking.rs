@@ -85,6 +85,43 @@ pub struct TrackingParams {
     pub stop_decel: [f64; MAX_DOF],
     /// Re-acquisition blend time `[s]` (0 = off: the estimate steps).
     pub reacquire_blend: f64,
+    /// What the pursuit law closes its loop on (the servo laws: always the measured state).
+    pub feedback: PursuitFeedback,
+}
+
+/// What the pursuit law closes its loop on (`[controller] feedback`).
+///
+/// [`PursuitFeedback::Program`] uses what only an acceleration-level law has: its own program
+/// `(q_p, q̇_p)`, the exact double integral of the `q̈` it commands. Closed on it, the error
+/// dynamics `ë + 2ξλė + λ²e = 0` hold exactly (no drive lag or tick hold inside the loop), so λ
+/// is not bounded by the drives' λcrit (docs/stability.md) and a saturated tick does not wind
+/// the loop up against a lagging drive. The drives follow the program with their lag (servo2:
+/// `2ζT` on a ramp), so the law is given the estimate that far ahead (the estimator's
+/// constant-acceleration prediction). What is given up: the actual joints are not fed back — a
+/// drive that leaves its program (a collision, an overload) is not corrected by the law; only
+/// the target is measured.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum PursuitFeedback {
+    /// The measured joint state and the estimate at the tick (the paper's law; default).
+    #[default]
+    Measured,
+    /// The program state and the estimate `lead` ahead.
+    Program {
+        /// How far ahead the estimate is taken `[s]`: the drives' velocity lag (`None`: not
+        /// resolved — the simulator resolves it from `[drive]`, the largest `2ζT` of its
+        /// joints, 0 on ideal drives; elsewhere 0).
+        lead: Option<f64>,
+    },
+}
+
+impl PursuitFeedback {
+    /// The lead `[s]` this feedback gives the estimate (0 for [`PursuitFeedback::Measured`]).
+    pub fn lead(&self) -> f64 {
+        match self {
+            PursuitFeedback::Measured => 0.0,
+            PursuitFeedback::Program { lead } => lead.unwrap_or(0.0).max(0.0),
+        }
+    }
 }
 
 impl TrackingParams {
@@ -360,8 +397,15 @@ impl<'m> Tracker<'m> {
         st.ramp = StopRamp::plan(&cs.program.qd, &self.params.stop_decel, n);
     }
 
-    /// The target the law is given at `t` (estimate, blended after a re-acquisition).
-    fn law_target(&self, st: &mut TrackingState, est: &Estimate, t: f64) -> TargetState {
+    /// The target the law is given at `t` (estimate, blended after a re-acquisition): `est` is
+    /// the estimate at `t_eval` (`t` plus the feedback's lead), and so is the blend's origin.
+    fn law_target(
+        &self,
+        st: &mut TrackingState,
+        est: &Estimate,
+        t: f64,
+        t_eval: f64,
+    ) -> TargetState {
         let Some(b) = st.blend.as_mut() else {
             return est.target;
         };
@@ -373,7 +417,7 @@ impl<'m> Tracker<'m> {
             return est.target;
         }
         let (s, sd, sdd) = smoothstep(u);
-        let from = b.from.estimate(t).target;
+        let from = b.from.estimate(t_eval).target;
         blend_targets(&from, &est.target, s, sd / tb, sdd / (tb * tb))
     }
 
@@ -403,9 +447,37 @@ impl<'m> Tracker<'m> {
             }
             _ => {}
         }
-        let target = self.law_target(st, &est, t);
+        let program = matches!(self.params.law, TrackingLaw::Pursuit)
+            && matches!(self.params.feedback, PursuitFeedback::Program { .. });
+        let lead = if program {
+            self.params.feedback.lead()
+        } else {
+            0.0
+        };
+        let target = if lead > 0.0 {
+            let ahead = match &st.belt {
+                Some(b) => b.estimate(t + lead),
+                None => st.estimator.estimate(t + lead),
+            };
+            self.law_target(st, &ahead, t, t + lead)
+        } else {
+            self.law_target(st, &est, t, t)
+        };
         let out = match st.phase {
             Phase::Tracking => match self.params.law {
+                TrackingLaw::Pursuit if program => {
+                    let n = self.controller.model.nq().min(MAX_DOF);
+                    let (pq, pqd) = (cs.program.q, cs.program.qd);
+                    self.controller.step(
+                        cs,
+                        &TickInput {
+                            q: &pq[..n],
+                            qd: &pqd[..n],
+                            target: &target,
+                        },
+                        dt,
+                    )
+                }
                 TrackingLaw::Pursuit => self.controller.step(
                     cs,
                     &TickInput {
@@ -466,15 +538,30 @@ impl<'m> Tracker<'m> {
         let mut out = st.template;
         out.lambda = bp.gain;
         out.tuner.lambda = bp.gain;
-        match baseline::step(bp, model, &mut cs.data, &mut cs.program, q, qd, goal, dt) {
+        let limits = self.controller.params.limits.as_ref();
+        match baseline::step(
+            bp,
+            model,
+            &mut cs.data,
+            &mut cs.program,
+            q,
+            qd,
+            goal,
+            limits,
+            dt,
+        ) {
             Ok(b) => {
                 out.qdd = b.qdd;
-                out.status = if b.damping > 0.0 {
-                    TickStatus::NearSingular {
+                out.saturation = b.saturation;
+                out.status = match (b.saturation, b.damping > 0.0) {
+                    (Some(s), _) => TickStatus::Saturated {
+                        joint: s.joint,
+                        kind: s.kind,
+                    },
+                    (None, true) => TickStatus::NearSingular {
                         sigma_min: b.sigma_min,
-                    }
-                } else {
-                    TickStatus::Ok
+                    },
+                    (None, false) => TickStatus::Ok,
                 };
             }
             Err(e) => {

@@ -6,6 +6,7 @@
 use pursuit_core::control::controller::{
     ControllerState, ProgramState, PursuitController, TickInput, TickOutput, TickStatus,
 };
+use pursuit_core::control::tracking::PursuitFeedback;
 use pursuit_core::plant::{DelayLine, DrivePlant, Plant, ProgramSegment};
 use pursuit_core::MAX_DOF;
 
@@ -118,8 +119,13 @@ impl<'a> Discrete<'a> {
     /// The measured-target hook of a scenario with `[measurement]` or `[conveyor]` (its set-up
     /// error, if any, ends the run before its start).
     fn measured(&self, state: &ControllerState, outcome: &mut Outcome) -> Option<MeasuredRun<'a>> {
-        let setup = self.w.scenario.measured.as_ref()?;
-        match MeasuredRun::new(setup, *self.ctrl, state) {
+        let mut setup = self.w.scenario.measured.clone()?;
+        // `[controller] feedback = "program"`: the estimate ahead by the drives' lag.
+        if setup.tracking.feedback == (PursuitFeedback::Program { lead: None }) {
+            let lead = self.w.scenario.drive.velocity_lag(self.w.n);
+            setup.tracking.feedback = PursuitFeedback::Program { lead: Some(lead) };
+        }
+        match MeasuredRun::new(&setup, *self.ctrl, state) {
             Ok(mut m) => {
                 if let Some(c) = self.w.truth.conveyor() {
                     m.set_conveyor(c.clone());
