@@ -208,15 +208,15 @@ fn permanent_loss_ends_at_rest_within_limits() {
 fn servo_ff_on_the_camera_estimate_tracks_within_the_limits() {
     let (p, _) = simulate(&paper_measured("", CAMERA, 8.0));
     let (f, rec) = simulate(&paper_measured("law = \"servo-ff\"", CAMERA, 8.0));
-    let (f8, _) = simulate(&paper_measured(
-        "law = \"servo-ff\"\nservo_gain = 8.0",
+    let (f24, _) = simulate(&paper_measured(
+        "law = \"servo-ff\"\nservo_gain = 24.0",
         CAMERA,
         8.0,
     ));
     for (name, s) in [
         ("pursuit", &p),
-        ("servo-ff K=24", &f),
-        ("servo-ff K=8", &f8),
+        ("servo-ff default K = 8", &f),
+        ("servo-ff K=24", &f24),
     ] {
         eprintln!(
             "{name}: rms {:.3} mm from 2 s; program accel rms {:.3} / peak {:.3} rad/s², actual accel rms {:.3} / peak {:.3} rad/s², program jerk rms {:.1} rad/s³, time at limit {:.3} s",

@@ -264,7 +264,7 @@ pub struct EvalOptions {
     pub seed: u64,
     /// Simulated time per run `[s]` (RMS from 2 s; > 2.5).
     pub duration: f64,
-    /// servo-ff gains swept for the best K (the default K = 24 is always included).
+    /// servo-ff gains swept for the best K (the default K is always included).
     pub servo_gains: Vec<f64>,
     /// The reference filter's `q` grid `[m²/s⁵]`.
     pub q_grid: Vec<f64>,
@@ -924,7 +924,7 @@ pub fn pareto_csv(p: &[ParetoClass]) -> String {
 /// actual joint acceleration of the worst joint `[rad/s²]`.
 pub fn table(r: &EvalReport) -> String {
     let mut s = String::from(
-        "| class | pursuit | pursuit, program feedback | servo-ff K = 24 | servo-ff best (K) | baseline | estimator | reference (q) | best pursuit / servo-ff best | rejected / used |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "| class | pursuit | pursuit, program feedback | servo-ff default K | servo-ff best (K) | baseline | estimator | reference (q) | best pursuit / servo-ff best | rejected / used |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     let cell = |f: &RunFigures| format!("{:.2} @ {:.2}", f.tool_mm, f.actual_accel_rms);
     for c in &r.classes {
@@ -967,7 +967,7 @@ pub fn write_plot(r: &EvalReport, path: &Path) -> Result<(), String> {
         ("pursuit, program", RGBColor(23, 190, 207), |c| {
             c.pursuit_program.tool_mm
         }),
-        ("servo-ff K = 24", RGBColor(255, 127, 14), |c| {
+        ("servo-ff default K", RGBColor(255, 127, 14), |c| {
             c.servo_ff.tool_mm
         }),
         ("servo-ff best K", RGBColor(44, 160, 44), |c| {

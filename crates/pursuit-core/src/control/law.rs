@@ -1053,8 +1053,12 @@ mod tests {
                 "joint {i}: {} {posture}",
                 on.qdd[i]
             );
+        }
+        // A4 and A5 move the tool point (the flange is off the wrist centre): the plain solve
+        // uses them; A6 turns about the tool axis, in the null space either way.
+        for i in 3..5 {
             assert!(
-                (off.qdd[i] - posture).abs() > 1e-3,
+                (off.qdd[i] - on.qdd[i]).abs() > 1e-3,
                 "joint {i}: the plain solve differs"
             );
         }

@@ -27,12 +27,14 @@ use crate::math::so3_log;
 use crate::model::{Model, MAX_DOF};
 use crate::target::TargetState;
 
-/// Default gain `K` `[1/s]`. An independent study of this project's loop (KR 30-3 transport
-/// axes, drives T = 0.018 s / ζ = 0.55, 4 ms ticks, a 25 Hz / 60 ms camera behind a Kalman
-/// estimate) found the lowest tool RMS for K = 24–32 on every motion class; 24 is its low end:
-/// it leaves the most phase margin against the drive lag and delay (`K·(T + delay) ≈ 0.7 rad`
-/// at 4 ms ticks) and asks the drives for the least acceleration of that range.
-pub const DEFAULT_SERVO_GAIN: f64 = 24.0;
+/// Default gain `K` `[1/s]`. Without acceleration limits an independent study of this project's
+/// loop (KR 30-3 transport axes, drives T = 0.018 s / ζ = 0.55, 4 ms ticks, a 25 Hz / 60 ms camera
+/// behind a Kalman estimate) found the lowest tool RMS for K = 24–32; under the KR 30-3's
+/// acceleration limits (350/315/350 °/s²) the servo rides its limits and oscillates from K ≈ 16
+/// (tool RMS 88–442 mm at K = 24 on the evaluation's seven classes, `docs/estimation.md`), and
+/// K = 8 is within 0–30 % of the best K (4–12) on every class. A default must hold under the
+/// robot's real limits: 8.
+pub const DEFAULT_SERVO_GAIN: f64 = 8.0;
 
 /// Parameters of the feed-forward servo.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -311,7 +313,8 @@ mod tests {
             s
         };
         let params = ServoFfParams {
-            gain: DEFAULT_SERVO_GAIN,
+            // K = 24 1/s: 1 s is 24 time constants of ė + K·e = 0.
+            gain: 24.0,
             law: LawParams {
                 task: Task::Pose,
                 ..LawParams::default()
