@@ -1,32 +1,21 @@
-//! The measured-target mode of the simulator: scenario keys `[measurement]`, `[estimator]`,
-//! `[controller] law / baseline_gain / servo_gain / stop_decel`, their resolution, and the per-tick hook of
-//! the discrete loop (poll the measurement stream up to the tick → estimator → tracker).
+//! The measured-target mode of the simulator: its resolved set-up ([`MeasuredSetup`], made from
+//! the scenario's `[measurement]`, `[estimator]`, `[conveyor]` and `[controller] law /
+//! baseline_gain / servo_gain / stop_decel` keys by `scenario`), the scenario's true target
+//! and the per-tick hook of the discrete loop (poll the measurement stream up to the tick →
+//! estimator → tracker).
 //!
 //! The controller sees only the estimate; the metrics keep using the true target.
 
-use std::ops::Range;
-
-use pursuit_core::control::baseline::BaselineParams;
-use pursuit_core::control::controller::{ControllerParams, ControllerState, TickOutput};
+use pursuit_core::control::controller::{ControllerState, TickOutput};
 use pursuit_core::control::lambda::LambdaPolicy;
-use pursuit_core::control::servo_ff::ServoFfParams;
-use pursuit_core::control::tracking::{
-    Phase, StopReason, Tracker, TrackingLaw, TrackingParams, TrackingState,
-    DEFAULT_REACQUIRE_BLEND, DEFAULT_STOP_DECEL,
-};
-use pursuit_core::estimator::{
-    BeltParams, BeltTracker, Counters, EstimatorConfig, EstimatorKind, EstimatorParams,
-    Measurement, UpdateOutcome,
-};
-use pursuit_core::{Model, TargetState};
-use serde::Deserialize;
-use toml::Spanned;
+use pursuit_core::control::tracking::{Phase, StopReason, Tracker, TrackingParams, TrackingState};
+use pursuit_core::estimator::{BeltParams, BeltTracker, Counters, Measurement, UpdateOutcome};
+use pursuit_core::TargetState;
 
 use crate::measurement::{
     ConveyorEvent, ConveyorParams, ConveyorSource, MeasurementError, MeasurementParams,
     MeasurementStream, StreamStats,
 };
-use crate::scenario::ScenarioError;
 
 /// Floor of the estimator's position noise when it defaults from `[measurement] noise_pos`
 /// (Kalman) `[m]`: zero measurement noise gives a fast, not a singular, filter.
@@ -39,55 +28,6 @@ pub const ABG_NOISE_POS_FLOOR: f64 = 1e-3;
 pub const ABG_NOISE_ROT_FLOOR: f64 = 5e-3;
 /// The robot counts as at rest when every actual joint speed is below this `[rad/s]`.
 pub const REST_SPEED: f64 = 1e-3;
-
-/// `[controller] law`.
-#[derive(Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum LawKey {
-    /// The pursuit law (5).
-    #[default]
-    Pursuit,
-    /// The velocity servo baseline.
-    ServoBaseline,
-    /// The feed-forward velocity servo.
-    ServoFf,
-}
-
-/// `[estimator]` as written: [`EstimatorConfig`]'s keys plus `reacquire_blend`.
-#[derive(Deserialize, Debug, Clone, Copy, Default)]
-#[serde(deny_unknown_fields)]
-pub struct EstimatorSection {
-    #[serde(default)]
-    kind: EstimatorKind,
-    q: Option<f64>,
-    q_rot: Option<f64>,
-    noise_pos: Option<f64>,
-    noise_rot: Option<f64>,
-    gate_chi2: Option<f64>,
-    bandwidth: Option<f64>,
-    alpha: Option<f64>,
-    beta: Option<f64>,
-    gamma: Option<f64>,
-    period: Option<f64>,
-    gate_sigmas: Option<f64>,
-    timeout: Option<f64>,
-    hold: Option<f64>,
-    reinit_after: Option<u32>,
-    reacquire_blend: Option<f64>,
-}
-
-/// The keys of `[controller]` that belong to this mode.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct ControllerKeys<'a> {
-    /// `law`.
-    pub law: Option<&'a Spanned<LawKey>>,
-    /// `baseline_gain` `[1/s]`.
-    pub baseline_gain: Option<&'a Spanned<f64>>,
-    /// `servo_gain` `[1/s]` (servo-ff).
-    pub servo_gain: Option<&'a Spanned<f64>>,
-    /// `stop_decel` `[rad/s²]`.
-    pub stop_decel: Option<&'a Spanned<f64>>,
-}
 
 /// The resolved measured mode of a scenario.
 #[derive(Debug, Clone, PartialEq)]
@@ -162,18 +102,6 @@ impl<'a> Truth<'a> {
     }
 }
 
-/// Encoder age before the belt tracker extrapolates: the default, or five encoder periods
-/// plus the encoder latency if that is longer.
-fn belt_params(p: &ConveyorParams) -> BeltParams {
-    let d = BeltParams::default();
-    BeltParams {
-        direction: nalgebra::Vector3::from(p.direction),
-        resolution: p.encoder_resolution,
-        timeout: d.timeout.max(p.encoder_latency + 5.0 / p.encoder_rate),
-        ..d
-    }
-}
-
 /// The baseline gain rule: `K = λ` of the pursuit law (the fixed value, or the adaptive
 /// policy's preferred value). Both loops then have the same error-dynamics frequency on an ideal
 /// drive (the pursuit law's `ë + 2ξλė + λ²e = 0`, the servo's `ė + K e = 0`), i.e. they ask the
@@ -183,273 +111,6 @@ pub fn baseline_gain_rule(lambda: &LambdaPolicy) -> f64 {
         LambdaPolicy::Fixed(v) => *v,
         LambdaPolicy::Adaptive(a) => a.preferred,
     }
-}
-
-fn line_at(text: &str, span: &Range<usize>) -> usize {
-    pursuit_core::line_of(text, span.start)
-}
-
-/// Line of `key = ...` in the table that starts at `span` (up to the next table header; the
-/// table's own line if not found).
-fn key_line(text: &str, span: &Range<usize>, key: &str) -> usize {
-    let start = span.start.min(text.len());
-    let mut offset = start;
-    for (i, l) in text[start..].split_inclusive('\n').enumerate() {
-        let trimmed = l.trim_start();
-        if i > 0 && trimmed.starts_with('[') {
-            break;
-        }
-        if let Some(rest) = trimmed.strip_prefix(key) {
-            if rest.trim_start().starts_with('=') {
-                return pursuit_core::line_of(text, offset + (l.len() - trimmed.len()));
-            }
-        }
-        // Inline tables: `key = ` anywhere on the line.
-        if let Some(pos) = l.find(&format!("{key} =")) {
-            let before = l[..pos].chars().last();
-            if before.is_none_or(|c| c == ' ' || c == '{' || c == ',') {
-                return pursuit_core::line_of(text, offset + pos);
-            }
-        }
-        offset += l.len();
-    }
-    line_at(text, span)
-}
-
-/// Resolve the measured mode: `None` when the scenario has no `[measurement]`, no
-/// `[estimator]` and the pursuit law (the known-law simulation, unchanged).
-#[allow(clippy::too_many_arguments)]
-pub fn resolve(
-    text: &str,
-    source: &str,
-    model: &Model,
-    controller: &ControllerParams,
-    period: f64,
-    measurement: Option<&Spanned<MeasurementParams>>,
-    estimator: Option<&Spanned<EstimatorSection>>,
-    conveyor: Option<&Spanned<ConveyorParams>>,
-    keys: ControllerKeys,
-) -> Result<Option<MeasuredSetup>, ScenarioError> {
-    let fail = |line: usize, message: String| ScenarioError {
-        path: source.to_string(),
-        line,
-        message,
-    };
-    let law = keys.law.map_or(LawKey::Pursuit, |l| *l.get_ref());
-    if measurement.is_none() && estimator.is_none() && conveyor.is_none() && law == LawKey::Pursuit
-    {
-        for (key, v) in [
-            ("baseline_gain", keys.baseline_gain),
-            ("servo_gain", keys.servo_gain),
-            ("stop_decel", keys.stop_decel),
-        ] {
-            if let Some(v) = v {
-                return Err(fail(
-                    line_at(text, &v.span()),
-                    format!(
-                        "[controller] {key}: only used with [measurement] or law = \"servo-baseline\" / \"servo-ff\""
-                    ),
-                ));
-            }
-        }
-        return Ok(None);
-    }
-    if period <= 0.0 {
-        let (line, what) = if let Some(m) = measurement {
-            (line_at(text, &m.span()), "[measurement]")
-        } else if let Some(c) = conveyor {
-            (line_at(text, &c.span()), "[conveyor]")
-        } else if let Some(e) = estimator {
-            (line_at(text, &e.span()), "[estimator]")
-        } else {
-            (
-                keys.law.map_or(0, |l| line_at(text, &l.span())),
-                "[controller] law",
-            )
-        };
-        return Err(fail(
-            line,
-            format!(
-                "{what}: needs a discrete controller ([controller] period > 0, e.g. 0.004), got period = {period}"
-            ),
-        ));
-    }
-
-    // [measurement]
-    let meas = match measurement {
-        Some(m) => {
-            let p = m.get_ref().clone();
-            if let Err(e) = p.validate() {
-                let msg = e.to_string();
-                let key = msg.split([' ', '.']).next().unwrap_or("");
-                let key = if msg.starts_with("(latency") {
-                    "latency"
-                } else {
-                    key
-                };
-                return Err(fail(
-                    key_line(text, &m.span(), key),
-                    format!("[measurement] {key}: {msg}"),
-                ));
-            }
-            Some(p)
-        }
-        None => None,
-    };
-
-    // [conveyor]: one source of the target, no pose-estimator tuning.
-    let conveyor = match conveyor {
-        None => None,
-        Some(c) => {
-            if let Some(m) = measurement {
-                return Err(fail(
-                    line_at(text, &m.span()),
-                    "[measurement]: not used with [conveyor] (the conveyor is the target's source)"
-                        .into(),
-                ));
-            }
-            if let Some(e) = estimator {
-                return Err(fail(
-                    line_at(text, &e.span()),
-                    "[estimator]: not used with [conveyor] (the belt tracker is tuned from [conveyor])"
-                        .into(),
-                ));
-            }
-            let p = *c.get_ref();
-            if let Err(e) = ConveyorSource::new(
-                p,
-                nalgebra::Vector3::zeros(),
-                nalgebra::Rotation3::identity(),
-            ) {
-                let msg = e.to_string();
-                let key = match e {
-                    MeasurementError::BadDirection => "direction",
-                    _ => msg.split([' ', '.']).next().unwrap_or(""),
-                };
-                return Err(fail(
-                    key_line(text, &c.span(), key),
-                    format!("[conveyor] {key}: {msg}"),
-                ));
-            }
-            Some(ConveyorSetup {
-                params: p,
-                belt: belt_params(&p),
-            })
-        }
-    };
-
-    // [estimator]: noise defaults from the measurement noise, with a floor.
-    let es = estimator.map(|e| *e.get_ref()).unwrap_or_default();
-    let (floor_pos, floor_rot) = match es.kind {
-        EstimatorKind::Kalman => (KALMAN_NOISE_POS_FLOOR, KALMAN_NOISE_ROT_FLOOR),
-        EstimatorKind::Abg => (ABG_NOISE_POS_FLOOR, ABG_NOISE_ROT_FLOOR),
-    };
-    let (mp, mr) = meas
-        .as_ref()
-        .map_or((0.0, 0.0), |m| (m.noise_pos, m.noise_rot));
-    let config = EstimatorConfig {
-        kind: es.kind,
-        q: es.q,
-        q_rot: es.q_rot,
-        noise_pos: Some(es.noise_pos.unwrap_or(mp.max(floor_pos))),
-        noise_rot: Some(es.noise_rot.unwrap_or(mr.max(floor_rot))),
-        gate_chi2: es.gate_chi2,
-        bandwidth: es.bandwidth,
-        alpha: es.alpha,
-        beta: es.beta,
-        gamma: es.gamma,
-        period: es.period.or_else(|| {
-            (es.kind == EstimatorKind::Abg)
-                .then(|| 1.0 / meas.as_ref().map_or(1.0 / period, |m| m.rate))
-        }),
-        gate_sigmas: es.gate_sigmas,
-        timeout: es.timeout,
-        hold: es.hold,
-        reinit_after: es.reinit_after,
-    };
-    let est_params: EstimatorParams = config.to_params().map_err(|e| {
-        let msg = e.to_string();
-        let key = match e {
-            pursuit_core::estimator::EstimatorError::NotPositive { name, .. }
-            | pursuit_core::estimator::EstimatorError::Negative { name, .. } => name,
-            pursuit_core::estimator::EstimatorError::KeyForOtherKind { key, .. } => key,
-            pursuit_core::estimator::EstimatorError::ReinitAfterZero => "reinit_after",
-            pursuit_core::estimator::EstimatorError::UnstableGains { .. } => "alpha",
-            _ => "kind",
-        };
-        let line = estimator.map_or(0, |s| key_line(text, &s.span(), key));
-        fail(line, format!("[estimator] {key}: {msg}"))
-    })?;
-    let blend = es.reacquire_blend.unwrap_or(DEFAULT_REACQUIRE_BLEND);
-    if !(blend >= 0.0 && blend.is_finite()) {
-        let line = estimator.map_or(0, |s| key_line(text, &s.span(), "reacquire_blend"));
-        return Err(fail(
-            line,
-            format!("[estimator] reacquire_blend: must be >= 0 (0 = off), got {blend}"),
-        ));
-    }
-
-    // [controller] law, baseline_gain, stop_decel
-    let positive = |v: Option<&Spanned<f64>>, key: &str, default: f64| match v {
-        None => Ok(default),
-        Some(s) if *s.get_ref() > 0.0 && s.get_ref().is_finite() => Ok(*s.get_ref()),
-        Some(s) => Err(fail(
-            line_at(text, &s.span()),
-            format!(
-                "[controller] {key}: must be positive and finite, got {}",
-                s.get_ref()
-            ),
-        )),
-    };
-    let stop_decel = positive(keys.stop_decel, "stop_decel", DEFAULT_STOP_DECEL)?;
-    let gain = positive(
-        keys.baseline_gain,
-        "baseline_gain",
-        baseline_gain_rule(&controller.lambda),
-    )?;
-    let servo_gain = positive(
-        keys.servo_gain,
-        "servo_gain",
-        pursuit_core::control::servo_ff::DEFAULT_SERVO_GAIN,
-    )?;
-    if law != LawKey::ServoBaseline {
-        if let Some(g) = keys.baseline_gain {
-            return Err(fail(
-                line_at(text, &g.span()),
-                "[controller] baseline_gain: only used with law = \"servo-baseline\"".into(),
-            ));
-        }
-    }
-    if law != LawKey::ServoFf {
-        if let Some(g) = keys.servo_gain {
-            return Err(fail(
-                line_at(text, &g.span()),
-                "[controller] servo_gain: only used with law = \"servo-ff\"".into(),
-            ));
-        }
-    }
-    let tracking_law = match law {
-        LawKey::Pursuit => TrackingLaw::Pursuit,
-        LawKey::ServoBaseline => TrackingLaw::ServoBaseline(BaselineParams {
-            gain,
-            law: controller.law,
-            limit_velocity: true,
-        }),
-        LawKey::ServoFf => TrackingLaw::ServoFf(ServoFfParams {
-            gain: servo_gain,
-            law: controller.law,
-        }),
-    };
-    Ok(Some(MeasuredSetup {
-        conveyor,
-        measurement: meas,
-        tracking: TrackingParams {
-            law: tracking_law,
-            estimator: est_params,
-            stop_decel: TrackingParams::stop_decel_for(model, stop_decel),
-            reacquire_blend: blend,
-        },
-    }))
 }
 
 /// What the measured mode adds to a run's summary.
