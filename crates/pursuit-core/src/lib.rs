@@ -59,25 +59,14 @@ pub use target::TargetState;
 
 /// Locate a TOML deserialisation error: `(line, message)` where the message names the key
 /// (`[table] key: what is wrong`), for one-line errors such as `file.toml:4: [joint] alpha: ...`.
+/// The table and key are those of the error's span ([`tomlx::locate`], from the parser's events).
 pub fn toml_error_context(text: &str, err: &toml::de::Error) -> (usize, String) {
     let msg = err.message().trim().replace('\n', " ");
     let Some(span) = err.span() else {
         return (0, msg);
     };
     let line = line_of(text, span.start);
-    let lines: Vec<&str> = text.lines().collect();
-    let here = lines.get(line.saturating_sub(1)).copied().unwrap_or("");
-    let table = lines[..line.saturating_sub(1).min(lines.len())]
-        .iter()
-        .rev()
-        .map(|l| l.trim())
-        .find(|l| l.starts_with('['))
-        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
-    let key = here
-        .split_once('=')
-        .map(|(k, _)| k.trim().to_string())
-        .filter(|k| !k.starts_with('['));
-    let located = match (table, key) {
+    let located = match tomlx::locate(text, span) {
         (Some(t), Some(k)) => format!("[{t}] {k}: {msg}"),
         (None, Some(k)) => format!("{k}: {msg}"),
         (Some(t), None) if msg.starts_with("missing field") => format!("[{t}]: {msg}"),

@@ -169,6 +169,21 @@ pub enum MeasurementError {
     BadDirection,
 }
 
+impl MeasurementError {
+    /// The scenario key the error is about (`dropouts` for `dropouts.start`, `latency` for too
+    /// many samples in flight).
+    pub fn key(&self) -> &'static str {
+        match self {
+            MeasurementError::NotPositive { name, .. }
+            | MeasurementError::Negative { name, .. }
+            | MeasurementError::NotFinite { name, .. } => name.split('.').next().unwrap_or(name),
+            MeasurementError::Probability(_) => "drop_probability",
+            MeasurementError::TooManyInFlight(_) => "latency",
+            MeasurementError::BadDirection => "direction",
+        }
+    }
+}
+
 impl RangeError for MeasurementError {
     fn not_positive(name: &'static str, value: f64) -> Self {
         MeasurementError::NotPositive { name, value }

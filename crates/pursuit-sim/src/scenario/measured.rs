@@ -3,8 +3,6 @@
 //! [`MeasuredSetup`](crate::measured::MeasuredSetup) (the run-time side is
 //! [`crate::measured`]).
 
-use std::ops::Range;
-
 use pursuit_core::control::baseline::BaselineParams;
 use pursuit_core::control::controller::ControllerParams;
 use pursuit_core::control::servo_ff::ServoFfParams;
@@ -25,7 +23,7 @@ use crate::measured::{
     baseline_gain_rule, ConveyorSetup, MeasuredSetup, ABG_NOISE_POS_FLOOR, ABG_NOISE_ROT_FLOOR,
     KALMAN_NOISE_POS_FLOOR, KALMAN_NOISE_ROT_FLOOR,
 };
-use crate::measurement::{ConveyorParams, ConveyorSource, MeasurementError, MeasurementParams};
+use crate::measurement::{ConveyorParams, ConveyorSource, MeasurementParams};
 
 /// `[controller] law`.
 #[derive(Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -170,46 +168,6 @@ fn check_ranges(cx: &Ctx, upper_only: bool) -> Result<(), ScenarioError> {
     Ok(())
 }
 
-fn line_at(text: &str, span: &Range<usize>) -> usize {
-    pursuit_core::line_of(text, span.start)
-}
-
-/// Line of `key = ...` in the table that starts at `span` (up to the next table header; the
-/// table's own line if not found).
-fn key_line(text: &str, span: &Range<usize>, key: &str) -> usize {
-    let start = span.start.min(text.len());
-    let mut offset = start;
-    for (i, l) in text[start..].split_inclusive('\n').enumerate() {
-        let trimmed = l.trim_start();
-        if i > 0 && trimmed.starts_with('[') {
-            break;
-        }
-        if let Some(rest) = trimmed.strip_prefix(key) {
-            if rest.trim_start().starts_with('=') {
-                return pursuit_core::line_of(text, offset + (l.len() - trimmed.len()));
-            }
-        }
-        // Inline tables: `key = ` anywhere on the line.
-        if let Some(pos) = l.find(&format!("{key} =")) {
-            let before = l[..pos].chars().last();
-            if before.is_none_or(|c| c == ' ' || c == '{' || c == ',') {
-                return pursuit_core::line_of(text, offset + pos);
-            }
-        }
-        offset += l.len();
-    }
-    line_at(text, span)
-}
-
-/// An error at line `line` (0: unknown).
-fn fail(cx: &Ctx, line: usize, message: String) -> ScenarioError {
-    ScenarioError {
-        path: cx.source.to_string(),
-        line,
-        message,
-    }
-}
-
 /// Without a measured mode: the mode's `[controller]` keys are refused.
 fn unused_keys(cx: &Ctx, c: &ControllerSection) -> Result<(), ScenarioError> {
     for (key, v) in [
@@ -218,9 +176,8 @@ fn unused_keys(cx: &Ctx, c: &ControllerSection) -> Result<(), ScenarioError> {
         ("stop_decel", &c.stop_decel),
     ] {
         if let Some(v) = v {
-            return Err(fail(
-                cx,
-                line_at(cx.text, &v.span()),
+            return Err(cx.err_at(
+                Some(v.span()),
                 format!(
                     "[controller] {key}: only used with [measurement] or law = \"servo-baseline\" / \"servo-ff\""
                 ),
@@ -234,24 +191,20 @@ fn unused_keys(cx: &Ctx, c: &ControllerSection) -> Result<(), ScenarioError> {
 /// for the mode.
 fn needs_discrete(cx: &Ctx, f: &File) -> ScenarioError {
     let period = f.controller.period;
-    let (line, what) = if let Some(m) = &f.measurement {
-        (line_at(cx.text, &m.span()), "[measurement]")
+    let (span, what) = if let Some(m) = &f.measurement {
+        (Some(m.span()), "[measurement]")
     } else if let Some(c) = &f.conveyor {
-        (line_at(cx.text, &c.span()), "[conveyor]")
+        (Some(c.span()), "[conveyor]")
     } else if let Some(e) = &f.estimator {
-        (line_at(cx.text, &e.span()), "[estimator]")
+        (Some(e.span()), "[estimator]")
     } else {
         (
-            f.controller
-                .law
-                .as_ref()
-                .map_or(0, |l| line_at(cx.text, &l.span())),
+            f.controller.law.as_ref().map(|l| l.span()),
             "[controller] law",
         )
     };
-    fail(
-        cx,
-        line,
+    cx.err_at(
+        span,
         format!(
             "{what}: needs a discrete controller ([controller] period > 0, e.g. 0.004), got period = {period}"
         ),
@@ -266,17 +219,11 @@ fn measurement(
     let Some(m) = m else { return Ok(None) };
     let p = m.get_ref().clone();
     if let Err(e) = p.validate() {
-        let msg = e.to_string();
-        let key = msg.split([' ', '.']).next().unwrap_or("");
-        let key = if msg.starts_with("(latency") {
-            "latency"
-        } else {
-            key
-        };
-        return Err(fail(
-            cx,
-            key_line(cx.text, &m.span(), key),
-            format!("[measurement] {key}: {msg}"),
+        let key = e.key();
+        return Err(cx.at_key(
+            Some(m.span()),
+            &format!("measurement.{key}"),
+            format!("[measurement] {key}: {e}"),
         ));
     }
     Ok(Some(p))
@@ -300,16 +247,14 @@ fn conveyor(cx: &Ctx, f: &File) -> Result<Option<ConveyorSetup>, ScenarioError> 
         return Ok(None);
     };
     if let Some(m) = &f.measurement {
-        return Err(fail(
-            cx,
-            line_at(cx.text, &m.span()),
+        return Err(cx.err_at(
+            Some(m.span()),
             "[measurement]: not used with [conveyor] (the conveyor is the target's source)".into(),
         ));
     }
     if let Some(e) = &f.estimator {
-        return Err(fail(
-            cx,
-            line_at(cx.text, &e.span()),
+        return Err(cx.err_at(
+            Some(e.span()),
             "[estimator]: not used with [conveyor] (the belt tracker is tuned from [conveyor])"
                 .into(),
         ));
@@ -320,15 +265,11 @@ fn conveyor(cx: &Ctx, f: &File) -> Result<Option<ConveyorSetup>, ScenarioError> 
         nalgebra::Vector3::zeros(),
         nalgebra::Rotation3::identity(),
     ) {
-        let msg = e.to_string();
-        let key = match e {
-            MeasurementError::BadDirection => "direction",
-            _ => msg.split([' ', '.']).next().unwrap_or(""),
-        };
-        return Err(fail(
-            cx,
-            key_line(cx.text, &c.span(), key),
-            format!("[conveyor] {key}: {msg}"),
+        let key = e.key();
+        return Err(cx.at_key(
+            Some(c.span()),
+            &format!("conveyor.{key}"),
+            format!("[conveyor] {key}: {e}"),
         ));
     }
     Ok(Some(ConveyorSetup {
@@ -381,15 +322,17 @@ fn estimator(
             EstimatorError::UnstableGains { .. } => "alpha",
             _ => "kind",
         };
-        let line = estimator.map_or(0, |s| key_line(cx.text, &s.span(), key));
-        fail(cx, line, format!("[estimator] {key}: {msg}"))
+        cx.at_key(
+            estimator.map(|s| s.span()),
+            &format!("estimator.{key}"),
+            format!("[estimator] {key}: {msg}"),
+        )
     })?;
     let blend = es.reacquire_blend.unwrap_or(DEFAULT_REACQUIRE_BLEND);
     if !(blend >= 0.0 && blend.is_finite()) {
-        let line = estimator.map_or(0, |s| key_line(cx.text, &s.span(), "reacquire_blend"));
-        return Err(fail(
-            cx,
-            line,
+        return Err(cx.at_key(
+            estimator.map(|s| s.span()),
+            "estimator.reacquire_blend",
             format!("[estimator] reacquire_blend: must be >= 0 (0 = off), got {blend}"),
         ));
     }
@@ -406,9 +349,8 @@ fn positive(
     match v {
         None => Ok(default),
         Some(s) if *s.get_ref() > 0.0 && s.get_ref().is_finite() => Ok(*s.get_ref()),
-        Some(s) => Err(fail(
-            cx,
-            line_at(cx.text, &s.span()),
+        Some(s) => Err(cx.err_at(
+            Some(s.span()),
             format!(
                 "[controller] {key}: must be positive and finite, got {}",
                 s.get_ref()
@@ -438,18 +380,16 @@ fn tracking_law(
     )?;
     if law != LawKey::ServoBaseline {
         if let Some(g) = &c.baseline_gain {
-            return Err(fail(
-                cx,
-                line_at(cx.text, &g.span()),
+            return Err(cx.err_at(
+                Some(g.span()),
                 "[controller] baseline_gain: only used with law = \"servo-baseline\"".into(),
             ));
         }
     }
     if law != LawKey::ServoFf {
         if let Some(g) = &c.servo_gain {
-            return Err(fail(
-                cx,
-                line_at(cx.text, &g.span()),
+            return Err(cx.err_at(
+                Some(g.span()),
                 "[controller] servo_gain: only used with law = \"servo-ff\"".into(),
             ));
         }

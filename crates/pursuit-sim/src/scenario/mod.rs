@@ -263,6 +263,19 @@ impl Ctx<'_> {
         }
     }
 
+    /// An error at the key `path` of a table, or at the table (its span `table`; line 0 without
+    /// one) if the key is not written (e.g. a default that does not fit the other keys).
+    fn at_key(&self, table: Option<Range<usize>>, path: &str, message: String) -> ScenarioError {
+        match self.index.line(self.text, path) {
+            0 => self.err_at(table, message),
+            line => ScenarioError {
+                path: self.source.to_string(),
+                line,
+                message,
+            },
+        }
+    }
+
     /// A value in [lo, hi] (both inclusive unless `open_lo`), naming the key and the range.
     fn in_range(
         &self,
