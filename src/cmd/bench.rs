@@ -205,21 +205,16 @@ pub fn median_ns(batch: usize, batches: usize, mut f: impl FnMut(usize)) -> f64 
     per_call[per_call.len() / 2]
 }
 
-pub fn run(a: BenchArgs) -> Result<ExitCode> {
-    let model = a.robot.load()?;
-    let batch = a.batch.max(1);
-    let batches = a.batches.max(1);
-    let states = random_states(&model, 1024, 42);
-    let mut data = Data::new(&model);
-    // A full controller tick: FK + J + J̇ + λ tuning + solve + limits + program integration; a
-    // pose task for robots with ≥ 6 joints, position task otherwise; adaptive λ, the model's
-    // joint limits, targets near the tool.
-    let params = tick_params(&model);
-    let ctrl = PursuitController::new(&model, params);
-    let targets: Vec<TargetState> = states
+/// Targets near the tool at each state (moving, turning), for the tick benchmark.
+fn targets_near_tool(
+    model: &Model,
+    data: &mut Data,
+    states: &[(Vec<f64>, Vec<f64>)],
+) -> Vec<TargetState> {
+    states
         .iter()
         .map(|(q, qd)| {
-            forward_kinematics(&model, &mut data, q).ok();
+            forward_kinematics(model, data, q).ok();
             let tool = data.world_from_tool();
             TargetState {
                 position: tool.translation.vector + Vector3::new(0.05, -0.03, 0.02),
@@ -230,44 +225,52 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
                 angular_acceleration: Vector3::zeros(),
             }
         })
-        .collect();
-    let new_bench = |states: Vec<(Vec<f64>, Vec<f64>)>, targets: Vec<TargetState>| TickBench {
-        ctrl,
-        state: ctrl.init(&states[0].0, &states[0].1),
-        states,
-        targets,
-    };
-    if let Some(ticks) = a.ticks {
-        let mut b = new_bench(states, targets);
-        for i in 0..ticks {
-            b.call(a.stage, i);
-        }
-        return Ok(ExitCode::SUCCESS);
-    }
-    let fk_ns = median_ns(batch, batches, |i| {
-        let (q, qd) = &states[i % states.len()];
-        let _ = std::hint::black_box(kinematics(&model, &mut data, std::hint::black_box(q), qd));
-    });
-    // Like for like with Pinocchio's fused benchmark: FK + J + J̇, then q̈ = J⁻¹(a − J̇q̇) by a
-    // 6×6 LU (square robots only).
-    let solve_ns = (model.nq() == 6).then(|| {
+        .collect()
+}
+
+/// Like for like with Pinocchio's fused benchmark: FK + J + J̇, then q̈ = J⁻¹(a − J̇q̇) by a
+/// 6×6 LU (square robots only).
+fn lu_solve_ns(
+    model: &Model,
+    data: &mut Data,
+    states: &[(Vec<f64>, Vec<f64>)],
+    (batch, batches): (usize, usize),
+) -> Option<f64> {
+    (model.nq() == 6).then(|| {
         let a = nalgebra::Vector6::new(0.1, -0.2, 0.3, 0.0, 0.1, -0.1);
         median_ns(batch, batches, |i| {
             let (q, qd) = &states[i % states.len()];
-            if kinematics(&model, &mut data, std::hint::black_box(q), qd).is_ok() {
+            if kinematics(model, data, std::hint::black_box(q), qd).is_ok() {
                 let (j, jd) = data.jacobian_buf();
                 let j6 = j.fixed_columns::<6>(0).into_owned();
                 let rhs = a - jd.fixed_columns::<6>(0) * nalgebra::Vector6::from_column_slice(qd);
                 std::hint::black_box(j6.lu().solve(&rhs));
             }
         })
-    });
-    // Each stage from the same start state, cumulatively.
-    let mut stage_ns = Vec::new();
-    for stage in Stage::ALL {
-        let mut b = new_bench(states.clone(), targets.clone());
-        stage_ns.push((stage, median_ns(batch, batches, |i| b.call(stage, i))));
-    }
+    })
+}
+
+/// What `pursuit bench` measured [ns per call].
+struct Timings {
+    fk_ns: f64,
+    solve_ns: Option<f64>,
+    /// Each stage from the same start state, cumulatively.
+    stage_ns: Vec<(Stage, f64)>,
+}
+
+/// The figures, as JSON or as text.
+fn print_timings(
+    json_out: bool,
+    model: &Model,
+    params: &ControllerParams,
+    t: &Timings,
+    (batch, batches): (usize, usize),
+) {
+    let Timings {
+        fk_ns,
+        solve_ns,
+        stage_ns,
+    } = t;
     let ns_of = |s: Stage| stage_ns.iter().find(|(t, _)| *t == s).map_or(0.0, |x| x.1);
     let tick_ns = ns_of(Stage::Tick);
     let diff = |a: Stage, b: Stage| ns_of(b) - ns_of(a);
@@ -279,7 +282,7 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
         ("limits_integrate", diff(Stage::Law, Stage::Tick)),
     ];
     let calls = batch * batches;
-    if a.json {
+    if json_out {
         println!(
             "{}",
             json!({
@@ -319,6 +322,49 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
             println!("    {s}: {ns:.1} ns");
         }
     }
+}
+
+pub fn run(a: BenchArgs) -> Result<ExitCode> {
+    let model = a.robot.load()?;
+    let batch = a.batch.max(1);
+    let batches = a.batches.max(1);
+    let states = random_states(&model, 1024, 42);
+    let mut data = Data::new(&model);
+    // A full controller tick: FK + J + J̇ + λ tuning + solve + limits + program integration; a
+    // pose task for robots with ≥ 6 joints, position task otherwise; adaptive λ, the model's
+    // joint limits, targets near the tool.
+    let params = tick_params(&model);
+    let ctrl = PursuitController::new(&model, params);
+    let targets = targets_near_tool(&model, &mut data, &states);
+    let new_bench = |states: Vec<(Vec<f64>, Vec<f64>)>, targets: Vec<TargetState>| TickBench {
+        ctrl,
+        state: ctrl.init(&states[0].0, &states[0].1),
+        states,
+        targets,
+    };
+    if let Some(ticks) = a.ticks {
+        let mut b = new_bench(states, targets);
+        for i in 0..ticks {
+            b.call(a.stage, i);
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let fk_ns = median_ns(batch, batches, |i| {
+        let (q, qd) = &states[i % states.len()];
+        let _ = std::hint::black_box(kinematics(&model, &mut data, std::hint::black_box(q), qd));
+    });
+    let solve_ns = lu_solve_ns(&model, &mut data, &states, (batch, batches));
+    let mut stage_ns = Vec::new();
+    for stage in Stage::ALL {
+        let mut b = new_bench(states.clone(), targets.clone());
+        stage_ns.push((stage, median_ns(batch, batches, |i| b.call(stage, i))));
+    }
+    let timings = Timings {
+        fk_ns,
+        solve_ns,
+        stage_ns,
+    };
+    print_timings(a.json, &model, &params, &timings, (batch, batches));
     Ok(ExitCode::SUCCESS)
 }
 

@@ -111,9 +111,10 @@ fn positive(v: f64, option: &str) -> Result<f64> {
     }
 }
 
-pub fn run(a: LiveArgs) -> Result<ExitCode> {
-    let listen = resolve_addr(&a.listen, "--listen")?;
-    let mut cfg = match (&a.scenario, &a.robot) {
+/// The robot and controller: the scenario's (with `--robot` its robot), or the robot's
+/// defaults.
+fn base_config(a: &LiveArgs) -> Result<LiveConfig> {
+    Ok(match (&a.scenario, &a.robot) {
         (Some(path), robot) => {
             let s = Scenario::from_file(path)?;
             if let Some(r) = robot {
@@ -130,7 +131,12 @@ pub fn run(a: LiveArgs) -> Result<ExitCode> {
         }
         (None, Some(r)) => LiveConfig::for_model(Model::load(r, &ChainSpec::default())?),
         (None, None) => bail!("give --robot or --scenario"),
-    };
+    })
+}
+
+/// The run's configuration: the base one with the options applied.
+fn config(a: &LiveArgs) -> Result<LiveConfig> {
+    let mut cfg = base_config(a)?;
     if let Some(p) = a.period {
         cfg.period = positive(p, "--period")?;
     }
@@ -172,8 +178,11 @@ pub fn run(a: LiveArgs) -> Result<ExitCode> {
     cfg.rt_priority = a.rt_priority;
     cfg.cpu = a.cpu;
     cfg.record = a.log.is_some();
+    Ok(cfg)
+}
 
-    // Ctrl-C: the first stops the robot (bounded deceleration), a second exits at once.
+/// Ctrl-C: the first stops the robot (bounded deceleration), a second exits at once.
+fn stop_on_ctrl_c() -> Result<Arc<AtomicBool>> {
     let stop = Arc::new(AtomicBool::new(false));
     let presses = Arc::new(AtomicU32::new(0));
     {
@@ -186,6 +195,13 @@ pub fn run(a: LiveArgs) -> Result<ExitCode> {
         })
         .context("installing the Ctrl-C handler")?;
     }
+    Ok(stop)
+}
+
+pub fn run(a: LiveArgs) -> Result<ExitCode> {
+    let listen = resolve_addr(&a.listen, "--listen")?;
+    let cfg = config(&a)?;
+    let stop = stop_on_ctrl_c()?;
     let live = Live::bind(cfg, listen).with_context(|| format!("--listen {listen}"))?;
     eprintln!(
         "live: listening on {}; Ctrl-C (or SIGTERM) stops the robot",

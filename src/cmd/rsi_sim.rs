@@ -277,6 +277,112 @@ struct Figures {
     elapsed: f64,
 }
 
+/// The cycle's schedule: cycle k is due at `base + k·cycle`.
+struct Schedule {
+    base: Instant,
+    cycle: Duration,
+    /// Spin (instead of sleeping) this long before a deadline.
+    spin: Duration,
+}
+
+/// After the send at `sent_at` of the cycle due at `deadline`: its lateness and period
+/// deviation; returns the end of the cycle. When this process itself is late by more than a
+/// quarter cycle (descheduled: the real controller never is), the schedule is shifted so that
+/// the server still gets a whole cycle to answer; counted as an overrun.
+fn after_send(
+    a: &RsiSimArgs,
+    deadline: Instant,
+    sent_at: Instant,
+    prev_send: Option<Instant>,
+    sched: &mut Schedule,
+    f: &mut Figures,
+) -> Instant {
+    let cycle = sched.cycle;
+    let late_by = sent_at.saturating_duration_since(deadline);
+    if !a.no_pacing {
+        f.lateness.record(late_by.as_nanos() as u64);
+    }
+    let end = if a.lockstep {
+        deadline + cycle
+    } else if late_by > cycle / 4 {
+        f.overruns += 1;
+        sched.base += late_by;
+        sent_at + cycle
+    } else {
+        deadline + cycle
+    };
+    if let Some(p) = prev_send {
+        let dev = (sent_at - p).as_nanos().abs_diff(cycle.as_nanos()) as u64;
+        f.period_dev_max_ns = f.period_dev_max_ns.max(dev);
+    }
+    end
+}
+
+/// One `--trace` row: the time, the actual axes [deg] and the Unix time.
+fn write_trace(w: &mut BufWriter<File>, sim: &RobotControllerSim, ipoc_start: u64) -> Result<()> {
+    let d = sim.actual_deg();
+    let t = (sim.ipoc() - ipoc_start) as f64 * 1e-3;
+    let unix = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64());
+    writeln!(
+        w,
+        "{t:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{unix:.6}",
+        d[0], d[1], d[2], d[3], d[4], d[5]
+    )?;
+    Ok(())
+}
+
+/// Replies until the end of the cycle: wait for them until `spin` before it, spin to the end,
+/// then take whatever is queued (it arrived before the deadline). If this process wakes up
+/// late (it was not running: a real controller never is), the server gets that much more time,
+/// up to a cycle, and the schedule shifts (an overrun).
+fn take_replies(
+    socket: &UdpSocket,
+    buf: &mut [u8],
+    sim: &mut RobotControllerSim,
+    sent_at: Instant,
+    mut end: Instant,
+    sched: &mut Schedule,
+    f: &mut Figures,
+) {
+    let (cycle, spin) = (sched.cycle, sched.spin);
+    let tolerance = cycle / 8;
+    loop {
+        let now = Instant::now();
+        let last = now + spin >= end;
+        let wake = if last {
+            wait_until(end, spin);
+            end
+        } else {
+            end - spin
+        };
+        let got = recv_within(socket, buf, wake.saturating_duration_since(now));
+        let overslept = Instant::now().saturating_duration_since(wake);
+        match got {
+            Some(Ok(n)) => {
+                if sim.on_reply(&buf[..n]) == ReplyOutcome::Accepted {
+                    f.rtt.record(sent_at.elapsed().as_nanos() as u64);
+                }
+                continue;
+            }
+            // Port unreachable (no server yet) and the like: the cycle just goes late.
+            Some(Err(_)) => continue,
+            None => {}
+        }
+        if overslept > tolerance {
+            let grace = overslept.min(cycle);
+            end = Instant::now() + grace;
+            sched.base += overslept + grace;
+            f.overruns += 1;
+            continue;
+        }
+        if last {
+            break;
+        }
+    }
+}
+
 /// One datagram a cycle to the server, replies taken as the robot controller takes them, until
 /// the duration, an interrupt, or RSI stops.
 fn exchange(
@@ -294,28 +400,32 @@ fn exchange(
     let spin = Duration::from_micros(a.spin_us);
     let (mut rob, mut buf) = (DatagramBuf::<2048>::new(), [0u8; 65536]);
     // Lateness of our own sends against the ideal deadline, and the robot-side round trip.
-    let mut lateness = LatencyHistogram::new(50_000, u64::MAX);
-    let mut rtt = LatencyHistogram::new(50_000, cycle.as_nanos() as u64);
-    let mut period_dev_max_ns = 0u64;
+    let mut f = Figures {
+        lateness: LatencyHistogram::new(50_000, u64::MAX),
+        rtt: LatencyHistogram::new(50_000, cycle.as_nanos() as u64),
+        period_dev_max_ns: 0,
+        send_errors: 0,
+        overruns: 0,
+        interrupted: false,
+        elapsed: 0.0,
+    };
     let mut prev_send: Option<Instant> = None;
-    let mut send_errors = 0u64;
-    // The schedule: cycle k is due at base + k·cycle. When this process itself is late by more
-    // than a quarter cycle (descheduled: the real controller never is), the schedule is
-    // shifted so that the server still gets a whole cycle to answer; counted as an overrun.
     let t0 = Instant::now();
-    let mut base = t0;
-    let mut overruns = 0u64;
+    let mut sched = Schedule {
+        base: t0,
+        cycle,
+        spin,
+    };
     let mut k: u64 = 0;
-    let mut interrupted = false;
     loop {
         if cycles_max.is_some_and(|m| k >= m) {
             break;
         }
         if interrupts.load(Ordering::Relaxed) > 0 {
-            interrupted = true;
+            f.interrupted = true;
             break;
         }
-        let deadline = base + Duration::from_nanos(cycle.as_nanos() as u64 * k);
+        let deadline = sched.base + Duration::from_nanos(cycle.as_nanos() as u64 * k);
         if !a.no_pacing {
             wait_until(deadline, spin);
         }
@@ -325,42 +435,13 @@ fn exchange(
         };
         let sent_at = Instant::now();
         if socket.send(bytes).is_err() {
-            send_errors += 1;
+            f.send_errors += 1;
         }
-        let late_by = sent_at.saturating_duration_since(deadline);
-        if !a.no_pacing {
-            lateness.record(late_by.as_nanos() as u64);
-        }
-        let end = if a.lockstep {
-            deadline + cycle
-        } else if late_by > cycle / 4 {
-            overruns += 1;
-            base += late_by;
-            sent_at + cycle
-        } else {
-            deadline + cycle
-        };
-        if let Some(p) = prev_send {
-            let dev = (sent_at - p).as_nanos().abs_diff(cycle.as_nanos()) as u64;
-            period_dev_max_ns = period_dev_max_ns.max(dev);
-        }
+        let end = after_send(a, deadline, sent_at, prev_send, &mut sched, &mut f);
         prev_send = Some(sent_at);
         if let Some(w) = trace.as_mut() {
-            let d = sim.actual_deg();
-            let t = (sim.ipoc() - ipoc_start) as f64 * 1e-3;
-            let unix = std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0.0, |d| d.as_secs_f64());
-            writeln!(
-                w,
-                "{t:.3},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{unix:.6}",
-                d[0], d[1], d[2], d[3], d[4], d[5]
-            )?;
+            write_trace(w, sim, ipoc_start)?;
         }
-        // Replies until the end of the cycle: wait for them until `spin` before it, spin to
-        // the end, then take whatever is queued (it arrived before the deadline). If this
-        // process wakes up late (it was not running: a real controller never is), the server
-        // gets that much more time, up to a cycle, and the schedule shifts (an overrun).
         if a.lockstep {
             await_reply(
                 socket,
@@ -368,63 +449,18 @@ fn exchange(
                 sim,
                 sent_at,
                 Duration::from_millis(a.reply_timeout_ms),
-                |rtt_ns| rtt.record(rtt_ns),
+                |rtt_ns| f.rtt.record(rtt_ns),
             );
-            k += 1;
-            if let SimStatus::Stopped(_) = sim.end_cycle() {
-                break;
-            }
-            continue;
-        }
-        let mut end = end;
-        let tolerance = cycle / 8;
-        loop {
-            let now = Instant::now();
-            let last = now + spin >= end;
-            let wake = if last {
-                wait_until(end, spin);
-                end
-            } else {
-                end - spin
-            };
-            let got = recv_within(socket, &mut buf, wake.saturating_duration_since(now));
-            let overslept = Instant::now().saturating_duration_since(wake);
-            match got {
-                Some(Ok(n)) => {
-                    if sim.on_reply(&buf[..n]) == ReplyOutcome::Accepted {
-                        rtt.record(sent_at.elapsed().as_nanos() as u64);
-                    }
-                    continue;
-                }
-                // Port unreachable (no server yet) and the like: the cycle just goes late.
-                Some(Err(_)) => continue,
-                None => {}
-            }
-            if overslept > tolerance {
-                let grace = overslept.min(cycle);
-                end = Instant::now() + grace;
-                base += overslept + grace;
-                overruns += 1;
-                continue;
-            }
-            if last {
-                break;
-            }
+        } else {
+            take_replies(socket, &mut buf, sim, sent_at, end, &mut sched, &mut f);
         }
         k += 1;
         if let SimStatus::Stopped(_) = sim.end_cycle() {
             break;
         }
     }
-    Ok(Figures {
-        lateness,
-        rtt,
-        period_dev_max_ns,
-        send_errors,
-        overruns,
-        interrupted,
-        elapsed: t0.elapsed().as_secs_f64(),
-    })
+    f.elapsed = t0.elapsed().as_secs_f64();
+    Ok(f)
 }
 
 /// The `--stats-json` report.

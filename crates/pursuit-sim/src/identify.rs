@@ -161,118 +161,128 @@ pub fn read_response(path: &Path) -> Result<Response, IdentifyError> {
     parse_response(&text, &file)
 }
 
-/// Parse a response from CSV text; `file` names it in errors.
-pub fn parse_response(text: &str, file: &str) -> Result<Response, IdentifyError> {
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .from_reader(text.as_bytes());
-    let mut records = rdr.records();
-    let header = match records.next() {
-        Some(Ok(h)) => h,
-        Some(Err(e)) => return Err(err(file, Some(1), None, format!("malformed CSV: {e}"))),
-        None => return Err(err(file, None, None, "empty file: no header".into())),
-    };
-    let heads: Vec<String> = header.iter().map(|h| h.to_ascii_lowercase()).collect();
+/// Columns of a response file (0-based): time, commands, measured positions.
+type Columns = (usize, Vec<usize>, Vec<usize>);
+
+/// The columns of a `pursuit rsi --log` file: `t_s`, the corrections `ak1..ak6` and the
+/// measured `a1..a6`.
+fn rsi_log_columns(heads: &[String], file: &str) -> Result<Columns, IdentifyError> {
     let col = |name: &str| heads.iter().position(|h| h == name);
-    let rsi_log = col("ipoc").is_some() && col("t_s").is_some();
-    let (time_col, cmd_cols, q_cols) = if rsi_log {
-        let a: Option<Vec<usize>> = (1..=6).map(|i| col(&format!("a{i}"))).collect();
-        let ak: Option<Vec<usize>> = (1..=6).map(|i| col(&format!("ak{i}"))).collect();
-        match (a, ak) {
-            (Some(a), Some(ak)) => (col("t_s").unwrap_or(1), ak, a),
-            _ => {
-                return Err(err(
-                    file,
-                    Some(1),
-                    None,
-                    "a pursuit rsi --log file needs the columns a1..a6 and ak1..ak6".into(),
-                ))
-            }
+    let a: Option<Vec<usize>> = (1..=6).map(|i| col(&format!("a{i}"))).collect();
+    let ak: Option<Vec<usize>> = (1..=6).map(|i| col(&format!("ak{i}"))).collect();
+    match (a, ak) {
+        (Some(a), Some(ak)) => Ok((col("t_s").unwrap_or(1), ak, a)),
+        _ => Err(err(
+            file,
+            Some(1),
+            None,
+            "a pursuit rsi --log file needs the columns a1..a6 and ak1..ak6".into(),
+        )),
+    }
+}
+
+/// The columns of a response file `t,cmd1..cmdN,q1..qN`.
+fn response_columns(heads: &[String], file: &str) -> Result<Columns, IdentifyError> {
+    let time_col = match heads.iter().position(|h| is_time(h)) {
+        Some(0) => 0,
+        Some(i) => {
+            return Err(err(
+                file,
+                Some(1),
+                Some(format!("column {} ({})", i + 1, heads[i])),
+                "the time column must be the first".into(),
+            ))
         }
-    } else {
-        let time_col =
-            match heads.iter().position(|h| is_time(h)) {
-                Some(0) => 0,
-                Some(i) => {
-                    return Err(err(
-                        file,
-                        Some(1),
-                        Some(format!("column {} ({})", i + 1, heads[i])),
-                        "the time column must be the first".into(),
-                    ))
-                }
-                None => return Err(err(
-                    file,
-                    Some(1),
-                    Some(format!("column 1 ({})", heads.first().map_or("", |s| s))),
-                    "expected a header t,cmd1..cmdN,q1..qN (first column the time: t, t_s or time)"
-                        .into(),
-                )),
-            };
-        let mut cmd = Vec::new();
-        let mut q = Vec::new();
-        for (i, h) in heads.iter().enumerate().skip(1) {
-            if is_cmd(h) {
-                if !q.is_empty() {
-                    return Err(err(
-                        file,
-                        Some(1),
-                        Some(format!("column {} ({h})", i + 1)),
-                        "command columns must come before the measured ones (t,cmd1..cmdN,q1..qN)"
-                            .into(),
-                    ));
-                }
-                cmd.push(i);
-            } else if is_meas(h) {
-                q.push(i);
-            } else {
+        None => {
+            return Err(err(
+                file,
+                Some(1),
+                Some(format!("column 1 ({})", heads.first().map_or("", |s| s))),
+                "expected a header t,cmd1..cmdN,q1..qN (first column the time: t, t_s or time)"
+                    .into(),
+            ))
+        }
+    };
+    let mut cmd = Vec::new();
+    let mut q = Vec::new();
+    for (i, h) in heads.iter().enumerate().skip(1) {
+        if is_cmd(h) {
+            if !q.is_empty() {
                 return Err(err(
                     file,
                     Some(1),
                     Some(format!("column {} ({h})", i + 1)),
-                    "neither a command (cmd…) nor a measured (q…) column".into(),
+                    "command columns must come before the measured ones (t,cmd1..cmdN,q1..qN)"
+                        .into(),
                 ));
             }
-        }
-        if cmd.is_empty() || cmd.len() != q.len() {
+            cmd.push(i);
+        } else if is_meas(h) {
+            q.push(i);
+        } else {
             return Err(err(
                 file,
                 Some(1),
-                None,
-                format!(
-                    "mismatched columns: {} command (cmd…) and {} measured (q…) columns; \
-                     expected t,cmd1..cmdN,q1..qN with N >= 1",
-                    cmd.len(),
-                    q.len()
-                ),
+                Some(format!("column {} ({h})", i + 1)),
+                "neither a command (cmd…) nor a measured (q…) column".into(),
             ));
         }
-        (time_col, cmd, q)
-    };
-    let n = q_cols.len();
-    let width = heads.len();
-    let names: Vec<String> = q_cols.iter().map(|&c| header[c].to_string()).collect();
-    let columns = cmd_cols
-        .iter()
-        .zip(&q_cols)
-        .map(|(&c, &m)| {
-            (
-                (c + 1, header[c].to_string()),
-                (m + 1, header[m].to_string()),
-            )
-        })
-        .collect();
-    let scale = if rsi_log { 1f64.to_radians() } else { 1.0 };
-    let mut out = Response {
-        names,
-        t: Vec::new(),
-        cmd: vec![Vec::new(); n],
-        q: vec![Vec::new(); n],
-        columns,
-        rsi_log,
-    };
+    }
+    if cmd.is_empty() || cmd.len() != q.len() {
+        return Err(err(
+            file,
+            Some(1),
+            None,
+            format!(
+                "mismatched columns: {} command (cmd…) and {} measured (q…) columns; \
+                 expected t,cmd1..cmdN,q1..qN with N >= 1",
+                cmd.len(),
+                q.len()
+            ),
+        ));
+    }
+    Ok((time_col, cmd, q))
+}
+
+/// Field `c` of the record on `line`: a finite number.
+fn field(
+    rec: &csv::StringRecord,
+    header: &csv::StringRecord,
+    c: usize,
+    file: &str,
+    line: usize,
+) -> Result<f64, IdentifyError> {
+    let s = &rec[c];
+    let v: f64 = s.parse().map_err(|_| {
+        err(
+            file,
+            Some(line),
+            Some(format!("column {} ({})", c + 1, &header[c])),
+            format!("'{s}' is not a number"),
+        )
+    })?;
+    if !v.is_finite() {
+        return Err(err(
+            file,
+            Some(line),
+            Some(format!("column {} ({})", c + 1, &header[c])),
+            format!("'{s}' is not a finite number"),
+        ));
+    }
+    Ok(v)
+}
+
+/// The samples after the header into `out` (times strictly increasing; an RSI log's
+/// corrections made programs by adding the start pose; degrees to radians).
+fn read_samples(
+    records: impl Iterator<Item = csv::Result<csv::StringRecord>>,
+    header: &csv::StringRecord,
+    (time_col, cmd_cols, q_cols): &Columns,
+    file: &str,
+    out: &mut Response,
+) -> Result<(), IdentifyError> {
+    let width = header.len();
+    let scale = if out.rsi_log { 1f64.to_radians() } else { 1.0 };
     let mut start: Option<Vec<f64>> = None;
     for rec in records {
         let rec = rec.map_err(|e| {
@@ -291,33 +301,14 @@ pub fn parse_response(text: &str, file: &str) -> Result<Response, IdentifyError>
                 format!("{} fields, the header has {width}", rec.len()),
             ));
         }
-        let num = |c: usize| -> Result<f64, IdentifyError> {
-            let s = &rec[c];
-            let v: f64 = s.parse().map_err(|_| {
-                err(
-                    file,
-                    Some(line),
-                    Some(format!("column {} ({})", c + 1, &header[c])),
-                    format!("'{s}' is not a number"),
-                )
-            })?;
-            if !v.is_finite() {
-                return Err(err(
-                    file,
-                    Some(line),
-                    Some(format!("column {} ({})", c + 1, &header[c])),
-                    format!("'{s}' is not a finite number"),
-                ));
-            }
-            Ok(v)
-        };
-        let t = num(time_col)?;
+        let num = |c: usize| field(&rec, header, c, file, line);
+        let t = num(*time_col)?;
         if let Some(&prev) = out.t.last() {
             if t <= prev {
                 return Err(err(
                     file,
                     Some(line),
-                    Some(format!("column {} ({})", time_col + 1, &header[time_col])),
+                    Some(format!("column {} ({})", time_col + 1, &header[*time_col])),
                     format!("time {t} does not increase (previous sample {prev})"),
                 ));
             }
@@ -325,7 +316,7 @@ pub fn parse_response(text: &str, file: &str) -> Result<Response, IdentifyError>
         out.t.push(t);
         let meas: Vec<f64> = q_cols.iter().map(|&c| num(c)).collect::<Result<_, _>>()?;
         let mut cmds: Vec<f64> = cmd_cols.iter().map(|&c| num(c)).collect::<Result<_, _>>()?;
-        if rsi_log {
+        if out.rsi_log {
             // The program = the start pose (the first AIPos, latched with a zero correction)
             // + the correction.
             let s = start.get_or_insert_with(|| meas.clone());
@@ -333,11 +324,57 @@ pub fn parse_response(text: &str, file: &str) -> Result<Response, IdentifyError>
                 *c += s;
             }
         }
-        for j in 0..n {
+        for j in 0..q_cols.len() {
             out.cmd[j].push(cmds[j] * scale);
             out.q[j].push(meas[j] * scale);
         }
     }
+    Ok(())
+}
+
+/// Parse a response from CSV text; `file` names it in errors.
+pub fn parse_response(text: &str, file: &str) -> Result<Response, IdentifyError> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_reader(text.as_bytes());
+    let mut records = rdr.records();
+    let header = match records.next() {
+        Some(Ok(h)) => h,
+        Some(Err(e)) => return Err(err(file, Some(1), None, format!("malformed CSV: {e}"))),
+        None => return Err(err(file, None, None, "empty file: no header".into())),
+    };
+    let heads: Vec<String> = header.iter().map(|h| h.to_ascii_lowercase()).collect();
+    let has = |name: &str| heads.iter().any(|h| h == name);
+    let rsi_log = has("ipoc") && has("t_s");
+    let columns = if rsi_log {
+        rsi_log_columns(&heads, file)?
+    } else {
+        response_columns(&heads, file)?
+    };
+    let (_, cmd_cols, q_cols) = &columns;
+    let n = q_cols.len();
+    let names: Vec<String> = q_cols.iter().map(|&c| header[c].to_string()).collect();
+    let pairs = cmd_cols
+        .iter()
+        .zip(q_cols)
+        .map(|(&c, &m)| {
+            (
+                (c + 1, header[c].to_string()),
+                (m + 1, header[m].to_string()),
+            )
+        })
+        .collect();
+    let mut out = Response {
+        names,
+        t: Vec::new(),
+        cmd: vec![Vec::new(); n],
+        q: vec![Vec::new(); n],
+        columns: pairs,
+        rsi_log,
+    };
+    read_samples(records, &header, &columns, file, &mut out)?;
     if out.t.len() < MIN_SAMPLES {
         return Err(err(
             file,
@@ -669,6 +706,63 @@ fn lm(
     (p, cost)
 }
 
+/// The best (ln T, ln ζ) of a coarse grid at zero delay.
+fn coarse_grid(bounds: &Bounds, (t, u, q): (&[f64], &[f64], &[f64]), hold: Hold) -> [f64; 2] {
+    let mut best = ([0.0, 0.0], f64::INFINITY);
+    let nt = 14;
+    for i in 0..nt {
+        let lt = bounds.ln_t.0 + (bounds.ln_t.1 - bounds.ln_t.0) * (i as f64 + 0.5) / nt as f64;
+        for z in [0.2f64, 0.45, 0.7, 1.0, 1.6] {
+            let p = [lt, z.ln()];
+            let c = ssq(&residuals(drive_of(p), t, u, q, 0.0, hold));
+            if c < best.1 {
+                best = (p, c);
+            }
+        }
+    }
+    best.0
+}
+
+/// The best delay `k·dt` for `k` up to `kmax`, with its fit from `start`: a coarse delay grid
+/// (at most ~30 candidates) with continuation, then single steps around the best.
+fn best_delay(
+    start: [f64; 2],
+    bounds: &Bounds,
+    data: (&[f64], &[f64], &[f64]),
+    dt: f64,
+    kmax: usize,
+    hold: Hold,
+) -> (usize, [f64; 2], f64) {
+    let stride = kmax.div_ceil(30).max(1);
+    let mut p = lm(start, bounds, data, 0.0, hold, 30).0;
+    let mut by_k: Vec<(usize, [f64; 2], f64)> = Vec::new();
+    let mut k = 0;
+    while k <= kmax {
+        let (pk, ck) = lm(p, bounds, data, k as f64 * dt, hold, 15);
+        by_k.push((k, pk, ck));
+        p = pk;
+        k += stride;
+    }
+    let mut top = *by_k
+        .iter()
+        .min_by(|a, b| a.2.total_cmp(&b.2))
+        .expect("at least one delay");
+    if stride > 1 {
+        let lo = top.0.saturating_sub(stride - 1);
+        let hi = (top.0 + stride - 1).min(kmax);
+        for k in lo..=hi {
+            if k % stride == 0 {
+                continue;
+            }
+            let (pk, ck) = lm(top.1, bounds, data, k as f64 * dt, hold, 15);
+            if ck < top.2 {
+                top = (k, pk, ck);
+            }
+        }
+    }
+    top
+}
+
 /// Fit one joint's drive to its command `u` and response `q` on times `t`. Errors are plain
 /// messages (the caller names the file and the joint).
 pub fn fit_joint(
@@ -704,50 +798,10 @@ pub fn fit_joint(
         ln_z: (ZETA_MIN.ln(), ZETA_MAX.ln()),
     };
     let data = (t, u, q);
-    // Coarse grid at zero delay.
-    let mut best = ([0.0, 0.0], f64::INFINITY);
-    let nt = 14;
-    for i in 0..nt {
-        let lt = bounds.ln_t.0 + (bounds.ln_t.1 - bounds.ln_t.0) * (i as f64 + 0.5) / nt as f64;
-        for z in [0.2f64, 0.45, 0.7, 1.0, 1.6] {
-            let p = [lt, z.ln()];
-            let c = ssq(&residuals(drive_of(p), t, u, q, 0.0, opts.hold));
-            if c < best.1 {
-                best = (p, c);
-            }
-        }
-    }
+    let best = coarse_grid(&bounds, data, opts.hold);
     let max_delay = opts.max_delay.min(duration / 5.0).max(0.0);
     let kmax = (max_delay / dt).floor() as usize;
-    // Coarse delay grid (at most ~30 candidates) with continuation, then single steps around
-    // the best.
-    let stride = kmax.div_ceil(30).max(1);
-    let mut p = lm(best.0, &bounds, data, 0.0, opts.hold, 30).0;
-    let mut by_k: Vec<(usize, [f64; 2], f64)> = Vec::new();
-    let mut k = 0;
-    while k <= kmax {
-        let (pk, ck) = lm(p, &bounds, data, k as f64 * dt, opts.hold, 15);
-        by_k.push((k, pk, ck));
-        p = pk;
-        k += stride;
-    }
-    let mut top = *by_k
-        .iter()
-        .min_by(|a, b| a.2.total_cmp(&b.2))
-        .expect("at least one delay");
-    if stride > 1 {
-        let lo = top.0.saturating_sub(stride - 1);
-        let hi = (top.0 + stride - 1).min(kmax);
-        for k in lo..=hi {
-            if k % stride == 0 {
-                continue;
-            }
-            let (pk, ck) = lm(top.1, &bounds, data, k as f64 * dt, opts.hold, 15);
-            if ck < top.2 {
-                top = (k, pk, ck);
-            }
-        }
-    }
+    let top = best_delay(best, &bounds, data, dt, kmax, opts.hold);
     // Final polish at the best delay.
     let (pf, cf) = lm(top.1, &bounds, data, top.0 as f64 * dt, opts.hold, 40);
     let (pf, cf) = if cf <= top.2 {

@@ -205,41 +205,49 @@ impl<'a> LineCounter<'a> {
 
 pub(super) const COLUMNS: [&str; 7] = ["t", "x", "y", "z", "roll", "pitch", "yaw"];
 
-pub(super) fn parse_csv(text: &str) -> Result<SampleLaw, (usize, CsvProblem)> {
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(text.as_bytes());
-    // The reader's own line numbers drift over blank lines, comments and CRLF; lines are
-    // counted here from the byte offset where it started reading a record.
-    let mut lines = LineCounter::new(text);
-    let malformed = |e: csv::Error, lines: &mut LineCounter| {
-        let line = e.position().map_or(1, |p| lines.line_at(p.byte() as usize));
-        (
-            line,
-            CsvProblem::Malformed {
-                message: e.to_string(),
-            },
-        )
-    };
-    let blank = |r: &csv::StringRecord| r.iter().all(|f| f.is_empty());
+/// A problem of the CSV file at a line.
+type CsvErr = (usize, CsvProblem);
 
-    let mut records = reader.records();
-    // Header.
-    let header = loop {
+/// The reader's error at the line where it happened.
+fn malformed(e: csv::Error, lines: &mut LineCounter) -> CsvErr {
+    let line = e.position().map_or(1, |p| lines.line_at(p.byte() as usize));
+    (
+        line,
+        CsvProblem::Malformed {
+            message: e.to_string(),
+        },
+    )
+}
+
+fn blank(r: &csv::StringRecord) -> bool {
+    r.iter().all(|f| f.is_empty())
+}
+
+/// The header (the first non-blank record) and its line.
+fn header(
+    records: &mut impl Iterator<Item = csv::Result<csv::StringRecord>>,
+    lines: &mut LineCounter,
+) -> Result<(csv::StringRecord, usize), CsvErr> {
+    loop {
         match records.next() {
             None => return Err((1, CsvProblem::Empty)),
             Some(r) => {
-                let r = r.map_err(|e| malformed(e, &mut lines))?;
+                let r = r.map_err(|e| malformed(e, lines))?;
                 if !blank(&r) {
-                    break r;
+                    let line = lines.record_line(&r);
+                    return Ok((r, line));
                 }
             }
         }
-    };
-    let header_line = lines.record_line(&header);
+    }
+}
+
+/// The columns of the header: `fields[k]` = field index of `COLUMNS[k]` for the `wanted`
+/// first columns (4, or 7 with roll, pitch, yaw), and whether the orientation is given.
+fn columns_of(
+    header: &csv::StringRecord,
+    header_line: usize,
+) -> Result<([usize; 7], usize, bool), CsvErr> {
     // index[k] = field index of COLUMNS[k].
     let mut index: [Option<usize>; 7] = [None; 7];
     for (field, name) in header.iter().enumerate() {
@@ -273,12 +281,90 @@ pub(super) fn parse_csv(text: &str) -> Result<SampleLaw, (usize, CsvProblem)> {
             CsvProblem::MissingColumn { column: COLUMNS[k] },
         ))?;
     }
+    Ok((fields, wanted, has_rpy))
+}
 
-    let mut columns: Vec<Vec<f64>> = vec![Vec::new(); wanted];
+/// The value `raw` of column `k` on `line`: a finite number within the column's limit; a time
+/// after the `previous` one by at least the minimum spacing.
+fn value(raw: &str, k: usize, line: usize, previous: Option<f64>) -> Result<f64, CsvErr> {
+    let value: f64 = raw.parse().map_err(|_| {
+        (
+            line,
+            CsvProblem::NonNumeric {
+                column: COLUMNS[k],
+                value: raw.to_string(),
+            },
+        )
+    })?;
+    if !value.is_finite() {
+        return Err((
+            line,
+            CsvProblem::NonFinite {
+                column: COLUMNS[k],
+                value: raw.to_string(),
+            },
+        ));
+    }
+    let limit = match k {
+        0 => MAX_SAMPLE_TIME,
+        1..=3 => MAX_SAMPLE_POSITION,
+        _ => MAX_SAMPLE_ANGLE,
+    };
+    if value.abs() > limit {
+        return Err((
+            line,
+            CsvProblem::OutOfRange {
+                column: COLUMNS[k],
+                value,
+                limit,
+            },
+        ));
+    }
+    if let (0, Some(previous)) = (k, previous) {
+        if value <= previous {
+            return Err((
+                line,
+                CsvProblem::TimeNotIncreasing {
+                    previous,
+                    time: value,
+                },
+            ));
+        }
+        if value - previous < MIN_SAMPLE_SPACING {
+            return Err((
+                line,
+                CsvProblem::TooClose {
+                    previous,
+                    time: value,
+                    spacing: value - previous,
+                    min: MIN_SAMPLE_SPACING,
+                },
+            ));
+        }
+    }
+    Ok(value)
+}
+
+/// The samples: one column per wanted field, the line of each row, the last row's line.
+struct Rows {
+    columns: Vec<Vec<f64>>,
+    row_lines: Vec<usize>,
+    last_line: usize,
+}
+
+/// The rows after the header.
+fn rows(
+    records: impl Iterator<Item = csv::Result<csv::StringRecord>>,
+    lines: &mut LineCounter,
+    header: &csv::StringRecord,
+    header_line: usize,
+    fields: &[usize],
+) -> Result<Rows, CsvErr> {
+    let mut columns: Vec<Vec<f64>> = vec![Vec::new(); fields.len()];
     let mut row_lines: Vec<usize> = Vec::new();
     let mut last_line = header_line;
     for record in records {
-        let record = record.map_err(|e| malformed(e, &mut lines))?;
+        let record = record.map_err(|e| malformed(e, lines))?;
         if blank(&record) {
             continue;
         }
@@ -293,69 +379,86 @@ pub(super) fn parse_csv(text: &str) -> Result<SampleLaw, (usize, CsvProblem)> {
                 },
             ));
         }
-        for k in 0..wanted {
-            let raw = record.get(fields[k]).unwrap_or("");
-            let value: f64 = raw.parse().map_err(|_| {
-                (
-                    line,
-                    CsvProblem::NonNumeric {
-                        column: COLUMNS[k],
-                        value: raw.to_string(),
-                    },
-                )
-            })?;
-            if !value.is_finite() {
-                return Err((
-                    line,
-                    CsvProblem::NonFinite {
-                        column: COLUMNS[k],
-                        value: raw.to_string(),
-                    },
-                ));
-            }
-            let limit = match k {
-                0 => MAX_SAMPLE_TIME,
-                1..=3 => MAX_SAMPLE_POSITION,
-                _ => MAX_SAMPLE_ANGLE,
-            };
-            if value.abs() > limit {
-                return Err((
-                    line,
-                    CsvProblem::OutOfRange {
-                        column: COLUMNS[k],
-                        value,
-                        limit,
-                    },
-                ));
-            }
+        for (k, &field) in fields.iter().enumerate() {
+            let raw = record.get(field).unwrap_or("");
+            let v = value(raw, k, line, columns[0].last().copied())?;
             if k == 0 {
-                if let Some(&previous) = columns[0].last() {
-                    if value <= previous {
-                        return Err((
-                            line,
-                            CsvProblem::TimeNotIncreasing {
-                                previous,
-                                time: value,
-                            },
-                        ));
-                    }
-                    if value - previous < MIN_SAMPLE_SPACING {
-                        return Err((
-                            line,
-                            CsvProblem::TooClose {
-                                previous,
-                                time: value,
-                                spacing: value - previous,
-                                min: MIN_SAMPLE_SPACING,
-                            },
-                        ));
-                    }
-                }
                 row_lines.push(line);
             }
-            columns[k].push(value);
+            columns[k].push(v);
         }
     }
+    Ok(Rows {
+        columns,
+        row_lines,
+        last_line,
+    })
+}
+
+/// The derivatives of the splines at every sample within physical bounds.
+fn check_derivatives(
+    knots: &[f64],
+    splines: &[&Spline],
+    row_lines: &[usize],
+    last_line: usize,
+) -> Result<(), CsvErr> {
+    let [v_max, a_max, w_max, dw_max] = MAX_SAMPLE_DERIVATIVES;
+    const NAMES: [[&str; 2]; 6] = [
+        ["velocity of x, m/s", "acceleration of x, m/s²"],
+        ["velocity of y, m/s", "acceleration of y, m/s²"],
+        ["velocity of z, m/s", "acceleration of z, m/s²"],
+        ["rate of roll, rad/s", "acceleration of roll, rad/s²"],
+        ["rate of pitch, rad/s", "acceleration of pitch, rad/s²"],
+        ["rate of yaw, rad/s", "acceleration of yaw, rad/s²"],
+    ];
+    for (c, sp) in splines.iter().enumerate() {
+        let (l1, l2) = if c < 3 {
+            (v_max, a_max)
+        } else {
+            (w_max, dw_max)
+        };
+        for (i, seg) in sp.segments.iter().enumerate() {
+            // At the segment's start and end (the last sample's end derivatives too).
+            let h = knots[i + 1] - knots[i];
+            let [_, b, c2, d] = *seg;
+            for (row, first, second) in [
+                (i, b, 2.0 * c2),
+                (
+                    i + 1,
+                    b + h * (2.0 * c2 + 3.0 * d * h),
+                    2.0 * c2 + 6.0 * d * h,
+                ),
+            ] {
+                let line = row_lines.get(row).copied().unwrap_or(last_line);
+                for (what, value, limit) in [(NAMES[c][0], first, l1), (NAMES[c][1], second, l2)] {
+                    if value.is_nan() || value.abs() > limit {
+                        return Err((line, CsvProblem::Derivative { what, value, limit }));
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+pub(super) fn parse_csv(text: &str) -> Result<SampleLaw, (usize, CsvProblem)> {
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_reader(text.as_bytes());
+    // The reader's own line numbers drift over blank lines, comments and CRLF; lines are
+    // counted here from the byte offset where it started reading a record.
+    let mut lines = LineCounter::new(text);
+    let mut records = reader.records();
+    let (header, header_line) = header(&mut records, &mut lines)?;
+    let (fields, wanted, has_rpy) = columns_of(&header, header_line)?;
+    let Rows {
+        mut columns,
+        row_lines,
+        last_line,
+    } = rows(records, &mut lines, &header, header_line, &fields[..wanted])?;
     let rows = columns[0].len();
     if rows < MIN_SAMPLES {
         return Err((
@@ -385,44 +488,8 @@ pub(super) fn parse_csv(text: &str) -> Result<SampleLaw, (usize, CsvProblem)> {
     } else {
         None
     };
-    // The derivatives at every sample within physical bounds.
-    let [v_max, a_max, w_max, dw_max] = MAX_SAMPLE_DERIVATIVES;
-    const NAMES: [[&str; 2]; 6] = [
-        ["velocity of x, m/s", "acceleration of x, m/s²"],
-        ["velocity of y, m/s", "acceleration of y, m/s²"],
-        ["velocity of z, m/s", "acceleration of z, m/s²"],
-        ["rate of roll, rad/s", "acceleration of roll, rad/s²"],
-        ["rate of pitch, rad/s", "acceleration of pitch, rad/s²"],
-        ["rate of yaw, rad/s", "acceleration of yaw, rad/s²"],
-    ];
-    let splines = position.iter().chain(rpy.iter().flatten());
-    for (c, sp) in splines.enumerate() {
-        let (l1, l2) = if c < 3 {
-            (v_max, a_max)
-        } else {
-            (w_max, dw_max)
-        };
-        for (i, seg) in sp.segments.iter().enumerate() {
-            // At the segment's start and end (the last sample's end derivatives too).
-            let h = knots[i + 1] - knots[i];
-            let [_, b, c2, d] = *seg;
-            for (row, first, second) in [
-                (i, b, 2.0 * c2),
-                (
-                    i + 1,
-                    b + h * (2.0 * c2 + 3.0 * d * h),
-                    2.0 * c2 + 6.0 * d * h,
-                ),
-            ] {
-                let line = row_lines.get(row).copied().unwrap_or(last_line);
-                for (what, value, limit) in [(NAMES[c][0], first, l1), (NAMES[c][1], second, l2)] {
-                    if value.is_nan() || value.abs() > limit {
-                        return Err((line, CsvProblem::Derivative { what, value, limit }));
-                    }
-                }
-            }
-        }
-    }
+    let splines: Vec<&Spline> = position.iter().chain(rpy.iter().flatten()).collect();
+    check_derivatives(&knots, &splines, &row_lines, last_line)?;
     Ok(SampleLaw {
         knots,
         position,

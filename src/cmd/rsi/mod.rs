@@ -22,6 +22,15 @@ use serde::Serialize;
 
 use super::{interrupts, parse_axis_values, realtime_options, write_json};
 
+mod load;
+mod log;
+mod report;
+
+use load::{load_for_rsi, period_s};
+pub use log::fmt_deg;
+use log::{write_log, LogRecord};
+use report::{report, Said, SessionEnd};
+
 /// Tag-name dialect of the reply (must match the robot's ETHERNET configuration).
 #[derive(Clone, Copy, ValueEnum)]
 pub enum TagsKey {
@@ -183,114 +192,34 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
         )?),
         None => None,
     };
-
-    let (log_tx, log_thread) = match &a.log {
-        Some(path) => {
-            let file = std::fs::File::create(path)
-                .with_context(|| format!("--log {}: cannot create", path.display()))?;
-            let (tx, rx) = std::sync::mpsc::sync_channel::<LogRecord>(4096);
-            let thread = std::thread::Builder::new()
-                .name("rsi-log".into())
-                .spawn(move || write_log(file, rx))?;
-            (Some(tx), Some(thread))
-        }
-        None => (None, None),
+    let (log_tx, log_thread) = spawn_log(a.log.as_deref())?;
+    let io = Io {
+        stamped: stamp::enable(&socket),
+        socket: &socket,
+        epoch,
+        receiver: receiver.as_ref(),
+        log_tx: log_tx.as_ref(),
     };
-    let mut log_dropped = 0u64;
-    let stamped = stamp::enable(&socket);
-    let mut from_arrival = LatencyHistogram::new(50_000, (period_s(&scenario) * 1e9) as u64);
-    let mut buf = [0u8; 65536];
-    let started = Instant::now();
-    let mut last_rx: Option<Instant> = None;
-    let mut send_errors = 0u64;
-    let mut recv_errors = 0u64;
-    let mut stop_seen = false;
-    let mut said = Said::default();
-    let exit = loop {
-        let sigints = interrupts.load(Ordering::Relaxed);
-        if sigints >= 1 && !stop_seen {
-            stop_seen = true;
-            server.request_stop();
-            if last_rx.is_none() {
-                break "interrupted before the first datagram";
-            }
-            eprintln!(
-                "pursuit rsi: stop requested (Ctrl-C or SIGTERM): stopping smoothly (again to \
-                 exit now)"
-            );
-        }
-        if sigints >= 2 {
-            break "interrupted";
-        }
-        match stamp::recv_from(&socket, &mut buf, stamped) {
-            Ok((n, from, waited_ns)) => {
-                let t_rx = Instant::now();
-                last_rx = Some(t_rx);
-                if let Some(r) = &receiver {
-                    while let Some(m) = r.try_recv() {
-                        server.on_measurement(&m);
-                    }
-                }
-                let now = t_rx.duration_since(epoch).as_secs_f64();
-                let sent = server
-                    .on_datagram_at(&buf[..n], now)
-                    .map(|reply| socket.send_to(reply, from));
-                match sent {
-                    Some(Ok(_)) => {
-                        let ns = t_rx.elapsed().as_nanos() as u64;
-                        server.record_latency(ns);
-                        if let Some(tx) = &log_tx {
-                            if let Some(rec) = LogRecord::of(&server, ns) {
-                                if tx.try_send(rec).is_err() {
-                                    log_dropped += 1;
-                                }
-                            }
-                        }
-                        if let Some(w) = waited_ns {
-                            from_arrival.record(w + ns);
-                        }
-                    }
-                    Some(Err(_)) => send_errors += 1,
-                    None => {}
-                }
-                said.after_datagram(&server, &scenario, from);
-            }
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
-            Err(e) if e.kind() == ErrorKind::Interrupted => {}
-            // ICMP errors from an earlier send (e.g. the robot's port closed) and the like.
-            Err(_) => recv_errors += 1,
-        }
-        match last_rx {
-            Some(t) if t.elapsed().as_secs_f64() > a.idle_timeout => {
-                break "the robot stopped sending";
-            }
-            None if a.first_timeout > 0.0 && started.elapsed().as_secs_f64() > a.first_timeout => {
-                break "no datagram within --first-timeout";
-            }
-            _ => {}
-        }
+    let mut counts = Counts {
+        from_arrival: LatencyHistogram::new(50_000, (period_s(&scenario) * 1e9) as u64),
+        log_dropped: 0,
+        send_errors: 0,
+        recv_errors: 0,
     };
+    let exit = serve(&mut server, &io, &a, &scenario, interrupts, &mut counts);
+    let stamped = io.stamped;
 
     let rx_counters = receiver.map(MeasurementReceiver::stop);
     drop(log_tx);
-    if let Some(t) = log_thread {
-        match t.join() {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => eprintln!("pursuit rsi: --log: write failed: {e}"),
-            Err(_) => eprintln!("pursuit rsi: --log: the writer thread failed"),
-        }
-    }
-    if log_dropped > 0 {
-        eprintln!("pursuit rsi: --log: {log_dropped} records dropped (the disk fell behind)");
-    }
+    join_log(log_thread, counts.log_dropped);
     let end = SessionEnd {
         exit,
         stamped,
-        from_arrival: &from_arrival,
+        from_arrival: &counts.from_arrival,
         rx_counters,
-        log_dropped: a.log.is_some().then_some(log_dropped),
-        send_errors,
-        recv_errors,
+        log_dropped: a.log.is_some().then_some(counts.log_dropped),
+        send_errors: counts.send_errors,
+        recv_errors: counts.recv_errors,
         listen: local.to_string(),
     };
     report(&server, &end, a.stats_json.as_deref())?;
@@ -303,6 +232,154 @@ pub fn run(a: RsiArgs) -> Result<ExitCode> {
         return Ok(ExitCode::from(1));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The `--log` writer: a bounded channel to a thread of its own (the cycle never waits for
+/// the disk).
+type LogWriter = (
+    Option<std::sync::mpsc::SyncSender<LogRecord>>,
+    Option<std::thread::JoinHandle<std::io::Result<()>>>,
+);
+
+/// Start the `--log` writer (none without a path).
+fn spawn_log(path: Option<&std::path::Path>) -> Result<LogWriter> {
+    let Some(path) = path else {
+        return Ok((None, None));
+    };
+    let file = std::fs::File::create(path)
+        .with_context(|| format!("--log {}: cannot create", path.display()))?;
+    let (tx, rx) = std::sync::mpsc::sync_channel::<LogRecord>(4096);
+    let thread = std::thread::Builder::new()
+        .name("rsi-log".into())
+        .spawn(move || write_log(file, rx))?;
+    Ok((Some(tx), Some(thread)))
+}
+
+/// Wait for the `--log` writer (its channel closed) and say what went wrong.
+fn join_log(thread: Option<std::thread::JoinHandle<std::io::Result<()>>>, dropped: u64) {
+    if let Some(t) = thread {
+        match t.join() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => eprintln!("pursuit rsi: --log: write failed: {e}"),
+            Err(_) => eprintln!("pursuit rsi: --log: the writer thread failed"),
+        }
+    }
+    if dropped > 0 {
+        eprintln!("pursuit rsi: --log: {dropped} records dropped (the disk fell behind)");
+    }
+}
+
+/// What the serving loop reads from and writes to.
+struct Io<'a> {
+    socket: &'a UdpSocket,
+    /// The socket gives kernel receive timestamps.
+    stamped: bool,
+    /// Time zero of the server's clock.
+    epoch: Instant,
+    receiver: Option<&'a MeasurementReceiver>,
+    log_tx: Option<&'a std::sync::mpsc::SyncSender<LogRecord>>,
+}
+
+/// What the serving loop counts.
+struct Counts {
+    /// Reply latency from the datagram's arrival in the kernel.
+    from_arrival: LatencyHistogram,
+    log_dropped: u64,
+    send_errors: u64,
+    recv_errors: u64,
+}
+
+/// One datagram received at `t_rx`: the measurements that came first, then the cycle and its
+/// reply to `from`, its latency and log record.
+fn on_datagram(
+    server: &mut RsiServer,
+    io: &Io,
+    datagram: &[u8],
+    from: std::net::SocketAddr,
+    (t_rx, waited_ns): (Instant, Option<u64>),
+    counts: &mut Counts,
+) {
+    if let Some(r) = io.receiver {
+        while let Some(m) = r.try_recv() {
+            server.on_measurement(&m);
+        }
+    }
+    let now = t_rx.duration_since(io.epoch).as_secs_f64();
+    let sent = server
+        .on_datagram_at(datagram, now)
+        .map(|reply| io.socket.send_to(reply, from));
+    match sent {
+        Some(Ok(_)) => {
+            let ns = t_rx.elapsed().as_nanos() as u64;
+            server.record_latency(ns);
+            if let Some(tx) = io.log_tx {
+                if let Some(rec) = LogRecord::of(server, ns) {
+                    if tx.try_send(rec).is_err() {
+                        counts.log_dropped += 1;
+                    }
+                }
+            }
+            if let Some(w) = waited_ns {
+                counts.from_arrival.record(w + ns);
+            }
+        }
+        Some(Err(_)) => counts.send_errors += 1,
+        None => {}
+    }
+}
+
+/// Serve datagrams until the session ends; returns why it ended.
+fn serve(
+    server: &mut RsiServer,
+    io: &Io,
+    a: &RsiArgs,
+    scenario: &Scenario,
+    interrupts: &std::sync::atomic::AtomicU32,
+    counts: &mut Counts,
+) -> &'static str {
+    let mut buf = [0u8; 65536];
+    let started = Instant::now();
+    let mut last_rx: Option<Instant> = None;
+    let mut stop_seen = false;
+    let mut said = Said::default();
+    loop {
+        let sigints = interrupts.load(Ordering::Relaxed);
+        if sigints >= 1 && !stop_seen {
+            stop_seen = true;
+            server.request_stop();
+            if last_rx.is_none() {
+                return "interrupted before the first datagram";
+            }
+            eprintln!(
+                "pursuit rsi: stop requested (Ctrl-C or SIGTERM): stopping smoothly (again to \
+                 exit now)"
+            );
+        }
+        if sigints >= 2 {
+            return "interrupted";
+        }
+        match stamp::recv_from(io.socket, &mut buf, io.stamped) {
+            Ok((n, from, waited_ns)) => {
+                let t_rx = Instant::now();
+                last_rx = Some(t_rx);
+                on_datagram(server, io, &buf[..n], from, (t_rx, waited_ns), counts);
+                said.after_datagram(server, scenario, from);
+            }
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            // ICMP errors from an earlier send (e.g. the robot's port closed) and the like.
+            Err(_) => counts.recv_errors += 1,
+        }
+        match last_rx {
+            Some(t) if t.elapsed().as_secs_f64() > a.idle_timeout => {
+                return "the robot stopped sending";
+            }
+            None if a.first_timeout > 0.0 && started.elapsed().as_secs_f64() > a.first_timeout => {
+                return "no datagram within --first-timeout";
+            }
+            _ => {}
+        }
+    }
 }
 
 /// The options that need more than their type: timeouts, the stop deceleration, the window.
@@ -397,353 +474,6 @@ fn scenario_and_robot(a: &RsiArgs) -> Result<(Scenario, Model)> {
         );
     }
     Ok((scenario, robot))
-}
-
-/// What has been said on stderr during the session (each said once, as it happens).
-#[derive(Default)]
-struct Said {
-    announced: u64,
-    announced_stop: bool,
-    warned_unusable: bool,
-    announced_step: bool,
-}
-
-impl Said {
-    /// After a datagram: a new run's start pose, the IPOC step, unusable datagrams, a stop.
-    fn after_datagram(
-        &mut self,
-        server: &RsiServer,
-        scenario: &Scenario,
-        from: std::net::SocketAddr,
-    ) {
-        let runs = server.session().stats().runs;
-        if runs > self.announced {
-            if let Some(s) = server.session().start_deg() {
-                self.announced = runs;
-                let which = if runs > 1 {
-                    format!("new RSI run (#{runs}), ")
-                } else {
-                    String::new()
-                };
-                let source = match server.session().start_source() {
-                    Some(StartSource::AIPos) => {
-                        " from AIPos (the datagrams carry no ASPos: corrections are \
-                         relative to the measured pose)"
-                    }
-                    _ => " from ASPos",
-                };
-                eprintln!(
-                    "pursuit rsi: robot {from}: {which}start pose latched{source} [{}] deg",
-                    fmt_deg(&s)
-                );
-                self.announced_stop = false;
-            }
-        }
-        // Datagrams arrive but none is usable: say so at once, not at exit.
-        let st = server.session().stats();
-        if !self.announced_step && st.ipoc_units_per_cycle > 0 {
-            self.announced_step = true;
-            let cycle_ms = (period_s(scenario) * 1e3).round() as u64;
-            let u = st.ipoc_units_per_cycle;
-            if u == 1 && cycle_ms > 1 {
-                eprintln!(
-                    "pursuit rsi: IPOC steps by 1 per cycle (a cycle counter, as on a KR C2 \
-                     and the public simulators): timing the law at {cycle_ms} ms per step"
-                );
-            } else if st.ipoc_step_mismatch {
-                eprintln!(
-                    "pursuit rsi: WARNING: IPOC steps by {u} ms but the scenario's period \
-                     (--cycle) is {cycle_ms} ms: the robot's interpolation cycle is {u} ms; \
-                     the law is timed by the IPOC, the controller gains assume {cycle_ms} ms \
-                     (set [controller] period = {:.3})",
-                    u as f64 * 1e-3
-                );
-            }
-        }
-        if !self.warned_unusable && st.runs == 0 && st.datagrams >= UNUSABLE_WARN_AFTER {
-            self.warned_unusable = true;
-            eprintln!(
-                "pursuit rsi: WARNING: {} datagrams from {from} and none usable (the \
-                 last: {}); the robot is held with zero correction. Check the \
-                 ETHERNET configuration's names (--tags, --axis-tag, --sen-type) and \
-                 that it sends AIPos",
-                st.datagrams,
-                server
-                    .session()
-                    .last_error()
-                    .map_or("?".to_string(), |e| e.to_string())
-            );
-        }
-        if !self.announced_stop {
-            if let Some(cause) = server.stop_cause() {
-                self.announced_stop = true;
-                eprintln!(
-                    "pursuit rsi: {}: ramping to a stop, then holding",
-                    cause.as_str()
-                );
-            }
-        }
-    }
-}
-
-/// How a session ended, for [`report`].
-struct SessionEnd<'a> {
-    exit: &'static str,
-    stamped: bool,
-    from_arrival: &'a LatencyHistogram,
-    rx_counters: Option<ReceiverCounters>,
-    log_dropped: Option<u64>,
-    send_errors: u64,
-    recv_errors: u64,
-    listen: String,
-}
-
-/// The `--stats-json` report: the server's statistics and the session's own figures.
-#[derive(Serialize)]
-struct StatsJson<'a> {
-    #[serde(flatten)]
-    server: &'a ServerStats,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    arrival_to_send_p50_us: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    arrival_to_send_p99_us: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    arrival_to_send_max_us: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    late_from_arrival: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    measurement_lines: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    malformed_measurement_lines: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    measurement_queue_overflow: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    log_records_dropped: Option<u64>,
-    exit_reason: &'a str,
-    send_errors: u64,
-    recv_errors: u64,
-    listen: &'a str,
-}
-
-/// The closing lines on stderr and `--stats-json`.
-fn report(
-    server: &RsiServer,
-    end: &SessionEnd,
-    stats_json: Option<&std::path::Path>,
-) -> Result<()> {
-    let stats = server.stats();
-    eprintln!(
-        "pursuit rsi: {}: {} cycles, {} late replies, {} malformed, {} rejected (out of \
-         range); reply latency p50 {:.0} us, p99 {:.0} us, max {:.0} us; robot Delay {}",
-        end.exit,
-        stats.cycles,
-        stats.late_replies,
-        stats.malformed,
-        stats.rejected_datagrams,
-        stats.reply_latency_p50_us,
-        stats.reply_latency_p99_us,
-        stats.reply_latency_max_us,
-        stats.robot_delay
-    );
-    if stats.tracked_cycles > 0 {
-        eprintln!(
-            "pursuit rsi: tracking |e| rms {:.3e} m, max {:.3e} m, final {:.3e} m, settled {}",
-            stats.error_rms_m,
-            stats.error_max_m,
-            stats.error_final_m,
-            stats
-                .settle_time_s
-                .map_or("never".into(), |s| format!("at {s:.3} s"))
-        );
-    }
-    if let Some(used) = stats.measurements_used {
-        let lines = end.rx_counters.map_or(String::new(), |c| {
-            format!(
-                "; {} lines received, {} malformed, {} dropped (queue full)",
-                c.lines, c.malformed, c.queue_overflow
-            )
-        });
-        eprintln!(
-            "pursuit rsi: measurements used {used}, rejected {}{lines}",
-            stats.measurements_rejected.unwrap_or(0)
-        );
-    }
-    if end.stamped {
-        eprintln!(
-            "pursuit rsi: from the kernel's arrival time stamp to send: p50 {:.0} us, p99 {:.0} \
-             us, max {:.0} us, {} later than the cycle",
-            end.from_arrival.quantile_us(0.5),
-            end.from_arrival.quantile_us(0.99),
-            end.from_arrival.max_us(),
-            end.from_arrival.late()
-        );
-    }
-    if let Some(path) = stats_json {
-        let arrival = |v: f64| end.stamped.then_some(v);
-        let v = StatsJson {
-            server: &stats,
-            arrival_to_send_p50_us: arrival(end.from_arrival.quantile_us(0.5)),
-            arrival_to_send_p99_us: arrival(end.from_arrival.quantile_us(0.99)),
-            arrival_to_send_max_us: arrival(end.from_arrival.max_us()),
-            late_from_arrival: end.stamped.then(|| end.from_arrival.late()),
-            measurement_lines: end.rx_counters.map(|c| c.lines),
-            malformed_measurement_lines: end.rx_counters.map(|c| c.malformed),
-            measurement_queue_overflow: end.rx_counters.map(|c| c.queue_overflow),
-            log_records_dropped: end.log_dropped,
-            exit_reason: end.exit,
-            send_errors: end.send_errors,
-            recv_errors: end.recv_errors,
-            listen: &end.listen,
-        };
-        write_json(path, &serde_json::to_value(&v)?)?;
-    }
-    Ok(())
-}
-
-/// Unusable datagrams (no run started) before the loud warning: 25 cycles, 0.1 s at 4 ms.
-const UNUSABLE_WARN_AFTER: u64 = 25;
-
-/// One cycle of `--log`.
-struct LogRecord {
-    ipoc: u64,
-    t: f64,
-    latency_ns: u64,
-    aipos: [f64; 6],
-    correction: [f64; 6],
-    error_m: f64,
-    phase: &'static str,
-}
-
-impl LogRecord {
-    /// The record of the datagram just answered (none before the first well-formed one).
-    fn of(server: &RsiServer, latency_ns: u64) -> Option<LogRecord> {
-        let session = server.session();
-        Some(LogRecord {
-            ipoc: session.reply_ipoc()?,
-            t: server.last_t(),
-            latency_ns,
-            aipos: session.frame()?.aipos.v,
-            correction: session.correction_deg(),
-            error_m: server.last_error_m().unwrap_or(f64::NAN),
-            phase: server.phase_name(),
-        })
-    }
-}
-
-/// The `--log` writer thread: CSV rows until the channel closes.
-fn write_log(file: std::fs::File, rx: std::sync::mpsc::Receiver<LogRecord>) -> std::io::Result<()> {
-    use std::io::Write;
-    let mut w = std::io::BufWriter::new(file);
-    writeln!(
-        w,
-        "ipoc,t_s,reply_latency_us,a1,a2,a3,a4,a5,a6,ak1,ak2,ak3,ak4,ak5,ak6,error_m,phase"
-    )?;
-    while let Ok(r) = rx.recv() {
-        write!(w, "{},{:.3},{:.1}", r.ipoc, r.t, r.latency_ns as f64 / 1e3)?;
-        for v in r.aipos.iter().chain(&r.correction) {
-            write!(w, ",{v:.6}")?;
-        }
-        if r.error_m.is_finite() {
-            writeln!(w, ",{:.6e},{}", r.error_m, r.phase)?;
-        } else {
-            writeln!(w, ",,{}", r.phase)?;
-        }
-    }
-    w.flush()
-}
-
-pub fn fmt_deg(v: &[f64]) -> String {
-    v.iter()
-        .map(|x| format!("{x:.3}"))
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
-/// What RSI implies for the controller and a scenario need not say: the 4 ms cycle, position
-/// hold (the robot takes a position correction), q̇ by differencing `AIPos` (RSI sends
-/// positions only).
-const RSI_IMPLIES: [(&str, &str); 3] = [
-    ("period", "0.004"),
-    ("hold", "\"position\""),
-    ("velocity", "\"difference\""),
-];
-
-/// Load the scenario with what RSI implies filled in where `[controller]` does not say it
-/// (announced once); what it does say is kept, and a contradiction is refused by the server.
-/// The keys are inserted after the `[controller]` header (or a new section at the end), and
-/// error lines are mapped back to the file's own.
-fn load_for_rsi(path: &std::path::Path) -> Result<Scenario> {
-    let Ok(text) = std::fs::read_to_string(path) else {
-        return Ok(Scenario::from_file(path)?);
-    };
-    let Ok(table) = text.parse::<toml::Table>() else {
-        return Ok(Scenario::from_file(path)?);
-    };
-    let given = table.get("controller").and_then(|c| c.as_table());
-    // A continuous controller (period = 0) contradicts RSI: nothing to fill in, the server says
-    // what to set.
-    let continuous = given
-        .and_then(|c| c.get("period"))
-        .and_then(|p| p.as_float().or(p.as_integer().map(|i| i as f64)))
-        .is_some_and(|p| p <= 0.0);
-    if continuous {
-        return Ok(Scenario::from_file(path)?);
-    }
-    let missing: Vec<String> = RSI_IMPLIES
-        .iter()
-        .filter(|(k, _)| given.is_none_or(|c| !c.contains_key(*k)))
-        .map(|(k, v)| format!("{k} = {v}"))
-        .collect();
-    if missing.is_empty() {
-        return Ok(Scenario::from_file(path)?);
-    }
-    let lines: Vec<&str> = text.lines().collect();
-    let header = lines.iter().position(|l| l.trim() == "[controller]");
-    let (edited, at, added) = match header {
-        Some(h) => {
-            let mut out: Vec<String> = lines[..=h].iter().map(|l| l.to_string()).collect();
-            out.extend(missing.iter().cloned());
-            out.extend(lines[h + 1..].iter().map(|l| l.to_string()));
-            (out.join("\n") + "\n", h + 1, missing.len())
-        }
-        None => (
-            format!("{text}\n[controller]\n{}\n", missing.join("\n")),
-            usize::MAX,
-            0,
-        ),
-    };
-    let base_dir = path
-        .parent()
-        .map(std::path::Path::to_path_buf)
-        .unwrap_or_default();
-    let name = path
-        .file_stem()
-        .map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
-    let scenario = Scenario::from_str(
-        &edited,
-        &path.display().to_string(),
-        &name,
-        &pursuit_sim::scenario::LoadOptions { base_dir },
-    )
-    .map_err(|mut e| {
-        if e.line > at {
-            e.line -= added;
-        }
-        e
-    })?;
-    eprintln!(
-        "pursuit rsi: RSI implies [controller] {} (not in {})",
-        missing.join(", "),
-        path.display()
-    );
-    Ok(scenario)
-}
-
-fn period_s(s: &Scenario) -> f64 {
-    match s.mode {
-        Mode::Discrete { period, .. } => period,
-        Mode::Continuous => 0.004,
-    }
 }
 
 /// Receiving with the kernel's arrival time stamp (Linux `SO_TIMESTAMPNS`), to see how long a
