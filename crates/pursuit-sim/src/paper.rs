@@ -549,9 +549,8 @@ fn stability_section(table: &Result<Vec<StabilityRow>, StabilityError>) -> Strin
     s
 }
 
-/// The study's report (markdown): metrics table, then one paragraph per conclusion of the paper,
-/// each saying — from the numbers — whether it is reproduced.
-pub fn report(results: &[CaseResult]) -> String {
+/// The report's heading and metrics table, one row per case.
+fn metrics_table(results: &[CaseResult]) -> String {
     let mut s = String::new();
     s.push_str("# The paper's study, reproduced\n\n");
     s.push_str("Stebulyanin & Sinitsyn (2011): KUKA KR 30-3 transport axes, target law (9), |e(0)| = 0.8 m (tool 0.8 m above the target's start), ξ = 0.8, second-order drives (ζ = 0.55), continuous model (RK4, step 0.2 ms, law evaluated at every stage), 6 s.\n\n");
@@ -587,17 +586,21 @@ pub fn report(results: &[CaseResult]) -> String {
         ));
     }
     s.push_str("\nThe paper models no joint limits, so the study runs the unconstrained law (`[limits] enforce = false`); the column before last counts the integration steps in which the program exceeded the real KR 30-3's joint speed limits (140/126/140 °/s) — with `enforce = true` (the default for scenarios) the program never does.\n");
-    s.push('\n');
-    let stability = stability_table();
-    s.push_str(&stability_section(&stability));
-    let yes = |b: bool| {
-        if b {
-            "**reproduced**"
-        } else {
-            "**not reproduced**"
-        }
-    };
-    // Conclusion 1
+    s
+}
+
+/// The verdict's words.
+fn yes(b: bool) -> &'static str {
+    if b {
+        "**reproduced**"
+    } else {
+        "**not reproduced**"
+    }
+}
+
+/// Conclusion 1: λ steers the pursuit; the tuning keeps λ0's speed with a more monotone φ.
+fn conclusion_1(results: &[CaseResult]) -> String {
+    let mut s = String::new();
     if let (Some(lmin), Some(l0), Some(lmax), Some(ad)) = (
         find(results, 0.018, "min"),
         find(results, 0.018, "nominal"),
@@ -627,7 +630,15 @@ pub fn report(results: &[CaseResult]) -> String {
             yes(slow && oscill && same_speed && smoother),
         ));
     }
-    // Conclusion 2
+    s
+}
+
+/// Conclusion 2: slower drives reduce the benefit; the method needs fast drives.
+fn conclusion_2(
+    results: &[CaseResult],
+    stability: &Result<Vec<StabilityRow>, StabilityError>,
+) -> String {
+    let mut s = String::new();
     if let (Some(l0f), Some(adf), Some(l0s), Some(ads), Some(maxs), Some(fixed21)) = (
         find(results, 0.018, "nominal"),
         find(results, 0.018, "adaptive"),
@@ -692,6 +703,18 @@ pub fn report(results: &[CaseResult]) -> String {
             verdict,
         ));
     }
+    s
+}
+
+/// The study's report (markdown): metrics table, then one paragraph per conclusion of the paper,
+/// each saying — from the numbers — whether it is reproduced.
+pub fn report(results: &[CaseResult]) -> String {
+    let mut s = metrics_table(results);
+    s.push('\n');
+    let stability = stability_table();
+    s.push_str(&stability_section(&stability));
+    s.push_str(&conclusion_1(results));
+    s.push_str(&conclusion_2(results, &stability));
     s.push_str(
         "\nPlots: `plots/` (per case |e| and φ as the paper's Figs. 2–9; overlays per drive).\n",
     );

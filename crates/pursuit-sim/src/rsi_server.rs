@@ -284,46 +284,57 @@ pub struct RsiServer<'s> {
     latency: LatencyHistogram,
 }
 
+/// The scenario's timing as RSI needs it: six joints, a discrete controller holding
+/// positions, the velocity by difference or from the program, a whole number of ms;
+/// `(period, delay, velocity)`.
+fn rsi_timing(scenario: &Scenario) -> Result<(f64, usize, Velocity), ServerError> {
+    let model = &scenario.model;
+    if model.nq() != 6 {
+        return Err(ServerError::Scenario(format!(
+            "RSI drives six axes; {} has {} joints",
+            model.name,
+            model.nq()
+        )));
+    }
+    let (period, delay, velocity) = match scenario.mode {
+        Mode::Discrete {
+            period,
+            delay,
+            hold: Hold::Position,
+            velocity,
+        } => (period, delay, velocity),
+        _ => {
+            return Err(ServerError::Scenario(
+                "RSI is a position interface: the scenario needs [controller] period = the \
+                 RSI cycle (e.g. 0.004) and hold = \"position\""
+                    .into(),
+            ))
+        }
+    };
+    if velocity == Velocity::Measured {
+        return Err(ServerError::Scenario(
+            "RSI sends positions only: set [controller] velocity = \"difference\" or \
+             \"program\""
+                .into(),
+        ));
+    }
+    let cycle_ms = (period * 1000.0).round();
+    if !(1.0..=1000.0).contains(&cycle_ms) || (cycle_ms - period * 1000.0).abs() > 1e-9 {
+        return Err(ServerError::Scenario(format!(
+            "[controller] period = {period} s: the RSI cycle is a whole number of ms (0.004 \
+             on a KR C4, 0.012 on a KR C2)"
+        )));
+    }
+    Ok((period, delay, velocity))
+}
+
 impl<'s> RsiServer<'s> {
     /// A server for `scenario` (six joints; discrete mode, `hold = "position"`, `velocity`
     /// `difference` or `program`).
     pub fn new(scenario: &'s Scenario, opts: &ServerOptions) -> Result<RsiServer<'s>, ServerError> {
         let model = &scenario.model;
-        if model.nq() != 6 {
-            return Err(ServerError::Scenario(format!(
-                "RSI drives six axes; {} has {} joints",
-                model.name,
-                model.nq()
-            )));
-        }
-        let (period, delay, velocity) =
-            match scenario.mode {
-                Mode::Discrete {
-                    period,
-                    delay,
-                    hold: Hold::Position,
-                    velocity,
-                } => (period, delay, velocity),
-                _ => return Err(ServerError::Scenario(
-                    "RSI is a position interface: the scenario needs [controller] period = the \
-                     RSI cycle (e.g. 0.004) and hold = \"position\""
-                        .into(),
-                )),
-            };
-        if velocity == Velocity::Measured {
-            return Err(ServerError::Scenario(
-                "RSI sends positions only: set [controller] velocity = \"difference\" or \
-                 \"program\""
-                    .into(),
-            ));
-        }
+        let (period, delay, velocity) = rsi_timing(scenario)?;
         let cycle_ms = (period * 1000.0).round();
-        if !(1.0..=1000.0).contains(&cycle_ms) || (cycle_ms - period * 1000.0).abs() > 1e-9 {
-            return Err(ServerError::Scenario(format!(
-                "[controller] period = {period} s: the RSI cycle is a whole number of ms (0.004 \
-                 on a KR C4, 0.012 on a KR C2)"
-            )));
-        }
         if !opts.stop_decel.is_finite() || opts.stop_decel <= 0.0 {
             return Err(ServerError::Scenario(
                 "the stop deceleration must be positive".into(),
@@ -511,47 +522,135 @@ impl<'s> RsiServer<'s> {
         &self.state.program.q
     }
 
+    /// The first frame of an RSI run: start over from the commanded pose; the step `[s]`
+    /// (`None`: cannot pursue).
+    fn start_run(&mut self, q: [f64; 6], ipoc: u64) -> Option<f64> {
+        if self.phase != Phase::Waiting {
+            // A new RSI run (the session re-latched): start over, statistics of the
+            // tracking included; a stop asked for earlier still holds.
+            self.stop_cause = None;
+            self.stop_at = None;
+            self.stopped_at = None;
+            self.tracking = Tracking::new(self.tracking.threshold);
+        }
+        self.ipoc0 = ipoc;
+        self.prev_q = q;
+        // The program starts at the commanded pose (ASPos + the correction, zero at the
+        // latch): the servo's reference. AIPos is only the measured state the law sees; a
+        // position servo under load sits off its reference (gravity sag), and a program
+        // started at AIPos would move the reference to the sagged pose at once.
+        let commanded = self.session.commanded_rad().unwrap_or(q);
+        self.state = self.ctrl.init(&commanded, &[0.0; 6]);
+        if let Some(m) = self.measured.as_mut() {
+            if m.restart(&self.state).is_err() {
+                // Cannot happen for a validated setup; never pursue without an estimator.
+                self.phase = Phase::Holding;
+                self.stop_cause = Some(StopCause::ControllerFault);
+                return None;
+            }
+        }
+        self.phase = Phase::Tracking;
+        Some(self.period)
+    }
+
+    /// The step of this frame `[s]` (`None`: a duplicate or reordered datagram, answered
+    /// with the last correction, or a run that cannot start).
+    fn frame_dt(&mut self, first: bool, q: [f64; 6], ipoc: u64) -> Option<f64> {
+        if first {
+            return self.start_run(q, ipoc);
+        }
+        if ipoc <= self.last_ipoc {
+            return None;
+        }
+        // A missed datagram makes the step longer; a robot that paused should not make the
+        // program jump.
+        Some(
+            self.session
+                .ipoc_seconds(self.last_ipoc, ipoc)
+                .min(25.0 * self.period),
+        )
+    }
+
+    /// The tool's error against the true target at `t`, while pursuing a known truth.
+    fn record_error(&mut self, t: f64, q: &[f64; 6]) {
+        if self.phase == Phase::Tracking && !self.external && t <= self.duration + 1e-9 {
+            let target = self.truth.at(t);
+            if target.is_finite() && forward_kinematics(self.model, &mut self.obs, q).is_ok() {
+                let e = (target.position - self.obs.world_from_tool().translation.vector).norm();
+                self.tracking.record(t, e);
+            }
+        }
+    }
+
+    /// A tick of the measured-target mode (camera, belt or live measurements).
+    fn tick_measured(&mut self, t: f64, q: &[f64; 6], qd: &[f64], dt: f64) {
+        // Live measurements: the estimate at the server's clock when the command takes
+        // effect; a scenario's stream: the offline simulation's tick time.
+        let base = if self.external { self.now } else { t };
+        let t_cmd = base + self.delay as f64 * self.period;
+        if !self.external && t_cmd > self.duration + 1e-9 {
+            self.begin_stop(StopCause::TargetEnded, t);
+            return;
+        }
+        // The estimator's own loss handling (extrapolate, then a smooth stop) runs inside the
+        // tracker; the measurements are those arrived by the time the command takes effect
+        // (the offline simulation's tick time).
+        let truth = &self.truth;
+        let truth = |t: f64| truth.at(t);
+        let before = self.state.program;
+        let (fault, lost) = match self.measured.as_mut() {
+            Some(m) => {
+                let out = m.tick(&mut self.state, t_cmd, q, qd, dt, &truth);
+                let lost = m.lost().then(|| m.report().target_lost_at.unwrap_or(t_cmd));
+                (matches!(out.status, TickStatus::Fault(_)), lost)
+            }
+            None => (false, None),
+        };
+        if fault {
+            self.controller_faults += 1;
+            self.state.program = before;
+            self.begin_stop(StopCause::ControllerFault, t);
+        } else if let Some(lost_at) = lost {
+            self.stop_cause.get_or_insert(StopCause::TargetLost);
+            self.stop_at.get_or_insert(lost_at);
+            self.phase = Phase::Holding;
+            self.stopped_at = Some(t);
+        }
+    }
+
+    /// A tick of the law on the scenario's target, known to the controller.
+    fn tick_law(&mut self, t: f64, q: &[f64; 6], qd: &[f64], dt: f64) {
+        let t_cmd = t + self.delay as f64 * self.period;
+        let target = self.truth.at(t_cmd);
+        if t_cmd > self.duration + 1e-9 {
+            self.begin_stop(StopCause::TargetEnded, t);
+        } else if !target.is_finite() {
+            self.begin_stop(StopCause::TargetLost, t);
+        } else {
+            let before = self.state.program;
+            let out = self.ctrl.step(
+                &mut self.state,
+                &TickInput {
+                    q,
+                    qd,
+                    target: &target,
+                },
+                dt,
+            );
+            if matches!(out.status, TickStatus::Fault(_)) {
+                self.controller_faults += 1;
+                self.state.program = before;
+                self.begin_stop(StopCause::ControllerFault, t);
+            }
+        }
+    }
+
     fn on_frame(&mut self, first: bool) {
         let (Some(q), Some(ipoc)) = (self.session.actual_rad(), self.session.reply_ipoc()) else {
             return;
         };
-        let dt = if first {
-            if self.phase != Phase::Waiting {
-                // A new RSI run (the session re-latched): start over, statistics of the
-                // tracking included; a stop asked for earlier still holds.
-                self.stop_cause = None;
-                self.stop_at = None;
-                self.stopped_at = None;
-                self.tracking = Tracking::new(self.tracking.threshold);
-            }
-            self.ipoc0 = ipoc;
-            self.prev_q = q;
-            // The program starts at the commanded pose (ASPos + the correction, zero at the
-            // latch): the servo's reference. AIPos is only the measured state the law sees; a
-            // position servo under load sits off its reference (gravity sag), and a program
-            // started at AIPos would move the reference to the sagged pose at once.
-            let commanded = self.session.commanded_rad().unwrap_or(q);
-            self.state = self.ctrl.init(&commanded, &[0.0; 6]);
-            if let Some(m) = self.measured.as_mut() {
-                if m.restart(&self.state).is_err() {
-                    // Cannot happen for a validated setup; never pursue without an estimator.
-                    self.phase = Phase::Holding;
-                    self.stop_cause = Some(StopCause::ControllerFault);
-                    return;
-                }
-            }
-            self.phase = Phase::Tracking;
-            self.period
-        } else {
-            if ipoc <= self.last_ipoc {
-                // Duplicate or reordered: answer with the last correction.
-                return;
-            }
-            // A missed datagram makes the step longer; a robot that paused should not make the
-            // program jump.
-            self.session
-                .ipoc_seconds(self.last_ipoc, ipoc)
-                .min(25.0 * self.period)
+        let Some(dt) = self.frame_dt(first, q, ipoc) else {
+            return;
         };
         self.last_ipoc = ipoc;
         let t = self.session.ipoc_seconds(self.ipoc0, ipoc);
@@ -569,74 +668,11 @@ impl<'s> RsiServer<'s> {
         if self.stop_requested && self.phase == Phase::Tracking {
             self.begin_stop(StopCause::Requested, t);
         }
-        if self.phase == Phase::Tracking && !self.external && t <= self.duration + 1e-9 {
-            let target = self.truth.at(t);
-            if target.is_finite() && forward_kinematics(self.model, &mut self.obs, &q).is_ok() {
-                let e = (target.position - self.obs.world_from_tool().translation.vector).norm();
-                self.tracking.record(t, e);
-            }
-        }
+        self.record_error(t, &q);
         match self.phase {
             Phase::Waiting | Phase::Holding => {}
-            Phase::Tracking if self.measured.is_some() => {
-                // Live measurements: the estimate at the server's clock when the command takes
-                // effect; a scenario's stream: the offline simulation's tick time.
-                let base = if self.external { self.now } else { t };
-                let t_cmd = base + self.delay as f64 * self.period;
-                if !self.external && t_cmd > self.duration + 1e-9 {
-                    self.begin_stop(StopCause::TargetEnded, t);
-                } else {
-                    // The estimator's own loss handling (extrapolate, then a smooth stop) runs
-                    // inside the tracker; the measurements are those arrived by the time the
-                    // command takes effect (the offline simulation's tick time).
-                    let truth = &self.truth;
-                    let truth = |t: f64| truth.at(t);
-                    let before = self.state.program;
-                    let (fault, lost) = match self.measured.as_mut() {
-                        Some(m) => {
-                            let out = m.tick(&mut self.state, t_cmd, &q, &qd[..6], dt, &truth);
-                            let lost = m.lost().then(|| m.report().target_lost_at.unwrap_or(t_cmd));
-                            (matches!(out.status, TickStatus::Fault(_)), lost)
-                        }
-                        None => (false, None),
-                    };
-                    if fault {
-                        self.controller_faults += 1;
-                        self.state.program = before;
-                        self.begin_stop(StopCause::ControllerFault, t);
-                    } else if let Some(lost_at) = lost {
-                        self.stop_cause.get_or_insert(StopCause::TargetLost);
-                        self.stop_at.get_or_insert(lost_at);
-                        self.phase = Phase::Holding;
-                        self.stopped_at = Some(t);
-                    }
-                }
-            }
-            Phase::Tracking => {
-                let t_cmd = t + self.delay as f64 * self.period;
-                let target = self.truth.at(t_cmd);
-                if t_cmd > self.duration + 1e-9 {
-                    self.begin_stop(StopCause::TargetEnded, t);
-                } else if !target.is_finite() {
-                    self.begin_stop(StopCause::TargetLost, t);
-                } else {
-                    let before = self.state.program;
-                    let out = self.ctrl.step(
-                        &mut self.state,
-                        &TickInput {
-                            q: &q,
-                            qd: &qd[..6],
-                            target: &target,
-                        },
-                        dt,
-                    );
-                    if matches!(out.status, TickStatus::Fault(_)) {
-                        self.controller_faults += 1;
-                        self.state.program = before;
-                        self.begin_stop(StopCause::ControllerFault, t);
-                    }
-                }
-            }
+            Phase::Tracking if self.measured.is_some() => self.tick_measured(t, &q, &qd[..6], dt),
+            Phase::Tracking => self.tick_law(t, &q, &qd[..6], dt),
             Phase::Stopping { .. } => {}
         }
         if let Phase::Stopping { ramp } = self.phase {
