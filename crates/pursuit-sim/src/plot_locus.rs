@@ -141,16 +141,26 @@ fn ranges(chart: &RootLocusChart, w: f64, h: f64) -> ((f64, f64), (f64, f64)) {
     ((x0, x1), (y0, y1))
 }
 
-fn draw<DB: DrawingBackend>(
-    root: DrawingArea<DB, plotters::coord::Shift>,
-    chart: &RootLocusChart,
-) -> Result<(), String>
-where
-    DB::ErrorType: 'static,
-{
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-    root.fill(&WHITE).map_err(e)?;
-    let (main, bar) = root.split_horizontally(SIZE.0 - BAR);
+/// The plotting context of the locus (real and imaginary parts).
+type Ctx<'a, DB> = ChartContext<
+    'a,
+    DB,
+    plotters::coord::cartesian::Cartesian2d<
+        plotters::coord::types::RangedCoordf64,
+        plotters::coord::types::RangedCoordf64,
+    >,
+>;
+
+/// The view: ((x0, x1), (y0, y1)).
+type ViewBox = ((f64, f64), (f64, f64));
+
+/// plotters does not clip elements to the plotting area: what lies inside the view.
+fn inside(((x0, x1), (y0, y1)): ViewBox, (x, y): (f64, f64)) -> bool {
+    x >= x0 && x <= x1 && y >= y0 && y <= y1
+}
+
+/// The range of λ over the points (a unit range if they give none).
+fn lambda_range(chart: &RootLocusChart) -> (f64, f64) {
     let (l0, l1) = chart
         .points
         .iter()
@@ -159,36 +169,26 @@ where
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), l| {
             (a.min(l), b.max(l))
         });
-    let (l0, l1) = if l0.is_finite() && l1 > l0 {
+    if l0.is_finite() && l1 > l0 {
         (l0, l1)
     } else if l0.is_finite() {
         (l0, l0 + 1.0)
     } else {
         (0.0, 1.0)
-    };
-    let (xl, yl, margin, caption) = (50u32, 60u32, 12u32, 40u32);
-    let w = (SIZE.0 - BAR - yl - 2 * margin) as f64;
-    let h = (SIZE.1 - xl - 2 * margin - caption) as f64;
-    let ((x0, x1), (y0, y1)) = ranges(chart, w, h);
-    // plotters does not clip elements to the plotting area: drop what lies outside the view.
-    let inside = |(x, y): (f64, f64)| x >= x0 && x <= x1 && y >= y0 && y <= y1;
-    let (xd, yd) = match chart.boundary {
-        Boundary::ImaginaryAxis => ("Re s [1/s]", "Im s [1/s]"),
-        Boundary::UnitCircle => ("Re z", "Im z"),
-    };
-    let mut ctx = ChartBuilder::on(&main)
-        .caption(&chart.title, ("sans-serif", 18))
-        .margin(margin)
-        .x_label_area_size(xl)
-        .y_label_area_size(yl)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(e)?;
-    ctx.configure_mesh()
-        .x_desc(xd)
-        .y_desc(yd)
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(e)?;
+    }
+}
+
+/// The stability boundary: the imaginary axis or the unit circle (its part in the view).
+fn draw_boundary<DB: DrawingBackend>(
+    ctx: &mut Ctx<'_, DB>,
+    chart: &RootLocusChart,
+    view: ViewBox,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let (_, (y0, y1)) = view;
     let edge = RGBColor(200, 30, 30);
     match chart.boundary {
         Boundary::ImaginaryAxis => {
@@ -210,7 +210,7 @@ where
                     let a = (i as f64 / 10.0).to_radians();
                     (a.cos(), a.sin())
                 })
-                .filter(|&p| inside(p))
+                .filter(|&p| inside(view, p))
                 .collect();
             ctx.draw_series(LineSeries::new(circle, edge.stroke_width(2)))
                 .map_err(e)?
@@ -220,22 +220,26 @@ where
                 });
         }
     }
-    ctx.draw_series(
-        chart
+    Ok(())
+}
+
+/// The markers (open-loop poles, λ marks, ...) in the view, with their legend entries.
+fn draw_markers<DB: DrawingBackend>(
+    ctx: &mut Ctx<'_, DB>,
+    chart: &RootLocusChart,
+    view: ViewBox,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    for m in &chart.markers {
+        let pts: Vec<(f64, f64)> = m
             .points
             .iter()
-            .filter(|p| inside((p.re, p.im)))
-            .map(|p| {
-                Circle::new(
-                    (p.re, p.im),
-                    2,
-                    colormap((p.lambda - l0) / (l1 - l0)).filled(),
-                )
-            }),
-    )
-    .map_err(e)?;
-    for m in &chart.markers {
-        let pts: Vec<(f64, f64)> = m.points.iter().copied().filter(|&p| inside(p)).collect();
+            .copied()
+            .filter(|&p| inside(view, p))
+            .collect();
         let style = BLACK.stroke_width(2);
         let legend_style = style;
         match m.shape {
@@ -265,18 +269,23 @@ where
                 }),
         };
     }
-    ctx.configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(e)?;
+    Ok(())
+}
 
-    // Color bar: λ from l0 (bottom) to l1 (top).
-    let mut cb = ChartBuilder::on(&bar)
-        .margin_top(margin + caption)
-        .margin_bottom(margin + xl)
+/// The colour bar: λ from `l0` (bottom) to `l1` (top), its margins `(top, bottom)` `[px]`
+/// aligned with the plot's.
+fn draw_colour_bar<DB: DrawingBackend>(
+    bar: &DrawingArea<DB, plotters::coord::Shift>,
+    (l0, l1): (f64, f64),
+    (top, bottom): (u32, u32),
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let mut cb = ChartBuilder::on(bar)
+        .margin_top(top)
+        .margin_bottom(bottom)
         .margin_right(50)
         .y_label_area_size(0)
         .right_y_label_area_size(45)
@@ -300,6 +309,66 @@ where
         )
     }))
     .map_err(e)?;
+    Ok(())
+}
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    chart: &RootLocusChart,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let (main, bar) = root.split_horizontally(SIZE.0 - BAR);
+    let (l0, l1) = lambda_range(chart);
+    let (xl, yl, margin, caption) = (50u32, 60u32, 12u32, 40u32);
+    let w = (SIZE.0 - BAR - yl - 2 * margin) as f64;
+    let h = (SIZE.1 - xl - 2 * margin - caption) as f64;
+    let view = ranges(chart, w, h);
+    let ((x0, x1), (y0, y1)) = view;
+    let (xd, yd) = match chart.boundary {
+        Boundary::ImaginaryAxis => ("Re s [1/s]", "Im s [1/s]"),
+        Boundary::UnitCircle => ("Re z", "Im z"),
+    };
+    let mut ctx = ChartBuilder::on(&main)
+        .caption(&chart.title, ("sans-serif", 18))
+        .margin(margin)
+        .x_label_area_size(xl)
+        .y_label_area_size(yl)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e)?;
+    ctx.configure_mesh()
+        .x_desc(xd)
+        .y_desc(yd)
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(e)?;
+    draw_boundary(&mut ctx, chart, view)?;
+    ctx.draw_series(
+        chart
+            .points
+            .iter()
+            .filter(|p| inside(view, (p.re, p.im)))
+            .map(|p| {
+                Circle::new(
+                    (p.re, p.im),
+                    2,
+                    colormap((p.lambda - l0) / (l1 - l0)).filled(),
+                )
+            }),
+    )
+    .map_err(e)?;
+    draw_markers(&mut ctx, chart, view)?;
+    ctx.configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(e)?;
+    draw_colour_bar(&bar, (l0, l1), (margin + caption, margin + xl))?;
     root.present().map_err(e)?;
     Ok(())
 }

@@ -49,6 +49,77 @@ fn ramp(u: f64) -> RGBColor {
     RGBColor(lerp(40.0, 250.0), lerp(40.0, 220.0), lerp(140.0, 40.0))
 }
 
+/// The cell of the value `x` among the sorted distinct values `v`: from half-way to the one
+/// before to half-way to the one after (half a step, or 0.5, at the ends).
+fn cell(v: &[f64], x: f64) -> (f64, f64) {
+    let i = v.iter().position(|&y| y == x).unwrap_or(0);
+    let lo = if i > 0 {
+        (v[i - 1] + x) / 2.0
+    } else {
+        x - (if v.len() > 1 {
+            (v[1] - v[0]) / 2.0
+        } else {
+            0.5
+        })
+    };
+    let hi = if i + 1 < v.len() {
+        (v[i + 1] + x) / 2.0
+    } else {
+        x + (if v.len() > 1 {
+            (v[i] - v[i - 1]) / 2.0
+        } else {
+            0.5
+        })
+    };
+    (lo, hi)
+}
+
+/// A two-axis grid as a heat map: one cell per run, coloured and labelled by the metric.
+fn draw_heat<DB: DrawingBackend>(
+    chart: &mut ChartContext<
+        '_,
+        DB,
+        plotters::coord::cartesian::Cartesian2d<
+            plotters::coord::types::RangedCoordf64,
+            plotters::coord::types::RangedCoordf64,
+        >,
+    >,
+    c: &SweepChart,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let (m0, m1) = bounds(c.metric.iter().copied());
+    let mut xs: Vec<f64> = c.points.iter().map(|p| p[0]).collect();
+    let mut ys: Vec<f64> = c.points.iter().map(|p| p[1]).collect();
+    for v in [&mut xs, &mut ys] {
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+    }
+    chart
+        .draw_series(c.points.iter().zip(c.metric).map(|(p, &m)| {
+            let (xa, xb) = cell(&xs, p[0]);
+            let (ya, yb) = cell(&ys, p[1]);
+            let col = ramp((m - m0) / (m1 - m0));
+            Rectangle::new([(xa, ya), (xb, yb)], col.filled())
+        }))
+        .map_err(|x| x.to_string())?;
+    chart
+        .draw_series(c.points.iter().zip(c.metric).map(|(p, &m)| {
+            Text::new(
+                if m.is_finite() {
+                    format!("{m:.3e}")
+                } else {
+                    "–".into()
+                },
+                (p[0], p[1]),
+                ("sans-serif", 11).into_font().color(&BLACK),
+            )
+        }))
+        .map_err(|x| x.to_string())?;
+    Ok(())
+}
+
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     c: &SweepChart,
@@ -84,56 +155,7 @@ where
         .draw()
         .map_err(|x| e(&x))?;
     if heat {
-        let (m0, m1) = bounds(c.metric.iter().copied());
-        let mut xs: Vec<f64> = c.points.iter().map(|p| p[0]).collect();
-        let mut ys: Vec<f64> = c.points.iter().map(|p| p[1]).collect();
-        for v in [&mut xs, &mut ys] {
-            v.sort_by(f64::total_cmp);
-            v.dedup();
-        }
-        let half = |v: &[f64], x: f64| -> (f64, f64) {
-            let i = v.iter().position(|&y| y == x).unwrap_or(0);
-            let lo = if i > 0 {
-                (v[i - 1] + x) / 2.0
-            } else {
-                x - (if v.len() > 1 {
-                    (v[1] - v[0]) / 2.0
-                } else {
-                    0.5
-                })
-            };
-            let hi = if i + 1 < v.len() {
-                (v[i + 1] + x) / 2.0
-            } else {
-                x + (if v.len() > 1 {
-                    (v[i] - v[i - 1]) / 2.0
-                } else {
-                    0.5
-                })
-            };
-            (lo, hi)
-        };
-        chart
-            .draw_series(c.points.iter().zip(c.metric).map(|(p, &m)| {
-                let (xa, xb) = half(&xs, p[0]);
-                let (ya, yb) = half(&ys, p[1]);
-                let col = ramp((m - m0) / (m1 - m0));
-                Rectangle::new([(xa, ya), (xb, yb)], col.filled())
-            }))
-            .map_err(|x| e(&x))?;
-        chart
-            .draw_series(c.points.iter().zip(c.metric).map(|(p, &m)| {
-                Text::new(
-                    if m.is_finite() {
-                        format!("{m:.3e}")
-                    } else {
-                        "–".into()
-                    },
-                    (p[0], p[1]),
-                    ("sans-serif", 11).into_font().color(&BLACK),
-                )
-            }))
-            .map_err(|x| e(&x))?;
+        draw_heat(&mut chart, c)?;
     } else if c.grid && c.axes.len() == 1 {
         let mut pts: Vec<(f64, f64)> = c
             .points

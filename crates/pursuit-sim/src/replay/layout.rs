@@ -24,11 +24,10 @@ pub(super) fn grid_step(extent: f64) -> f64 {
         .unwrap_or(10.0)
 }
 
-/// Place the panels and fit each projection to the box `lo..hi` (the orthographic views share
-/// one scale).
-pub(super) fn layout(opts: &ReplayOptions, lo: &Vector3<f64>, hi: &Vector3<f64>) -> Vec<Panel> {
+/// The panels' views and places `(view, x, y, w, h)` `[px]`.
+fn panel_places(opts: &ReplayOptions) -> Vec<(View, i32, i32, i32, i32)> {
     let (w, h) = (opts.width as i32, opts.height as i32);
-    let views: Vec<(View, i32, i32, i32, i32)> = match opts.view {
+    match opts.view {
         View::Quad => {
             let (pw, ph) = (w / 2, (h - HEADER) / 2);
             vec![
@@ -39,7 +38,65 @@ pub(super) fn layout(opts: &ReplayOptions, lo: &Vector3<f64>, hi: &Vector3<f64>)
             ]
         }
         v => vec![(v, 0, HEADER, w, h - HEADER)],
-    };
+    }
+}
+
+/// The projection of a view of a scene around `center` of size `radius` `[m]`.
+fn projection(view: View, center: Vector3<f64>, radius: f64) -> Proj {
+    match view {
+        View::Front => Proj::Ortho {
+            h: Vector3::x(),
+            v: Vector3::z(),
+        },
+        View::Side => Proj::Ortho {
+            h: Vector3::y(),
+            v: Vector3::z(),
+        },
+        View::Top => Proj::Ortho {
+            h: Vector3::x(),
+            v: Vector3::y(),
+        },
+        View::Perspective | View::Quad => {
+            // from the front right (azimuth −60° from +x), 25° above
+            let (az, el) = ((-60f64).to_radians(), 25f64.to_radians());
+            let dir = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+            let eye = center + dir * (3.0 * radius.max(0.1));
+            let fwd = -dir;
+            let right = fwd.cross(&Vector3::z()).normalize();
+            let up = right.cross(&fwd);
+            Proj::Persp {
+                eye,
+                right,
+                up,
+                fwd,
+            }
+        }
+    }
+}
+
+/// Centre the box's projection (its `corners`) in the panel's drawing area.
+fn centre(p: &mut Panel, corners: &[Vector3<f64>]) {
+    let (mut a0, mut a1, mut b0, mut b1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for c in corners {
+        let (a, b) = p.proj.raw(c);
+        a0 = a0.min(a);
+        a1 = a1.max(a);
+        b0 = b0.min(b);
+        b1 = b1.max(b);
+    }
+    let (ax, ay, aw, ah) = drawing_area(p);
+    p.cx = ax + aw / 2.0 - p.scale * (a0 + a1) / 2.0;
+    p.cy = ay + ah / 2.0 + p.scale * (b0 + b1) / 2.0;
+}
+
+/// Place the panels and fit each projection to the box `lo..hi` (the orthographic views share
+/// one scale).
+pub(super) fn layout(opts: &ReplayOptions, lo: &Vector3<f64>, hi: &Vector3<f64>) -> Vec<Panel> {
     let center = (lo + hi) / 2.0;
     let radius = (hi - lo).norm() / 2.0;
     let corners: Vec<Vector3<f64>> = (0..8)
@@ -52,45 +109,16 @@ pub(super) fn layout(opts: &ReplayOptions, lo: &Vector3<f64>, hi: &Vector3<f64>)
         })
         .collect();
     let grid = grid_step((hi - lo).max());
-    let mut panels: Vec<Panel> = views
+    let mut panels: Vec<Panel> = panel_places(opts)
         .into_iter()
         .map(|(view, x, y, pw, ph)| {
-            let proj = match view {
-                View::Front => Proj::Ortho {
-                    h: Vector3::x(),
-                    v: Vector3::z(),
-                },
-                View::Side => Proj::Ortho {
-                    h: Vector3::y(),
-                    v: Vector3::z(),
-                },
-                View::Top => Proj::Ortho {
-                    h: Vector3::x(),
-                    v: Vector3::y(),
-                },
-                View::Perspective | View::Quad => {
-                    // from the front right (azimuth −60° from +x), 25° above
-                    let (az, el) = ((-60f64).to_radians(), 25f64.to_radians());
-                    let dir = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
-                    let eye = center + dir * (3.0 * radius.max(0.1));
-                    let fwd = -dir;
-                    let right = fwd.cross(&Vector3::z()).normalize();
-                    let up = right.cross(&fwd);
-                    Proj::Persp {
-                        eye,
-                        right,
-                        up,
-                        fwd,
-                    }
-                }
-            };
             let mut p = Panel {
                 view,
                 x,
                 y,
                 w: pw,
                 h: ph,
-                proj,
+                proj: projection(view, center, radius),
                 scale: 1.0,
                 cx: 0.0,
                 cy: 0.0,
@@ -111,23 +139,7 @@ pub(super) fn layout(opts: &ReplayOptions, lo: &Vector3<f64>, hi: &Vector3<f64>)
         if matches!(p.proj, Proj::Ortho { .. }) {
             p.scale = ortho;
         }
-        // centre the box's projection in the panel's drawing area
-        let (mut a0, mut a1, mut b0, mut b1) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        for c in &corners {
-            let (a, b) = p.proj.raw(c);
-            a0 = a0.min(a);
-            a1 = a1.max(a);
-            b0 = b0.min(b);
-            b1 = b1.max(b);
-        }
-        let (ax, ay, aw, ah) = drawing_area(p);
-        p.cx = ax + aw / 2.0 - p.scale * (a0 + a1) / 2.0;
-        p.cy = ay + ah / 2.0 + p.scale * (b0 + b1) / 2.0;
+        centre(p, &corners);
     }
     panels
 }

@@ -165,11 +165,7 @@ impl ReplayTrack {
         source: &str,
         nq: usize,
     ) -> Result<ReplayTrack, ReplayError> {
-        let err = |line: u64, message: String| ReplayError::Log {
-            path: source.to_string(),
-            line,
-            message,
-        };
+        let err = |line: u64, message: String| log_err(source, line, message);
         let mut rdr = csv::ReaderBuilder::new()
             .has_headers(true)
             .flexible(false)
@@ -180,52 +176,14 @@ impl ReplayTrack {
             .iter()
             .map(|s| s.trim().to_string())
             .collect();
-        let col = |name: &str| header.iter().position(|h| h == name);
-        let sigma_col = col("sigma_min");
-        let (time_col, q_cols, degrees, e_col, target_cols) = if col("ipoc").is_some()
-            && col("t_s").is_some()
-            && col("a1").is_some()
-        {
-            // pursuit rsi --log
-            let q: Option<Vec<usize>> = (1..=6).map(|i| col(&format!("a{i}"))).collect();
-            let q = q.ok_or_else(|| err(1, "an RSI log needs the columns a1..a6".into()))?;
-            if nq != 6 {
-                return Err(err(
-                    1,
-                    format!("an RSI log has six axes (a1..a6) but the robot has {nq} joints"),
-                ));
-            }
-            (col("t_s"), q, true, col("error_m"), None)
-        } else if col("t").is_some() && col("q1").is_some() {
-            // pursuit run: trace.csv
-            let mut n = 0;
-            while col(&format!("q{}", n + 1)).is_some() {
-                n += 1;
-            }
-            if n != nq {
-                return Err(err(
-                    1,
-                    format!("the trace has joint columns q1..q{n} but the robot has {nq} joints"),
-                ));
-            }
-            let q: Vec<usize> = (1..=n).filter_map(|i| col(&format!("q{i}"))).collect();
-            let target = match (col("target_x"), col("target_y"), col("target_z")) {
-                (Some(x), Some(y), Some(z)) => Some([x, y, z]),
-                _ => None,
-            };
-            (col("t"), q, false, col("e_norm"), target)
-        } else {
-            return Err(err(
-                1,
-                "not a recorded run: expected the header of a pursuit run trace.csv (t, q1..qn, \
-                 ...) or of a pursuit rsi --log CSV (ipoc, t_s, ..., a1..a6, ...)"
-                    .into(),
-            ));
-        };
-        let time_col = time_col.unwrap_or(0);
+        let cols = LogColumns::of(&header, nq, source)?;
         let mut track = ReplayTrack::new(nq, 4000);
         let mut record = csv::StringRecord::new();
-        let (mut last_raw, mut offset, mut last_t) = (f64::NEG_INFINITY, 0.0, f64::NEG_INFINITY);
+        let mut clock = LogClock {
+            last_raw: f64::NEG_INFINITY,
+            offset: 0.0,
+            last_t: f64::NEG_INFINITY,
+        };
         loop {
             match rdr.read_record(&mut record) {
                 Ok(false) => break,
@@ -235,75 +193,188 @@ impl ReplayTrack {
                     return Err(err(line, e.to_string()));
                 }
             }
-            let line = record.position().map_or(0, |p| p.line());
-            let field = |i: usize| record.get(i).unwrap_or("").trim();
-            let number = |i: usize, required: bool| -> Result<Option<f64>, ReplayError> {
-                let s = field(i);
-                if s.is_empty() {
-                    return if required {
-                        Err(err(line, format!("column '{}' is empty", header[i])))
-                    } else {
-                        Ok(None)
-                    };
-                }
-                match s.parse::<f64>() {
-                    Ok(v) if v.is_finite() => Ok(Some(v)),
-                    Ok(_) if !required => Ok(None),
-                    _ => Err(err(
-                        line,
-                        format!("column '{}': '{s}' is not a finite number", header[i]),
-                    )),
-                }
+            let row = Row {
+                record: &record,
+                header: &header,
+                line: record.position().map_or(0, |p| p.line()),
+                source,
             };
-            let raw = number(time_col, true)?.unwrap_or(0.0);
-            if raw < last_raw {
-                if degrees {
-                    // a new RSI run: its clock restarts
-                    offset = last_t;
-                } else {
-                    return Err(err(
-                        line,
-                        format!("time {raw} s is before the previous row's {last_raw} s"),
-                    ));
-                }
-            }
-            last_raw = raw;
-            let t = (raw + offset).max(last_t);
-            last_t = t;
-            let mut q = [0.0; MAX_DOF];
-            for (k, &c) in q_cols.iter().enumerate() {
-                let v = number(c, true)?.unwrap_or(0.0);
-                q[k] = if degrees { v.to_radians() } else { v };
-            }
-            let target = match target_cols {
-                Some([x, y, z]) => {
-                    match (number(x, false)?, number(y, false)?, number(z, false)?) {
-                        (Some(x), Some(y), Some(z)) => Some(Vector3::new(x, y, z)),
-                        _ => None,
-                    }
-                }
-                None => None,
-            };
-            let e_norm = match e_col {
-                Some(c) => number(c, false)?,
-                None => None,
-            };
-            let sigma_min = match sigma_col {
-                Some(c) => number(c, false)?,
-                None => None,
-            };
-            track.push(ReplaySample {
-                t,
-                q,
-                target,
-                target_orientation: None,
-                e_norm,
-                sigma_min,
-            });
+            track.push(row.sample(&cols, &mut clock)?);
         }
         if track.count == 0 {
             return Err(err(2, "no rows after the header".into()));
         }
         Ok(track)
+    }
+}
+
+/// An error of the log `source` at `line`.
+fn log_err(source: &str, line: u64, message: String) -> ReplayError {
+    ReplayError::Log {
+        path: source.to_string(),
+        line,
+        message,
+    }
+}
+
+/// The columns of a recorded run (0-based).
+struct LogColumns {
+    time: usize,
+    q: Vec<usize>,
+    /// An RSI log: axes in degrees, a new run's clock restarts.
+    degrees: bool,
+    e_norm: Option<usize>,
+    target: Option<[usize; 3]>,
+    sigma_min: Option<usize>,
+}
+
+impl LogColumns {
+    /// The columns of a `pursuit rsi --log` CSV or a `pursuit run` trace.csv, for a robot of
+    /// `nq` joints.
+    fn of(header: &[String], nq: usize, source: &str) -> Result<LogColumns, ReplayError> {
+        let err = |message: String| log_err(source, 1, message);
+        let col = |name: &str| header.iter().position(|h| h == name);
+        let sigma_min = col("sigma_min");
+        let (time, q, degrees, e_norm, target) =
+            if col("ipoc").is_some() && col("t_s").is_some() && col("a1").is_some() {
+                // pursuit rsi --log
+                let q: Option<Vec<usize>> = (1..=6).map(|i| col(&format!("a{i}"))).collect();
+                let q = q.ok_or_else(|| err("an RSI log needs the columns a1..a6".into()))?;
+                if nq != 6 {
+                    return Err(err(format!(
+                        "an RSI log has six axes (a1..a6) but the robot has {nq} joints"
+                    )));
+                }
+                (col("t_s"), q, true, col("error_m"), None)
+            } else if col("t").is_some() && col("q1").is_some() {
+                // pursuit run: trace.csv
+                let mut n = 0;
+                while col(&format!("q{}", n + 1)).is_some() {
+                    n += 1;
+                }
+                if n != nq {
+                    return Err(err(format!(
+                        "the trace has joint columns q1..q{n} but the robot has {nq} joints"
+                    )));
+                }
+                let q: Vec<usize> = (1..=n).filter_map(|i| col(&format!("q{i}"))).collect();
+                let target = match (col("target_x"), col("target_y"), col("target_z")) {
+                    (Some(x), Some(y), Some(z)) => Some([x, y, z]),
+                    _ => None,
+                };
+                (col("t"), q, false, col("e_norm"), target)
+            } else {
+                return Err(err(
+                    "not a recorded run: expected the header of a pursuit run trace.csv (t, \
+                     q1..qn, ...) or of a pursuit rsi --log CSV (ipoc, t_s, ..., a1..a6, ...)"
+                        .into(),
+                ));
+            };
+        Ok(LogColumns {
+            time: time.unwrap_or(0),
+            q,
+            degrees,
+            e_norm,
+            target,
+            sigma_min,
+        })
+    }
+}
+
+/// The time of the rows so far: the last time as written, the offset of the current RSI run
+/// and the last time on the track `[s]`.
+struct LogClock {
+    last_raw: f64,
+    offset: f64,
+    last_t: f64,
+}
+
+/// One row of a recorded run.
+struct Row<'a> {
+    record: &'a csv::StringRecord,
+    header: &'a [String],
+    line: u64,
+    source: &'a str,
+}
+
+impl Row<'_> {
+    /// Column `i`: a finite number; empty or (unless `required`) not finite: `None`.
+    fn number(&self, i: usize, required: bool) -> Result<Option<f64>, ReplayError> {
+        let s = self.record.get(i).unwrap_or("").trim();
+        if s.is_empty() {
+            return if required {
+                Err(log_err(
+                    self.source,
+                    self.line,
+                    format!("column '{}' is empty", self.header[i]),
+                ))
+            } else {
+                Ok(None)
+            };
+        }
+        match s.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(Some(v)),
+            Ok(_) if !required => Ok(None),
+            _ => Err(log_err(
+                self.source,
+                self.line,
+                format!("column '{}': '{s}' is not a finite number", self.header[i]),
+            )),
+        }
+    }
+
+    /// The row's sample (times non-decreasing; an RSI log's new run continues the clock).
+    fn sample(&self, cols: &LogColumns, clock: &mut LogClock) -> Result<ReplaySample, ReplayError> {
+        let raw = self.number(cols.time, true)?.unwrap_or(0.0);
+        if raw < clock.last_raw {
+            if cols.degrees {
+                // a new RSI run: its clock restarts
+                clock.offset = clock.last_t;
+            } else {
+                return Err(log_err(
+                    self.source,
+                    self.line,
+                    format!(
+                        "time {raw} s is before the previous row's {} s",
+                        clock.last_raw
+                    ),
+                ));
+            }
+        }
+        clock.last_raw = raw;
+        let t = (raw + clock.offset).max(clock.last_t);
+        clock.last_t = t;
+        let mut q = [0.0; MAX_DOF];
+        for (k, &c) in cols.q.iter().enumerate() {
+            let v = self.number(c, true)?.unwrap_or(0.0);
+            q[k] = if cols.degrees { v.to_radians() } else { v };
+        }
+        let target = match cols.target {
+            Some([x, y, z]) => match (
+                self.number(x, false)?,
+                self.number(y, false)?,
+                self.number(z, false)?,
+            ) {
+                (Some(x), Some(y), Some(z)) => Some(Vector3::new(x, y, z)),
+                _ => None,
+            },
+            None => None,
+        };
+        let e_norm = match cols.e_norm {
+            Some(c) => self.number(c, false)?,
+            None => None,
+        };
+        let sigma_min = match cols.sigma_min {
+            Some(c) => self.number(c, false)?,
+            None => None,
+        };
+        Ok(ReplaySample {
+            t,
+            q,
+            target,
+            target_orientation: None,
+            e_norm,
+            sigma_min,
+        })
     }
 }
