@@ -62,7 +62,7 @@ pub(super) struct EstimatorSection {
 }
 
 /// Physical ranges of the measured-target keys, `(table, key, lower, upper, lower open)`;
-/// their own validation (`measurement.rs`, the resolvers below) checks signs and consistency.
+/// their own validation (`measurement/`, the resolvers below) checks signs and consistency.
 const MEASURED_RANGES: &[(&str, &str, f64, f64, bool)] = &[
     ("measurement", "rate", 0.0, 1e4, true),
     ("measurement", "latency", 0.0, 10.0, false),
