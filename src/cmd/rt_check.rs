@@ -119,19 +119,30 @@ pub fn run(a: RtCheckArgs) -> Result<ExitCode> {
     }
     println!("{}", verdict(&r, a.reply_us * 1e-6));
     if let Some(path) = &a.json {
-        let mut v = serde_json::to_value(&r)?;
-        if let Some(m) = v.as_object_mut() {
-            m.insert("cpu".into(), a.cpu.into());
-            m.insert("rt_priority_applied".into(), rt.is_ok().into());
-            m.insert(
-                "expected_late_replies_per_10_min".into(),
-                r.expected_late(a.reply_us * 1e-6, 600.0).into(),
-            );
-            m.insert("suitable".into(), suitable(&r).into());
-        }
-        write_json(path, &v)?;
+        let report = RtCheckJson {
+            host: &r,
+            cpu: a.cpu,
+            rt_priority_applied: rt.is_ok(),
+            expected_late_replies_per_10_min: r.expected_late(a.reply_us * 1e-6, 600.0),
+            suitable: suitable(&r),
+        };
+        write_json(path, &serde_json::to_value(&report)?)?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The `--json` report: the host check's figures and what this run adds to them.
+#[derive(serde::Serialize)]
+struct RtCheckJson<'a> {
+    #[serde(flatten)]
+    host: &'a HostReport,
+    /// The CPU the check ran on (`--cpu`).
+    cpu: Option<usize>,
+    /// Real-time priority was applied.
+    rt_priority_applied: bool,
+    expected_late_replies_per_10_min: f64,
+    /// No wake-up and no stall of a whole cycle.
+    suitable: bool,
 }
 
 /// No wake-up and no stall of a whole cycle.
