@@ -234,25 +234,8 @@ impl Live {
 
         // Set-up: everything the loop needs, allocated now.
         let mut core = LiveCore::new(&cfg)?;
-        let max_ticks_recorded = if cfg.record {
-            let d = cfg.duration.unwrap_or(600.0).min(600.0) + cfg.stop_timeout + 1.0;
-            (d / h).ceil() as usize
-        } else {
-            0
-        };
-        let mut records: Vec<TickRecord> = Vec::with_capacity(max_ticks_recorded);
-        let mut measurements: Vec<(u64, Measurement)> = Vec::with_capacity(if cfg.record {
-            max_ticks_recorded / 2
-        } else {
-            0
-        });
-        let mut lateness_h = LatencyHistogram::new(100_000, u64::MAX);
-        let mut jitter_h = LatencyHistogram::new(100_000, u64::MAX);
-        let mut compute_h = LatencyHistogram::new(100_000, u64::MAX);
-        let mut timing = TimingStats {
-            period_s: h,
-            ..TimingStats::default()
-        };
+        let (mut records, mut measurements) = recorders(&cfg);
+        let mut timing = LoopTiming::new(h);
 
         let (out_tx, out_rx) = sync_channel::<OutMsg>(4096);
         let epoch = Instant::now();
@@ -266,36 +249,12 @@ impl Live {
             cfg.future_tolerance,
             1024,
         )?;
-        let writer = {
-            let shared = Arc::clone(&shared);
-            let out = cfg.out.clone();
-            thread::Builder::new()
-                .name("live-out".into())
-                .spawn(move || write_out(out_rx, out, &shared))?
-        };
+        let writer = spawn_writer(out_rx, &cfg, &shared)?;
 
-        let mut prev_start: Option<Instant> = None;
         let mut next_stats = cfg.stats_every.unwrap_or(f64::INFINITY);
         loop {
             let (k, t) = (core.next_tick(), core.next_t());
-            let deadline = epoch + Duration::from_secs_f64(t);
-            let now = Instant::now();
-            if now < deadline {
-                thread::sleep(deadline - now);
-            }
-            let start = Instant::now();
-            let lateness = start.saturating_duration_since(deadline).as_secs_f64();
-            add_seconds(&mut lateness_h, lateness);
-            if lateness > h {
-                timing.missed_ticks += 1;
-            }
-            if let Some(p) = prev_start {
-                add_seconds(
-                    &mut jitter_h,
-                    (start.duration_since(p).as_secs_f64() - h).abs(),
-                );
-            }
-            prev_start = Some(start);
+            let (start, lateness) = timing.start_tick(epoch + Duration::from_secs_f64(t));
 
             if stop.load(Ordering::Relaxed) {
                 core.request_stop();
@@ -318,12 +277,7 @@ impl Live {
             if let Err(TrySendError::Full(_)) = out_tx.try_send(msg) {
                 shared.commands_dropped.fetch_add(1, Ordering::Relaxed);
             }
-            let compute = start.elapsed().as_secs_f64();
-            add_seconds(&mut compute_h, compute);
-            if compute > h {
-                timing.overruns += 1;
-            }
-            timing.ticks += 1;
+            let compute = timing.end_tick(start);
             if records.len() < records.capacity() {
                 records.push(TickRecord {
                     t,
@@ -336,10 +290,7 @@ impl Live {
             }
             if t >= next_stats {
                 next_stats += cfg.stats_every.unwrap_or(f64::INFINITY);
-                timing.period_jitter = dist(&jitter_h);
-                timing.lateness = dist(&lateness_h);
-                timing.compute = dist(&compute_h);
-                let _ = out_tx.try_send(OutMsg::Stats(timing));
+                let _ = out_tx.try_send(OutMsg::Stats(timing.snapshot()));
             }
             if tick.done {
                 break;
@@ -349,9 +300,7 @@ impl Live {
         let rx_counters = receiver.stop();
         let _ = writer.join();
 
-        timing.period_jitter = dist(&jitter_h);
-        timing.lateness = dist(&lateness_h);
-        timing.compute = dist(&compute_h);
+        let timing = timing.snapshot();
         let counters: Counters = core.tracking().estimator.counters();
         Ok(LiveReport {
             timing,
@@ -370,6 +319,107 @@ impl Live {
             records,
             measurements,
         })
+    }
+}
+
+/// The thread writing the commands (and statistics) out, never blocking the loop.
+fn spawn_writer(
+    out_rx: Receiver<OutMsg>,
+    cfg: &LiveConfig,
+    shared: &Arc<Shared>,
+) -> std::io::Result<thread::JoinHandle<()>> {
+    let shared = Arc::clone(shared);
+    let out = cfg.out.clone();
+    thread::Builder::new()
+        .name("live-out".into())
+        .spawn(move || write_out(out_rx, out, &shared))
+}
+
+/// What `record` keeps, with capacities fixed at set-up: the ticks (up to ten minutes and the
+/// stop) and the measurements.
+fn recorders(cfg: &LiveConfig) -> (Vec<TickRecord>, Vec<(u64, Measurement)>) {
+    let max_ticks_recorded = if cfg.record {
+        let d = cfg.duration.unwrap_or(600.0).min(600.0) + cfg.stop_timeout + 1.0;
+        (d / cfg.period).ceil() as usize
+    } else {
+        0
+    };
+    let records: Vec<TickRecord> = Vec::with_capacity(max_ticks_recorded);
+    let measurements: Vec<(u64, Measurement)> = Vec::with_capacity(if cfg.record {
+        max_ticks_recorded / 2
+    } else {
+        0
+    });
+    (records, measurements)
+}
+
+/// The loop's timing: lateness, period jitter and compute time of every tick (allocated at
+/// set-up).
+struct LoopTiming {
+    /// The period `[s]`.
+    h: f64,
+    lateness: LatencyHistogram,
+    jitter: LatencyHistogram,
+    compute: LatencyHistogram,
+    stats: TimingStats,
+    prev_start: Option<Instant>,
+}
+
+impl LoopTiming {
+    fn new(h: f64) -> LoopTiming {
+        LoopTiming {
+            h,
+            lateness: LatencyHistogram::new(100_000, u64::MAX),
+            jitter: LatencyHistogram::new(100_000, u64::MAX),
+            compute: LatencyHistogram::new(100_000, u64::MAX),
+            stats: TimingStats {
+                period_s: h,
+                ..TimingStats::default()
+            },
+            prev_start: None,
+        }
+    }
+
+    /// Sleep until the tick's `deadline`; the tick's start and lateness `[s]` (recorded, with
+    /// the period's jitter).
+    fn start_tick(&mut self, deadline: Instant) -> (Instant, f64) {
+        let now = Instant::now();
+        if now < deadline {
+            thread::sleep(deadline - now);
+        }
+        let start = Instant::now();
+        let lateness = start.saturating_duration_since(deadline).as_secs_f64();
+        add_seconds(&mut self.lateness, lateness);
+        if lateness > self.h {
+            self.stats.missed_ticks += 1;
+        }
+        if let Some(p) = self.prev_start {
+            add_seconds(
+                &mut self.jitter,
+                (start.duration_since(p).as_secs_f64() - self.h).abs(),
+            );
+        }
+        self.prev_start = Some(start);
+        (start, lateness)
+    }
+
+    /// The tick that began at `start` is done: its compute time `[s]` (recorded).
+    fn end_tick(&mut self, start: Instant) -> f64 {
+        let compute = start.elapsed().as_secs_f64();
+        add_seconds(&mut self.compute, compute);
+        if compute > self.h {
+            self.stats.overruns += 1;
+        }
+        self.stats.ticks += 1;
+        compute
+    }
+
+    /// The statistics with the distributions so far.
+    fn snapshot(&mut self) -> TimingStats {
+        self.stats.period_jitter = dist(&self.jitter);
+        self.stats.lateness = dist(&self.lateness);
+        self.stats.compute = dist(&self.compute);
+        self.stats
     }
 }
 
