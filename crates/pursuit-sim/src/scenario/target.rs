@@ -7,7 +7,7 @@ use serde::Deserialize;
 use toml::Spanned;
 
 use super::{Ctx, ScenarioError, MAX_TARGET_DISTANCE};
-use crate::target_law::TargetLaw;
+use crate::target_law::{Component, TargetLaw, TargetLawError};
 
 #[derive(Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields)]
@@ -33,10 +33,12 @@ fn law(cx: &Ctx, t: &TargetSection) -> Result<TargetLaw, ScenarioError> {
         (Some(p), None) => {
             let rpy = t.rpy.as_ref().map(|r| &r.get_ref().0);
             TargetLaw::from_expressions(&p.get_ref().0, rpy).map_err(|e| {
-                let span = if e.to_string().starts_with("rpy") {
-                    t.rpy.as_ref().map(|r| r.span())
-                } else {
-                    Some(p.span())
+                let span = match &e {
+                    TargetLawError::Expression {
+                        component: Component::Rpy(_),
+                        ..
+                    } => t.rpy.as_ref().map(|r| r.span()),
+                    _ => Some(p.span()),
                 };
                 cx.err_at(span, format!("[target] {e}"))
             })
