@@ -39,6 +39,8 @@ use crate::latency::LatencyHistogram;
 use crate::measured::{MeasuredRun, Truth};
 use crate::scenario::{Hold, Mode, Scenario, TargetSource, Velocity};
 
+mod frame;
+
 /// Options of the server beyond the scenario.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ServerOptions {
@@ -284,46 +286,57 @@ pub struct RsiServer<'s> {
     latency: LatencyHistogram,
 }
 
+/// The scenario's timing as RSI needs it: six joints, a discrete controller holding
+/// positions, the velocity by difference or from the program, a whole number of ms;
+/// `(period, delay, velocity)`.
+fn rsi_timing(scenario: &Scenario) -> Result<(f64, usize, Velocity), ServerError> {
+    let model = &scenario.model;
+    if model.nq() != 6 {
+        return Err(ServerError::Scenario(format!(
+            "RSI drives six axes; {} has {} joints",
+            model.name,
+            model.nq()
+        )));
+    }
+    let (period, delay, velocity) = match scenario.mode {
+        Mode::Discrete {
+            period,
+            delay,
+            hold: Hold::Position,
+            velocity,
+        } => (period, delay, velocity),
+        _ => {
+            return Err(ServerError::Scenario(
+                "RSI is a position interface: the scenario needs [controller] period = the \
+                 RSI cycle (e.g. 0.004) and hold = \"position\""
+                    .into(),
+            ))
+        }
+    };
+    if velocity == Velocity::Measured {
+        return Err(ServerError::Scenario(
+            "RSI sends positions only: set [controller] velocity = \"difference\" or \
+             \"program\""
+                .into(),
+        ));
+    }
+    let cycle_ms = (period * 1000.0).round();
+    if !(1.0..=1000.0).contains(&cycle_ms) || (cycle_ms - period * 1000.0).abs() > 1e-9 {
+        return Err(ServerError::Scenario(format!(
+            "[controller] period = {period} s: the RSI cycle is a whole number of ms (0.004 \
+             on a KR C4, 0.012 on a KR C2)"
+        )));
+    }
+    Ok((period, delay, velocity))
+}
+
 impl<'s> RsiServer<'s> {
     /// A server for `scenario` (six joints; discrete mode, `hold = "position"`, `velocity`
     /// `difference` or `program`).
     pub fn new(scenario: &'s Scenario, opts: &ServerOptions) -> Result<RsiServer<'s>, ServerError> {
         let model = &scenario.model;
-        if model.nq() != 6 {
-            return Err(ServerError::Scenario(format!(
-                "RSI drives six axes; {} has {} joints",
-                model.name,
-                model.nq()
-            )));
-        }
-        let (period, delay, velocity) =
-            match scenario.mode {
-                Mode::Discrete {
-                    period,
-                    delay,
-                    hold: Hold::Position,
-                    velocity,
-                } => (period, delay, velocity),
-                _ => return Err(ServerError::Scenario(
-                    "RSI is a position interface: the scenario needs [controller] period = the \
-                     RSI cycle (e.g. 0.004) and hold = \"position\""
-                        .into(),
-                )),
-            };
-        if velocity == Velocity::Measured {
-            return Err(ServerError::Scenario(
-                "RSI sends positions only: set [controller] velocity = \"difference\" or \
-                 \"program\""
-                    .into(),
-            ));
-        }
+        let (period, delay, velocity) = rsi_timing(scenario)?;
         let cycle_ms = (period * 1000.0).round();
-        if !(1.0..=1000.0).contains(&cycle_ms) || (cycle_ms - period * 1000.0).abs() > 1e-9 {
-            return Err(ServerError::Scenario(format!(
-                "[controller] period = {period} s: the RSI cycle is a whole number of ms (0.004 \
-                 on a KR C4, 0.012 on a KR C2)"
-            )));
-        }
         if !opts.stop_decel.is_finite() || opts.stop_decel <= 0.0 {
             return Err(ServerError::Scenario(
                 "the stop deceleration must be positive".into(),
@@ -509,205 +522,6 @@ impl<'s> RsiServer<'s> {
     /// The program's joint positions `[rad]` (the command before the session's window).
     pub fn program_q(&self) -> &[f64; MAX_DOF] {
         &self.state.program.q
-    }
-
-    fn on_frame(&mut self, first: bool) {
-        let (Some(q), Some(ipoc)) = (self.session.actual_rad(), self.session.reply_ipoc()) else {
-            return;
-        };
-        let dt = if first {
-            if self.phase != Phase::Waiting {
-                // A new RSI run (the session re-latched): start over, statistics of the
-                // tracking included; a stop asked for earlier still holds.
-                self.stop_cause = None;
-                self.stop_at = None;
-                self.stopped_at = None;
-                self.tracking = Tracking::new(self.tracking.threshold);
-            }
-            self.ipoc0 = ipoc;
-            self.prev_q = q;
-            // The program starts at the commanded pose (ASPos + the correction, zero at the
-            // latch): the servo's reference. AIPos is only the measured state the law sees; a
-            // position servo under load sits off its reference (gravity sag), and a program
-            // started at AIPos would move the reference to the sagged pose at once.
-            let commanded = self.session.commanded_rad().unwrap_or(q);
-            self.state = self.ctrl.init(&commanded, &[0.0; 6]);
-            if let Some(m) = self.measured.as_mut() {
-                if m.restart(&self.state).is_err() {
-                    // Cannot happen for a validated setup; never pursue without an estimator.
-                    self.phase = Phase::Holding;
-                    self.stop_cause = Some(StopCause::ControllerFault);
-                    return;
-                }
-            }
-            self.phase = Phase::Tracking;
-            self.period
-        } else {
-            if ipoc <= self.last_ipoc {
-                // Duplicate or reordered: answer with the last correction.
-                return;
-            }
-            // A missed datagram makes the step longer; a robot that paused should not make the
-            // program jump.
-            self.session
-                .ipoc_seconds(self.last_ipoc, ipoc)
-                .min(25.0 * self.period)
-        };
-        self.last_ipoc = ipoc;
-        let t = self.session.ipoc_seconds(self.ipoc0, ipoc);
-        self.last_t = t;
-        let mut qd = [0.0; MAX_DOF];
-        match self.velocity {
-            Velocity::Difference | Velocity::Measured => {
-                for i in 0..6 {
-                    qd[i] = (q[i] - self.prev_q[i]) / dt;
-                }
-            }
-            Velocity::Program => qd = self.state.program.qd,
-        }
-        self.prev_q = q;
-        if self.stop_requested && self.phase == Phase::Tracking {
-            self.begin_stop(StopCause::Requested, t);
-        }
-        if self.phase == Phase::Tracking && !self.external && t <= self.duration + 1e-9 {
-            let target = self.truth.at(t);
-            if target.is_finite() && forward_kinematics(self.model, &mut self.obs, &q).is_ok() {
-                let e = (target.position - self.obs.world_from_tool().translation.vector).norm();
-                self.tracking.record(t, e);
-            }
-        }
-        match self.phase {
-            Phase::Waiting | Phase::Holding => {}
-            Phase::Tracking if self.measured.is_some() => {
-                // Live measurements: the estimate at the server's clock when the command takes
-                // effect; a scenario's stream: the offline simulation's tick time.
-                let base = if self.external { self.now } else { t };
-                let t_cmd = base + self.delay as f64 * self.period;
-                if !self.external && t_cmd > self.duration + 1e-9 {
-                    self.begin_stop(StopCause::TargetEnded, t);
-                } else {
-                    // The estimator's own loss handling (extrapolate, then a smooth stop) runs
-                    // inside the tracker; the measurements are those arrived by the time the
-                    // command takes effect (the offline simulation's tick time).
-                    let truth = &self.truth;
-                    let truth = |t: f64| truth.at(t);
-                    let before = self.state.program;
-                    let (fault, lost) = match self.measured.as_mut() {
-                        Some(m) => {
-                            let out = m.tick(&mut self.state, t_cmd, &q, &qd[..6], dt, &truth);
-                            let lost = m.lost().then(|| m.report().target_lost_at.unwrap_or(t_cmd));
-                            (matches!(out.status, TickStatus::Fault(_)), lost)
-                        }
-                        None => (false, None),
-                    };
-                    if fault {
-                        self.controller_faults += 1;
-                        self.state.program = before;
-                        self.begin_stop(StopCause::ControllerFault, t);
-                    } else if let Some(lost_at) = lost {
-                        self.stop_cause.get_or_insert(StopCause::TargetLost);
-                        self.stop_at.get_or_insert(lost_at);
-                        self.phase = Phase::Holding;
-                        self.stopped_at = Some(t);
-                    }
-                }
-            }
-            Phase::Tracking => {
-                let t_cmd = t + self.delay as f64 * self.period;
-                let target = self.truth.at(t_cmd);
-                if t_cmd > self.duration + 1e-9 {
-                    self.begin_stop(StopCause::TargetEnded, t);
-                } else if !target.is_finite() {
-                    self.begin_stop(StopCause::TargetLost, t);
-                } else {
-                    let before = self.state.program;
-                    let out = self.ctrl.step(
-                        &mut self.state,
-                        &TickInput {
-                            q: &q,
-                            qd: &qd[..6],
-                            target: &target,
-                        },
-                        dt,
-                    );
-                    if matches!(out.status, TickStatus::Fault(_)) {
-                        self.controller_faults += 1;
-                        self.state.program = before;
-                        self.begin_stop(StopCause::ControllerFault, t);
-                    }
-                }
-            }
-            Phase::Stopping { .. } => {}
-        }
-        if let Phase::Stopping { ramp } = self.phase {
-            self.ramp(&ramp, dt, t);
-        }
-        self.command(t);
-    }
-
-    fn begin_stop(&mut self, cause: StopCause, t: f64) {
-        if self.stop_cause.is_none() {
-            self.stop_cause = Some(cause);
-            self.stop_at = Some(t);
-        }
-        let v = &mut self.state.program.qd;
-        if v[..6].iter().any(|x| !x.is_finite()) {
-            v[..6].fill(0.0);
-        }
-        // Every joint decelerates to arrive at rest together (the one stop ramp of the project).
-        if v[..6].iter().any(|&x| x != 0.0) {
-            let mut limit = [1.0; MAX_DOF];
-            limit[..6].copy_from_slice(&self.stop_decel);
-            self.phase = Phase::Stopping {
-                ramp: StopRamp::plan(v, &limit, 6),
-            };
-        } else {
-            self.phase = Phase::Holding;
-            self.stopped_at = Some(t);
-        }
-    }
-
-    fn ramp(&mut self, ramp: &StopRamp, dt: f64, t: f64) {
-        ramp.step(&mut self.state.program, 6, dt);
-        if StopRamp::done(&self.state.program, 6) {
-            self.phase = Phase::Holding;
-            self.stopped_at = Some(t);
-        }
-    }
-
-    fn command(&mut self, t: f64) {
-        let mut q = [0.0; 6];
-        q.copy_from_slice(&self.state.program.q[..6]);
-        match self.session.set_target_rad(&q) {
-            Ok(clamped) if !clamped.is_none() => {
-                // Anti-windup: the program of a clamped axis stays at the clamped command.
-                if let Some(cmd) = self.session.commanded_rad() {
-                    let mask = clamped.limits | clamped.window;
-                    for i in 0..6 {
-                        if mask & (1 << i) != 0 {
-                            self.state.program.q[i] = cmd[i];
-                            self.state.program.qd[i] = 0.0;
-                        }
-                    }
-                }
-            }
-            Ok(_) => {}
-            Err(_) => {
-                // Non-finite program: keep the last correction, restart the program there at
-                // rest and hold.
-                if let Some(cmd) = self.session.commanded_rad() {
-                    self.state.program.q[..6].copy_from_slice(&cmd);
-                }
-                self.state.program.qd = [0.0; MAX_DOF];
-                self.controller_faults += 1;
-                if self.stop_cause.is_none() {
-                    self.stop_cause = Some(StopCause::ControllerFault);
-                    self.stop_at = Some(t);
-                }
-                self.phase = Phase::Holding;
-                self.stopped_at.get_or_insert(t);
-            }
-        }
     }
 
     /// The statistics so far.
