@@ -1,0 +1,305 @@
+//! The law's singularity-robust solve: `(JJᵀ + μ²I)⁻¹` per singular direction (Cholesky on the
+//! regular path, a Jacobi eigen-decomposition on the weak one), the singularity slowdown and the
+//! reach limit (see the module docs of [`super`]).
+
+use nalgebra::{Cholesky, SMatrix, SVector, Vector6};
+
+use super::{LawError, LawParams};
+use crate::model::MAX_DOF;
+
+/// Solve `(JJᵀ + μ²I) [y₀ y₁] = [b₀ b₁]` on the first `m` rows, the damping `μ` chosen per
+/// singular direction from its singular value (regular directions undamped). Returns
+/// `([y₀ y₁], σ_min, μ at σ_min)`.
+pub(crate) fn solve_damped(
+    j: &SMatrix<f64, 6, MAX_DOF>,
+    m: usize,
+    b0: &Vector6<f64>,
+    b1: &Vector6<f64>,
+    params: &LawParams,
+    warm: &mut Option<Vector6<f64>>,
+) -> Result<(SMatrix<f64, 6, 2>, f64, f64), LawError> {
+    let rhs = TaskRhs {
+        drift: *b0,
+        commanded: *b1,
+        pull: *b1,
+        damp: Vector6::zeros(),
+        error: Vector6::zeros(),
+        attenuate: false,
+    };
+    let (y, sigma, mu) = if m == 3 {
+        solve_rows::<3>(j, &rhs, params, warm)
+    } else {
+        solve_rows::<6>(j, &rhs, params, warm)
+    }?;
+    Ok((y.fixed_columns::<2>(0).into_owned(), sigma, mu))
+}
+
+/// The right-hand sides of the law's solve: the drift `b₀ = −J̇q̇ − J·z` and the Cartesian
+/// demand `b₁ = commanded = pull + damp`, split into the target's pull
+/// (`r̈_d + k1·ṙ_d + k2·e`) and the tool-velocity damping (`−k1·ṙ_f`) for the per-direction
+/// treatment of weak directions.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct TaskRhs {
+    pub drift: Vector6<f64>,
+    pub commanded: Vector6<f64>,
+    pub pull: Vector6<f64>,
+    pub damp: Vector6<f64>,
+    pub error: Vector6<f64>,
+    /// Apply the singularity slowdown and the reach limit (the law); false: damped solve only
+    /// (the baseline servo).
+    pub attenuate: bool,
+}
+
+/// Solve with the law's rhs on `m` rows (see [`solve_rows`]).
+pub(super) fn solve_task(
+    j: &SMatrix<f64, 6, MAX_DOF>,
+    m: usize,
+    rhs: &TaskRhs,
+    params: &LawParams,
+    warm: &mut Option<Vector6<f64>>,
+) -> Result<(SMatrix<f64, 6, 3>, f64, f64), LawError> {
+    if m == 3 {
+        solve_rows::<3>(j, rhs, params, warm)
+    } else {
+        solve_rows::<6>(j, rhs, params, warm)
+    }
+}
+
+/// The σ_min estimate may lie a little above the true value (a Rayleigh quotient): the regular
+/// (Cholesky) path is taken only this far above σ₀.
+const FAST_PATH_MARGIN: f64 = 1.05;
+
+/// `JJᵀ = U·diag(σᵢ²)·Uᵀ`; the solve is the spectral function
+/// `y = U·diag(wᵢ)·Uᵀ·b` with, per singular direction `uᵢ`:
+/// - damping `μᵢ² = μ²_max·(1 − (σᵢ/σ₀)²)` below `σ₀` (0 above): `wᵢ = 1/(σᵢ² + μᵢ²)`;
+/// - the Cartesian demand along `uᵢ` faded by `(σᵢ/σ₀)²` below `σ₀` (singularity slowdown in
+///   that direction only; the regular directions keep the full demand);
+/// - the reach limit: the target's pull along `uᵢ` (error, target velocity and acceleration)
+///   is scaled by `βᵢ = min(1, Rᵢ/|uᵢᵀe|)`, `Rᵢ = σᵢ·δ·min(1, σᵢ/σ_r)²` with `δ = reach_angle`,
+///   `σ_r = reach_sigma`: an error that would take more joint motion along that direction than
+///   the linearised law can plan counts as out of reach there, so the demand stays bounded
+///   however far the target is (the arm comes to rest at the boundary); and once any direction
+///   is out of reach the whole pull is shortened towards `reach_error` (direction kept).
+///
+/// Away from singularities and with reachable errors all `wᵢ = 1/σᵢ²`, `βᵢ = 1`: exactly
+/// `(JJᵀ)⁻¹`, solved by Cholesky (the eigen-decomposition only runs on the weak path).
+fn solve_rows<const M: usize>(
+    j: &SMatrix<f64, 6, MAX_DOF>,
+    rhs: &TaskRhs,
+    params: &LawParams,
+    warm: &mut Option<Vector6<f64>>,
+) -> Result<(SMatrix<f64, 6, 3>, f64, f64), LawError> {
+    // JJᵀ as one static product: the buffer's columns beyond n are zero.
+    let jm = j.fixed_rows::<M>(0);
+    let a: SMatrix<f64, M, M> = jm * jm.transpose();
+    if !a.iter().all(|v| v.is_finite()) {
+        return Err(LawError::Singular);
+    }
+    let widen2 = |y: SMatrix<f64, M, 3>| {
+        let mut o = SMatrix::<f64, 6, 3>::zeros();
+        o.fixed_rows_mut::<M>(0).copy_from(&y);
+        o
+    };
+    let s0 = params.sigma_threshold;
+    let delta = params.reach_angle;
+    // σ_min² = smallest eigenvalue of JJᵀ by inverse iteration, warm-started from the last call
+    // (one step when warm, four from scratch). An exactly singular JJᵀ (no Cholesky factor)
+    // takes the spectral path.
+    if let Some(chol) = Cholesky::new(a) {
+        let (mut x, iterations) = match warm {
+            Some(w) if w.iter().all(|v| v.is_finite()) && w.fixed_rows::<M>(0).norm() > 1e-6 => {
+                (SVector::<f64, M>::from_fn(|r, _| w[r]), 1)
+            }
+            _ => (SVector::<f64, M>::from_element(1.0), 4),
+        };
+        x.normalize_mut();
+        let mut eig = f64::INFINITY;
+        for _ in 0..iterations {
+            let y = chol.solve(&x);
+            let norm = y.norm();
+            if !norm.is_finite() || norm <= 0.0 {
+                eig = 0.0;
+                break;
+            }
+            // Rayleigh quotient of JJᵀ at y: yᵀ(JJᵀ)y / yᵀy = yᵀx / yᵀy.
+            eig = x.dot(&y) / y.dot(&y);
+            x = y / norm;
+        }
+        let mut w = Vector6::zeros();
+        w.fixed_rows_mut::<M>(0).copy_from(&x);
+        *warm = Some(w);
+        let sigma_est = eig.max(0.0).sqrt();
+        let regular = !(s0 > 0.0 && sigma_est < s0 * FAST_PATH_MARGIN);
+        // Every direction within reach (βᵢ = 1 ⟺ |uᵢᵀe|/σᵢ ≤ δ·min(1, σᵢ/σ_r)²) if the whole
+        // joint motion the error asks for, eᵀ(JJᵀ)⁻¹e = Σ (uᵢᵀe/σᵢ)², is within the bound of
+        // the weakest direction (σ_est, an upper estimate of σ_min, taken with the margin).
+        if regular {
+            // One 4-column solve for the reach test's `(JJᵀ)⁻¹e` and the three right-hand
+            // sides (column by column the same arithmetic as four separate solves).
+            let b = SMatrix::<f64, M, 4>::from_fn(|r, c| match c {
+                0 => rhs.error[r],
+                1 => rhs.drift[r],
+                2 => rhs.commanded[r],
+                _ => rhs.damp[r],
+            });
+            let y = chol.solve(&b);
+            let reachable = !rhs.attenuate || {
+                let dq2 = SVector::<f64, M>::from_fn(|r, _| rhs.error[r]).dot(&y.column(0));
+                let bound = delta
+                    * (sigma_est / (params.reach_sigma * FAST_PATH_MARGIN))
+                        .min(1.0)
+                        .powi(2);
+                dq2.is_finite() && dq2 <= bound * bound
+            };
+            if reachable {
+                let mut o = SMatrix::<f64, 6, 3>::zeros();
+                o.fixed_rows_mut::<M>(0).copy_from(&y.fixed_columns::<3>(1));
+                return Ok((o, sigma_est, 0.0));
+            }
+        }
+    }
+    // Spectral path.
+    let (values, vectors) = symmetric_eigen::<M>(&a);
+    let sigma_of = |i: usize| values[i].max(0.0).sqrt();
+    let reach_ratio = |i: usize, error: &Vector6<f64>| {
+        let ce = vectors.column(i).dot(&error.fixed_rows::<M>(0)).abs();
+        let sigma = sigma_of(i);
+        let reach = sigma * delta * (sigma / params.reach_sigma).min(1.0).powi(2);
+        if ce > reach {
+            reach / ce
+        } else {
+            1.0
+        }
+    };
+    // Out of reach: ρ = min βᵢ < 1 (over the mostly positional directions). The position rows of the pull are then scaled by g so that
+    // the position error they regulate has length max(ρ·|e_p|, E₀) (at most |e_p|): the
+    // direction towards the target is kept (the regular directions still bring the tool to the
+    // boundary point nearest the target) while the stiffness that a far target's error adds
+    // through the curvature of the workspace stays that of an error of E₀. (The orientation
+    // rows are bounded by π and keep their pull, so the trade between position and
+    // orientation at the boundary does not drift as the target goes further.)
+    let ep_norm = rhs.error.fixed_rows::<3>(0).norm();
+    let g = if rhs.attenuate && ep_norm > 0.0 {
+        // only directions that are mostly positional decide: an orientation axis lost (a wrist
+        // singularity) must not weaken the pull of a reachable position
+        let rho = (0..M)
+            .filter(|&i| vectors.column(i).fixed_rows::<3>(0).norm_squared() >= 0.5)
+            .fold(1.0f64, |r, i| r.min(reach_ratio(i, &rhs.error)));
+        (rho.max(params.reach_error / ep_norm)).min(1.0)
+    } else {
+        1.0
+    };
+    let (mut pull, mut error) = (rhs.pull, rhs.error);
+    for r in 0..3 {
+        pull[r] *= g;
+        error[r] *= g;
+    }
+    let mut y = SMatrix::<f64, M, 3>::zeros();
+    let mut sigma_min = f64::INFINITY;
+    let mut mu_at_min = 0.0;
+    let mut min_col = 0;
+    for i in 0..M {
+        let u = vectors.column(i);
+        let lam = values[i].max(0.0);
+        let sigma = sigma_of(i);
+        let weak = s0 > 0.0 && sigma < s0;
+        let mu2 = if weak {
+            let r = sigma / s0;
+            params.max_damping * params.max_damping * (1.0 - r * r)
+        } else {
+            0.0
+        };
+        let den = lam + mu2;
+        // exactly singular and undamped (σ₀ = 0): the direction is dropped (pseudo-inverse)
+        let w = if den > 1e-300 { 1.0 / den } else { 0.0 };
+        let mut cd = u.dot(&rhs.drift.fixed_rows::<M>(0));
+        let mut damp_part = 0.0;
+        let task = if rhs.attenuate {
+            let slow = if params.singularity_slowdown && weak {
+                (sigma / s0).powi(2)
+            } else {
+                1.0
+            };
+            let beta = reach_ratio(i, &error);
+            // A direction out of reach is given up: its curvature compensation (−J̇q̇, which
+            // near the boundary asks 1/σ of joint acceleration to keep the tool on a line it
+            // cannot hold) goes with its pull; the tool-velocity damping stays.
+            cd *= beta;
+            let cp = u.dot(&pull.fixed_rows::<M>(0));
+            let cv = u.dot(&rhs.damp.fixed_rows::<M>(0));
+            damp_part = cv;
+            slow * beta * cp + cv
+        } else {
+            u.dot(&rhs.commanded.fixed_rows::<M>(0))
+        };
+        for r in 0..M {
+            y[(r, 0)] += u[r] * w * cd;
+            y[(r, 1)] += u[r] * w * task;
+            y[(r, 2)] += u[r] * w * damp_part;
+        }
+        if sigma < sigma_min {
+            sigma_min = sigma;
+            mu_at_min = mu2.sqrt();
+            min_col = i;
+        }
+    }
+    let mut wv = Vector6::zeros();
+    wv.fixed_rows_mut::<M>(0)
+        .copy_from(&vectors.column(min_col));
+    *warm = Some(wv);
+    if !y.iter().all(|v| v.is_finite()) {
+        return Err(LawError::Singular);
+    }
+    Ok((widen2(y), sigma_min, mu_at_min))
+}
+
+/// Eigen-decomposition of a symmetric `M × M` matrix by cyclic Jacobi rotations (stack only,
+/// deterministic): eigenvalues and the orthonormal eigenvectors as columns.
+pub(super) fn symmetric_eigen<const M: usize>(
+    a: &SMatrix<f64, M, M>,
+) -> (SVector<f64, M>, SMatrix<f64, M, M>) {
+    let mut a = *a;
+    let mut v = SMatrix::<f64, M, M>::identity();
+    let scale = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    if scale > 0.0 {
+        for _sweep in 0..50 {
+            let mut off = 0.0;
+            for p in 0..M {
+                for q in (p + 1)..M {
+                    off += a[(p, q)] * a[(p, q)];
+                }
+            }
+            if off.sqrt() <= 1e-18 * scale {
+                break;
+            }
+            for p in 0..M {
+                for q in p + 1..M {
+                    let apq = a[(p, q)];
+                    if apq.abs() <= 1e-300 {
+                        continue;
+                    }
+                    let theta = (a[(q, q)] - a[(p, p)]) / (2.0 * apq);
+                    let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                    let c = 1.0 / (t * t + 1.0).sqrt();
+                    let s = t * c;
+                    for k in 0..M {
+                        let (akp, akq) = (a[(k, p)], a[(k, q)]);
+                        a[(k, p)] = c * akp - s * akq;
+                        a[(k, q)] = s * akp + c * akq;
+                    }
+                    for k in 0..M {
+                        let (apk, aqk) = (a[(p, k)], a[(q, k)]);
+                        a[(p, k)] = c * apk - s * aqk;
+                        a[(q, k)] = s * apk + c * aqk;
+                    }
+                    for k in 0..M {
+                        let (vkp, vkq) = (v[(k, p)], v[(k, q)]);
+                        v[(k, p)] = c * vkp - s * vkq;
+                        v[(k, q)] = s * vkp + c * vkq;
+                    }
+                }
+            }
+        }
+    }
+    (SVector::<f64, M>::from_fn(|i, _| a[(i, i)]), v)
+}

@@ -1,0 +1,192 @@
+//! Tests of the law: closed forms, the per-direction solve, the posture and the wrist.
+
+use super::solve::symmetric_eigen;
+use super::*;
+
+#[test]
+fn jacobi_eigen_decomposes_a_symmetric_matrix() {
+    let b =
+        SMatrix::<f64, 6, 6>::from_fn(|r, c| ((r * 7 + c * 3) % 5) as f64 - 1.7 + 0.1 * r as f64);
+    let a = b * b.transpose();
+    let (values, v) = symmetric_eigen::<6>(&a);
+    let back = v * SMatrix::<f64, 6, 6>::from_diagonal(&values) * v.transpose();
+    assert!(
+        (back - a).amax() < 1e-10 * a.amax(),
+        "{}",
+        (back - a).amax()
+    );
+    assert!((v.transpose() * v - SMatrix::<f64, 6, 6>::identity()).amax() < 1e-12);
+}
+
+/// An exactly singular J (one zero singular value): the regular directions get the full
+/// demand, the singular one none.
+#[test]
+fn only_the_singular_direction_is_attenuated() {
+    let mut j = SMatrix::<f64, 6, MAX_DOF>::zeros();
+    for k in 0..5 {
+        j[(k, k)] = 1.0;
+    }
+    let b = Vector6::new(0.1, -0.2, 0.3, 0.05, -0.1, 0.2);
+    let rhs = TaskRhs {
+        drift: Vector6::zeros(),
+        commanded: b,
+        pull: b,
+        damp: Vector6::zeros(),
+        error: b * 0.01,
+        attenuate: true,
+    };
+    let (y, sigma_min, damping) =
+        solve_task(&j, 6, &rhs, &LawParams::default(), &mut None).unwrap();
+    assert_eq!(sigma_min, 0.0);
+    assert!((damping - 0.05).abs() < 1e-12);
+    for r in 0..5 {
+        assert!((y[(r, 1)] - b[r]).abs() < 1e-12, "row {r}: {}", y[(r, 1)]);
+    }
+    assert!(y[(5, 1)].abs() < 1e-12);
+}
+
+/// The KR 30-3 (six joints) on a position task (three spare joints), at rest at `q` with
+/// the target at the tool of a fixed `q0`: `q̈` for a posture objective and |J·q̈| on the
+/// task rows.
+fn eval(posture: Posture, state: &mut LawState, q: &[f64; 6]) -> ([f64; MAX_DOF], f64) {
+    let model = Model::preset("kr30-3").unwrap();
+    let mut data = Data::new(&model);
+    let q0 = [0.3, -1.2, 1.5, 0.4, 0.9, -0.5];
+    crate::forward_kinematics(&model, &mut data, &q0).unwrap();
+    let target = TargetState::at_rest(data.world_from_tool().translation.vector);
+    let params = LawParams {
+        nullspace: Nullspace {
+            posture,
+            ..Nullspace::default()
+        },
+        ..LawParams::default()
+    };
+    let input = LawInput {
+        q,
+        qd: &[0.0; 6],
+        target: &target,
+        lambda: 12.0,
+    };
+    let out = evaluate(&params, &model, &mut data, state, &input).unwrap();
+    // J·q̈ on the task rows: the posture term must not disturb the task.
+    let (j, _) = data.jacobian_buf();
+    let qdd = SVector::<f64, MAX_DOF>::from_column_slice(&out.qdd);
+    let task = (j * qdd).fixed_rows::<3>(0).norm();
+    (out.qdd, task)
+}
+
+#[test]
+fn hold_latches_the_first_posture_and_centre_aims_at_the_middle() {
+    let q0 = [0.3, -1.2, 1.5, 0.4, 0.9, -0.5];
+    let norm = |v: &[f64; MAX_DOF]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    // Hold: at the start posture with the task met, nothing moves; the posture is latched.
+    let mut st = LawState::default();
+    let (qdd, _) = eval(Posture::Hold, &mut st, &q0);
+    assert!(norm(&qdd) < 1e-12, "{qdd:?}");
+    assert_eq!(&st.posture().unwrap()[..6], &q0);
+    // Off: nothing either.
+    let (qdd, _) = eval(Posture::Off, &mut LawState::default(), &q0);
+    assert!(norm(&qdd) < 1e-12, "{qdd:?}");
+    // Centre: the joints away from the middle of their ranges move, in the null space only.
+    let (qdd, task) = eval(Posture::Centre, &mut LawState::default(), &q0);
+    assert!(norm(&qdd) > 0.1 && task < 1e-9, "{qdd:?} {task}");
+    // A posture set elsewhere (wrist A4 0.2 rad further) pulls A4 back, in the null space.
+    let mut st = LawState::default();
+    let mut p = q0;
+    p[3] += 0.2;
+    st.set_posture(&p);
+    let (qdd, task) = eval(Posture::Hold, &mut st, &q0);
+    assert!(qdd[3] > 0.0 && task < 1e-9, "{qdd:?} {task}");
+    // Weights: a zero weight frees a joint from the posture.
+    let model = Model::preset("kr30-3").unwrap();
+    let mut data = Data::new(&model);
+    crate::forward_kinematics(&model, &mut data, &q0).unwrap();
+    let target = TargetState::at_rest(data.world_from_tool().translation.vector);
+    let mut weights = [1.0; MAX_DOF];
+    weights[3] = 0.0;
+    let params = LawParams {
+        nullspace: Nullspace {
+            posture: Posture::Hold,
+            weights,
+            ..Nullspace::default()
+        },
+        ..LawParams::default()
+    };
+    let mut st = LawState::default();
+    st.set_posture(&p);
+    let input = LawInput {
+        q: &q0,
+        qd: &[0.0; 6],
+        target: &target,
+        lambda: 12.0,
+    };
+    let out = evaluate(&params, &model, &mut data, &mut st, &input).unwrap();
+    assert!(norm(&out.qdd) < 1e-12, "{:?}", out.qdd);
+}
+
+/// Wrist first, against its closed form: on a moving target, at a regular configuration
+/// with the joints moving, the tool's acceleration `J·q̈` is that of the plain solve and the
+/// wrist's is exactly the posture's, `k_p·(q*_w − q_w) − k_d·q̇_w`.
+#[test]
+fn wrist_first_gives_the_wrist_its_posture_and_leaves_the_task() {
+    let model = Model::preset("kr30-3").unwrap();
+    let mut data = Data::new(&model);
+    let q = [0.3, -1.2, 1.5, 0.4, 0.9, -0.5];
+    let qd = [0.2, -0.1, 0.3, 0.5, -0.4, 0.6];
+    let held = [0.0, 0.0, 0.0, 0.5, 0.7, -0.2];
+    let target = TargetState {
+        position: Vector3::new(1.1, 0.3, 1.2),
+        velocity: Vector3::new(0.0, -0.3, 0.1),
+        acceleration: Vector3::new(0.2, 0.0, -0.1),
+        ..TargetState::at_rest(Vector3::zeros())
+    };
+    let input = LawInput {
+        q: &q,
+        qd: &qd,
+        target: &target,
+        lambda: 12.0,
+    };
+    let mut run = |wrist_first: bool| {
+        let params = LawParams {
+            nullspace: Nullspace {
+                wrist_first,
+                ..Nullspace::default()
+            },
+            ..LawParams::default()
+        };
+        let mut st = LawState::default();
+        st.set_posture(&held);
+        let out = evaluate(&params, &model, &mut data, &mut st, &input).unwrap();
+        let (j, _) = data.jacobian_buf();
+        let qdd = SVector::<f64, MAX_DOF>::from_column_slice(&out.qdd);
+        (out, (j * qdd).fixed_rows::<3>(0).into_owned())
+    };
+    let (on, tool_on) = run(true);
+    let (off, tool_off) = run(false);
+    assert_eq!(on.damping, 0.0);
+    assert!(
+        (tool_on - tool_off).norm() < 1e-9 * tool_off.norm(),
+        "{tool_on} {tool_off}"
+    );
+    let ns = Nullspace::default();
+    for i in 3..6 {
+        let posture = ns.gain * (held[i] - q[i]) - ns.damping * qd[i];
+        assert!(
+            (on.qdd[i] - posture).abs() < 1e-9,
+            "joint {i}: {} {posture}",
+            on.qdd[i]
+        );
+    }
+    // A4 and A5 move the tool point (the flange is off the wrist centre): the plain solve
+    // uses them; A6 turns about the tool axis, in the null space either way.
+    for i in 3..5 {
+        assert!(
+            (off.qdd[i] - on.qdd[i]).abs() > 1e-3,
+            "joint {i}: the plain solve differs"
+        );
+    }
+    // The parts stay consistent: drift + task = q̈.
+    for i in 0..6 {
+        assert!((on.qdd_drift[i] + on.qdd_task[i] - on.qdd[i]).abs() < 1e-12);
+    }
+}
