@@ -58,7 +58,7 @@ pub struct RsiSimArgs {
     #[arg(long, default_value_t = 0.55)]
     zeta: f64,
     /// Interpolation cycle [ms] (4: KR C4, 12: KR C2); the IPOC step.
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u64).range(1..=1000))]
     cycle_ms: u64,
     /// Cycles between a reply and the setpoint using it (1: applied at the next cycle).
     #[arg(long, default_value_t = 1)]
@@ -79,7 +79,7 @@ pub struct RsiSimArgs {
     )]
     actual_offset_deg: String,
     /// Late replies after which RSI stops (the ETHERNET object's Timeout).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u32).range(1..))]
     max_late: u32,
     /// Send no ASPos (AIPos, Delay and IPOC only), as the public Ethernet configurations that
     /// never send the setpoint; the server then latches the first AIPos.
@@ -106,7 +106,7 @@ pub struct RsiSimArgs {
     trace: Option<PathBuf>,
     /// Run the cycle at real-time priority (Linux SCHED_FIFO 1..=99, memory locked); a
     /// failure is a warning.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = super::rt_priority)]
     rt_priority: Option<i32>,
     /// Run the cycle only on this CPU (Linux); see `pursuit rt-check` for choosing one.
     #[arg(long, value_name = "N")]
@@ -118,7 +118,13 @@ pub struct RsiSimArgs {
     #[arg(long)]
     lockstep: bool,
     /// With --lockstep: a reply not in by then is missing [ms].
-    #[arg(long, default_value_t = 2000, value_name = "MS", requires = "lockstep")]
+    #[arg(
+        long,
+        default_value_t = 2000,
+        value_name = "MS",
+        requires = "lockstep",
+        value_parser = clap::value_parser!(u64).range(1..=60_000)
+    )]
     reply_timeout_ms: u64,
     /// With --lockstep: send each cycle as soon as the previous reply is in, not on the
     /// --cycle-ms schedule (the IPOC still steps by the cycle).
@@ -178,20 +184,8 @@ fn sim_config(a: &RsiSimArgs) -> Result<SimConfig> {
             }
         }
     }
-    if a.cycle_ms == 0 || a.cycle_ms > 1000 {
-        bail!("--cycle-ms: must be in 1..=1000, got {}", a.cycle_ms);
-    }
     if a.delay_cycles > MAX_PIPELINE_DELAY {
         bail!("--delay-cycles: at most {MAX_PIPELINE_DELAY}");
-    }
-    if a.max_late == 0 {
-        bail!("--max-late: must be positive");
-    }
-    if a.reply_timeout_ms == 0 || a.reply_timeout_ms > 60_000 {
-        bail!(
-            "--reply-timeout-ms: must be in 1..=60000, got {}",
-            a.reply_timeout_ms
-        );
     }
     if let Some(d) = a.duration {
         if !(d > 0.0 && d.is_finite()) {

@@ -15,7 +15,7 @@ use super::{pin_to_cpu, realtime, write_json};
 #[derive(Args)]
 pub struct RtCheckArgs {
     /// The cycle to keep, ms (4: KR C4 RSI, 12: KR C2).
-    #[arg(long, default_value_t = 4.0)]
+    #[arg(long, default_value_t = 4.0, value_parser = super::positive_f64)]
     cycle_ms: f64,
     /// Measuring time, s: half wake-ups, half spinning.
     #[arg(long, default_value_t = 20.0)]
@@ -24,11 +24,11 @@ pub struct RtCheckArgs {
     #[arg(long, value_name = "N")]
     cpu: Option<usize>,
     /// SCHED_FIFO priority (as `pursuit rsi --rt-priority`); a failure is a warning.
-    #[arg(long, value_name = "N", default_value_t = 10)]
+    #[arg(long, value_name = "N", default_value_t = 10, value_parser = super::rt_priority)]
     rt_priority: i32,
     /// Time one reply takes from the datagram to the send, µs (for the expected late replies;
     /// `pursuit rsi` prints its p50).
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = super::non_negative_f64)]
     reply_us: f64,
     /// Write the figures as JSON here.
     #[arg(long, value_name = "FILE")]
@@ -36,17 +36,8 @@ pub struct RtCheckArgs {
 }
 
 pub fn run(a: RtCheckArgs) -> Result<ExitCode> {
-    if !(a.cycle_ms > 0.0 && a.cycle_ms.is_finite()) {
-        bail!("--cycle-ms: must be positive, got {}", a.cycle_ms);
-    }
     if !(a.duration > 0.0 && a.duration.is_finite() && a.duration <= 86_400.0) {
         bail!("--duration: must be in (0, 86400] s, got {}", a.duration);
-    }
-    if !(a.reply_us >= 0.0 && a.reply_us.is_finite()) {
-        bail!("--reply-us: must be >= 0, got {}", a.reply_us);
-    }
-    if !(1..=99).contains(&a.rt_priority) {
-        bail!("--rt-priority: must be in 1..=99, got {}", a.rt_priority);
     }
     if let Some(dir) = a.json.as_ref().and_then(|p| p.parent()) {
         if !dir.as_os_str().is_empty() && !dir.is_dir() {

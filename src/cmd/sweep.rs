@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use pursuit_sim::plot_sweep::{write_sweep_chart, SweepChart};
@@ -18,7 +18,7 @@ pub struct SweepArgs {
     #[arg(long, default_value = "out/sweep")]
     out: PathBuf,
     /// Worker threads (default: all cores). The table does not depend on it.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     threads: Option<usize>,
     /// No progress bar.
     #[arg(long)]
@@ -26,9 +26,6 @@ pub struct SweepArgs {
 }
 
 pub fn run(a: SweepArgs) -> Result<ExitCode> {
-    if a.threads == Some(0) {
-        bail!("--threads: must be at least 1");
-    }
     let spec = SweepSpec::from_file(&a.sweep)?;
     let plan = spec.plan()?;
     let scenarios = plan.load()?;

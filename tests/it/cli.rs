@@ -269,3 +269,39 @@ fn urdf_limit_without_velocity_and_xacro_are_explained() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Argument errors found by clap (type, range, unknown or missing arguments) are one line with
+/// exit 2 like every other bad input; the range checks are clap value parsers.
+#[test]
+fn argument_errors_from_clap_are_one_line() {
+    assert_bad_input(
+        &["rsi-sim", "--max-late", "0"],
+        "invalid value '0' for '--max-late <MAX_LATE>': 0 is not in 1..",
+    );
+    assert_bad_input(
+        &["rsi-sim", "--reply-timeout-ms", "70000", "--lockstep"],
+        "'--reply-timeout-ms <MS>': 70000 is not in 1..=60000",
+    );
+    assert_bad_input(
+        &["sweep", "x.toml", "--threads", "0"],
+        "'--threads <N>': 0 is not in 1..",
+    );
+    assert_bad_input(
+        &["rt-check", "--reply-us", "nan"],
+        "'--reply-us <REPLY_US>': must be >= 0 and finite, got NaN",
+    );
+    assert_bad_input(
+        &["live", "--listen", "127.0.0.1:0", "--rt-priority", "100"],
+        "'--rt-priority <1-99>': must be in 1..=99, got 100",
+    );
+    assert_bad_input(&["rsi-sim", "--cycle-ms", "x"], "invalid value 'x'");
+    assert_bad_input(
+        &["run"],
+        "the following required arguments were not provided: <SCENARIO>",
+    );
+    assert_bad_input(
+        &["paper", "--outt", "x"],
+        "unexpected argument '--outt' found tip: a similar argument exists: '--out'",
+    );
+    assert_bad_input(&["bogus"], "unrecognized subcommand 'bogus'");
+}

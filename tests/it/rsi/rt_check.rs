@@ -48,7 +48,7 @@ fn short_check_writes_its_figures() {
 fn bad_arguments_are_one_line_errors() {
     assert_bad_input(
         &["rt-check", "--cycle-ms", "0"],
-        "--cycle-ms: must be positive",
+        "invalid value '0' for '--cycle-ms <CYCLE_MS>': must be positive and finite, got 0",
     );
     assert_bad_input(&["rt-check", "--duration=-1"], "--duration: must be in");
     assert_bad_input(&["rt-check", "--cpu", "9999"], "--cpu 9999: no such CPU");
@@ -58,6 +58,6 @@ fn bad_arguments_are_one_line_errors() {
     );
     assert_bad_input(
         &["rt-check", "--rt-priority", "0"],
-        "--rt-priority: must be in 1..=99",
+        "invalid value '0' for '--rt-priority <N>': must be in 1..=99, got 0",
     );
 }

@@ -369,7 +369,7 @@ fn bad_rsi_arguments_give_one_line_and_exit_2() {
     );
     assert_bad_input(
         &["rsi-sim", "--connect", "127.0.0.1:1", "--cycle-ms", "0"],
-        "--cycle-ms: must be in 1..=1000",
+        "invalid value '0' for '--cycle-ms <CYCLE_MS>': 0 is not in 1..=1000",
     );
     assert_bad_input(&["rsi-sim", "--connect", "nowhere"], "--connect nowhere");
     assert_bad_input(
