@@ -1,6 +1,6 @@
 //! The measured-target mode (issue 6): the estimator-fed controller against the known-law run,
 //! the pursuit law against the baseline servo on the same measurements, dropouts and target
-//! loss, the allocation-free tracker tick, scenario errors, and `pursuit live`.
+//! loss, the allocation-free tracker tick and scenario errors (`pursuit live`: `live_mode.rs`).
 
 use pursuit_sim::scenario::{LoadOptions, Scenario};
 use pursuit_sim::sim::{run, Sample, Summary, TraceSink};
@@ -10,11 +10,11 @@ use crate::common::data;
 
 /// Every trace row: t, |e|, program q̈, actual q̇.
 #[derive(Default)]
-struct Rec {
-    t: Vec<f64>,
-    e: Vec<f64>,
-    qdd: Vec<[f64; 3]>,
-    qd: Vec<[f64; 3]>,
+pub(crate) struct Rec {
+    pub(crate) t: Vec<f64>,
+    pub(crate) e: Vec<f64>,
+    pub(crate) qdd: Vec<[f64; 3]>,
+    pub(crate) qd: Vec<[f64; 3]>,
 }
 
 impl TraceSink for Rec {
@@ -29,7 +29,7 @@ impl TraceSink for Rec {
 
 /// The paper's robot and law, a 4 ms controller with servo drives; `extra` adds or overrides
 /// sections (`[measurement]`, `[estimator]`, controller keys via `controller_extra`).
-fn paper_measured(controller_extra: &str, extra: &str, duration: f64) -> String {
+pub(crate) fn paper_measured(controller_extra: &str, extra: &str, duration: f64) -> String {
     format!(
         r#"
 [robot]
@@ -59,7 +59,7 @@ rms_from = 2.0
     )
 }
 
-fn load(text: &str) -> Scenario {
+pub(crate) fn load(text: &str) -> Scenario {
     Scenario::from_str(
         text,
         "test.toml",
@@ -69,7 +69,7 @@ fn load(text: &str) -> Scenario {
     .unwrap_or_else(|e| panic!("{e}"))
 }
 
-fn simulate(text: &str) -> (Summary, Rec) {
+pub(crate) fn simulate(text: &str) -> (Summary, Rec) {
     let sc = load(text);
     let mut rec = Rec::default();
     let s = run(&sc, &mut rec).unwrap();
@@ -77,7 +77,7 @@ fn simulate(text: &str) -> (Summary, Rec) {
     (s, rec)
 }
 
-const CAMERA: &str = r#"
+pub(crate) const CAMERA: &str = r#"
 [measurement]
 rate = 30.0
 latency = 0.05
@@ -385,243 +385,6 @@ fn measured_scenario_errors_name_file_line_and_key() {
             needle,
         );
     }
-}
-
-/// `pursuit live`'s per-tick core on a simulated clock, fed the sender's measurements through
-/// the wire format (written as `live-send` writes them, parsed and stamped as the receiver
-/// does, every 25th line garbage), against the offline simulation of the same data: the same
-/// law (shifted to the loop's clock), the same seeded noise draws per sample, the same drives
-/// and initial state. The simulated clock makes the run the same whatever the machine's load;
-/// the UDP path itself is covered by `live_cli_runs_counts_malformed_lines_and_stops_on_ctrl_c`.
-#[test]
-fn live_matches_the_offline_simulation_of_the_same_data() {
-    use pursuit_sim::live::{parse_line, stamp_line, write_line, ClockMode, LiveConfig, LiveCore};
-    use pursuit_sim::measurement::{MeasurementParams, MeasurementStream};
-    use pursuit_sim::scenario::TargetSource;
-
-    let (duration, noise, seed) = (3.0, 0.001, 7u64);
-    let q0 = load(&paper_measured("", "", 1.0)).q0;
-    let initial = format!("[initial]\nq = {q0:?}\n");
-    let with_initial =
-        |text: String| text.replace("[initial]\noffset = [0.0, 0.0, 0.8]\n", &initial);
-    let meas = |start: f64| {
-        format!("[measurement]\nrate = 30.0\nlatency = 0.0\nnoise_pos = {noise}\nseed = {seed}\norientation = false\nstart = {start}\n")
-    };
-    let sc = load(&with_initial(paper_measured("", &meas(0.0), duration)));
-    let TargetSource::Law(law) = &sc.target;
-    let mut stream = MeasurementStream::new(MeasurementParams {
-        rate: 30.0,
-        latency: 0.0,
-        noise_pos: noise,
-        orientation: false,
-        seed,
-        ..MeasurementParams::default()
-    })
-    .unwrap();
-    let mut cfg = LiveConfig::from_scenario(&sc);
-    cfg.robot_sim = true;
-    cfg.duration = Some(duration);
-    // The sender starts `d` after the loop (its τ = 0 is the loop's t = d); both clocks are
-    // UNIX time, as on a real cell.
-    let (epoch_unix, d, every) = (1.7e9, 0.1037, 25u64);
-    let sender_epoch = epoch_unix + d;
-    let send_until = duration - 0.2;
-    let mut core = LiveCore::new(&cfg).unwrap();
-    let (mut lines, mut garbage, mut malformed, mut sent) = (0u64, 0u64, 0u64, 0u64);
-    let mut buf = Vec::with_capacity(256);
-    let mut records = Vec::new();
-    loop {
-        let t = core.next_t();
-        let tau = t - d;
-        if (0.0..=send_until).contains(&tau) {
-            while let Some(m) = stream.poll(tau, &|t| law.sample(t)) {
-                lines += 1;
-                buf.clear();
-                if lines % every == 0 {
-                    buf.extend_from_slice(b"{\"t\": oops, \"p\": [1, 2]}\n");
-                    garbage += 1;
-                } else {
-                    write_line(&mut buf, &m, Some(sender_epoch));
-                    sent += 1;
-                }
-                let line = buf.trim_ascii();
-                match parse_line(line)
-                    .and_then(|l| stamp_line(l, t, epoch_unix, ClockMode::Unix, 0.05))
-                {
-                    Ok(m) => core.measurement(&m),
-                    Err(_) => malformed += 1,
-                }
-            }
-        }
-        if t >= duration - 0.6 {
-            // Ctrl-C shortly before the end of the data.
-            core.request_stop();
-        }
-        let tick = core.tick();
-        records.push((tick.t, core.tool_position(&tick)));
-        if tick.done {
-            break;
-        }
-        assert!(records.len() < 10_000, "the run does not end");
-    }
-    assert_eq!(malformed, garbage);
-    assert!(garbage >= 2);
-    assert_eq!(core.counters().accepted, sent);
-    assert!(core.at_rest() && core.stop_reason() == Some("requested"));
-
-    // The samples replaced by garbage are missing offline too (the noise draws per sample do
-    // not depend on drops).
-    let bursts: Vec<String> = (1..=lines)
-        .filter(|line| line % every == 0)
-        .map(|line| {
-            format!(
-                "{{ start = {}, duration = 0.001 }}",
-                d + (line - 1) as f64 / 30.0 - 0.0005
-            )
-        })
-        .collect();
-    let offline_meas = format!("{}dropouts = [{}]\n", meas(d), bursts.join(", "));
-    let shifted = paper_measured("", &offline_meas, duration)
-        .replace("0.5*t)", &format!("0.5*(t - {d}))"))
-        .replace("-0.3*t", &format!("-0.3*(t - {d})"));
-    let (_, offline) = simulate(&with_initial(shifted));
-    let truth = |t: f64| law.sample(t - d).position;
-    let (t0, t1) = (d + 1.0, duration - 0.65);
-    let (mut sq_live, mut sq_sim, mut worst, mut count) = (0.0, 0.0, 0.0f64, 0);
-    for (k, (t, tool)) in records.iter().enumerate() {
-        if *t < t0 || *t > t1 {
-            continue;
-        }
-        assert!((offline.t[k] - t).abs() < 1e-9);
-        let e_live = (truth(*t) - tool).norm();
-        let e_sim = offline.e[k];
-        sq_live += e_live * e_live;
-        sq_sim += e_sim * e_sim;
-        worst = worst.max((e_live - e_sim).abs());
-        count += 1;
-    }
-    let (rms_live, rms_sim) = (
-        (sq_live / count as f64).sqrt(),
-        (sq_sim / count as f64).sqrt(),
-    );
-    eprintln!(
-        "live vs offline over [{t0:.2}, {t1:.2}] s: rms {:.4} vs {:.4} mm, max |Δe| {:.2e} mm",
-        rms_live * 1e3,
-        rms_sim * 1e3,
-        worst * 1e3
-    );
-    assert!(count > 300);
-    // The wire format rounds t to 1 µs and the position to 1 nm.
-    assert!((rms_live - rms_sim).abs() < 1e-6, "{rms_live} vs {rms_sim}");
-    assert!(worst < 1e-5, "{worst}");
-}
-
-/// The binaries: `pursuit live` against `pursuit live-send`, stopped by Ctrl-C (SIGINT).
-#[cfg(unix)]
-#[test]
-fn live_cli_runs_counts_malformed_lines_and_stops_on_ctrl_c() {
-    use std::process::{Command, Stdio};
-    let dir = std::env::temp_dir().join(format!("pursuit-live-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let stats = dir.join("stats.json");
-    let port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let addr = format!("127.0.0.1:{port}");
-    let mut live = Command::new(crate::common::bin())
-        .args([
-            "live",
-            "--robot",
-            "kr30-3-transport",
-            "--listen",
-            &addr,
-            "--robot-sim",
-        ])
-        .args(["--stats-json", stats.to_str().unwrap()])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Send once it listens (its first line says so), not after a guessed delay.
-    let mut live_err = std::io::BufReader::new(live.stderr.take().unwrap());
-    let mut first = String::new();
-    std::io::BufRead::read_line(&mut live_err, &mut first).unwrap();
-    assert!(first.contains("live: listening on"), "{first}");
-    let rest = std::thread::spawn(move || {
-        let mut s = first;
-        let _ = std::io::Read::read_to_string(&mut live_err, &mut s);
-        s
-    });
-    let send = crate::cli::pursuit(&[
-        "live-send",
-        "--to",
-        &addr,
-        "--duration",
-        "1.0",
-        "--garbage-every",
-        "10",
-    ]);
-    assert!(
-        send.status.success(),
-        "{}",
-        String::from_utf8_lossy(&send.stderr)
-    );
-    let killed = Command::new("kill")
-        .args(["-INT", &live.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let out = live.wait_with_output().unwrap();
-    let err = rest.join().unwrap();
-    assert!(out.status.success(), "{err}");
-    assert!(err.contains("malformed line #1"), "{err}");
-    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
-    // Every line the sender sent arrived (loopback); the counts add up.
-    let sent_err = String::from_utf8_lossy(&send.stderr);
-    let sent: u64 = sent_err
-        .split("live-send: ")
-        .nth(1)
-        .and_then(|r| r.split(" lines").next())
-        .and_then(|x| x.trim().parse().ok())
-        .unwrap_or_else(|| panic!("no line count in {sent_err:?}"));
-    let u = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} in {s}"));
-    let lines_in = u("lines");
-    assert_eq!(lines_in, sent, "{s}");
-    assert_eq!(u("malformed"), lines_in / 10, "{s}");
-    assert_eq!(u("queue_overflow"), 0, "{s}");
-    let well_formed = lines_in - u("malformed");
-    let used = u("measurements_used");
-    assert!(used > 0, "{s}");
-    assert!(
-        used + u("rejected_measurements") + u("stale_measurements") <= well_formed,
-        "{s}"
-    );
-    assert_eq!(s["stop_reason"], "requested");
-    assert_eq!(s["ended_at_rest"], true);
-    for key in ["missed_ticks", "period_jitter", "compute", "lateness"] {
-        assert!(s["timing"].get(key).is_some(), "{key}: {s}");
-    }
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let lines: Vec<serde_json::Value> = stdout
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-    assert!(lines.len() > 200);
-    assert_eq!(lines[0]["q"].as_array().unwrap().len(), 3);
-    assert!(lines.iter().any(|l| l["phase"] == "tracking"));
-    assert_eq!(lines.last().unwrap()["phase"], "stopped");
-    let qd = lines.last().unwrap()["qd"].as_array().unwrap();
-    assert!(qd.iter().all(|v| v.as_f64().unwrap() == 0.0));
-    assert_bad_input(
-        &["live", "--listen", "127.0.0.1:0"],
-        "give --robot or --scenario",
-    );
-    assert_bad_input(
-        &["live", "--robot", "kr30-3", "--listen", "nowhere"],
-        "--listen 'nowhere': not an address",
-    );
 }
 
 /// Conveyor source (examples/scenarios/conveyor_belt.toml): one camera pose at the trigger, then

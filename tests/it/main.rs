@@ -10,6 +10,7 @@ mod estimation;
 mod golden;
 mod identify;
 mod kinematics;
+mod live_mode;
 mod pose;
 mod replay;
 mod rsi;
