@@ -17,36 +17,7 @@
 use crate::control::drive::{DriveParams, DriveState};
 use crate::model::MAX_DOF;
 
-/// One classical RK4 step of `ẋ = f(x, τ)` on the first `len` entries of `x`, from `τ` over `h`,
-/// with `k1 = f(x, τ)` already evaluated by the caller (it usually needs it for other things).
-/// A failing derivative stops the step (the state is left unchanged).
-///
-/// `x ← x + h/6·(k1 + 2k2 + 2k3 + k4)`, the stages at `x + h/2·k1`, `x + h/2·k2`, `x + h·k3`.
-pub fn rk4<const L: usize, E>(
-    x: &mut [f64; L],
-    len: usize,
-    tau: f64,
-    h: f64,
-    k1: &[f64; L],
-    mut f: impl FnMut(&[f64; L], f64, &mut [f64; L]) -> Result<(), E>,
-) -> Result<(), E> {
-    let len = len.min(L);
-    let stage = |k: &[f64; L], a: f64| {
-        let mut o = *x;
-        for i in 0..len {
-            o[i] += a * k[i];
-        }
-        o
-    };
-    let (mut k2, mut k3, mut k4) = ([0.0; L], [0.0; L], [0.0; L]);
-    f(&stage(k1, 0.5 * h), tau + 0.5 * h, &mut k2)?;
-    f(&stage(&k2, 0.5 * h), tau + 0.5 * h, &mut k3)?;
-    f(&stage(&k3, h), tau + h, &mut k4)?;
-    for i in 0..len {
-        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-    }
-    Ok(())
-}
+pub use crate::math::rk4;
 
 /// The program over one period, as the drives see it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -202,6 +173,10 @@ impl Plant for DrivePlant {
         }
     }
 }
+
+/// Largest controller delay `[ticks]` the simulator's delay line holds (and the bound a
+/// scenario's `[controller] delay` is checked against when it loads).
+pub const MAX_DELAY_TICKS: usize = 15;
 
 /// Values delayed by a whole number of ticks (at most `CAP − 2`): a fixed ring buffer, filled
 /// with the initial value, pushed once a tick. [`DelayLine::get`] returns the value pushed

@@ -139,7 +139,7 @@ impl DriveParams {
     }
 
     /// Advance the servo drives by `dt` with the setpoint `u(τ)`, `τ ∈ [0, dt]` from the start
-    /// of the step, by one RK4 step ([`crate::plant::rk4`]; the setpoint is evaluated at the
+    /// of the step, by one RK4 step ([`crate::math::rk4`]; the setpoint is evaluated at the
     /// stages' times). The ideal drive has no state of its own: unchanged (see [`Self::step`]).
     pub fn step_with(
         &self,
@@ -167,7 +167,7 @@ impl DriveParams {
         };
         let mut k1 = [0.0; 2 * MAX_DOF];
         let Ok(()) = f(&x, 0.0, &mut k1);
-        let Ok(()) = crate::plant::rk4(&mut x, 2 * n, 0.0, dt, &k1, f);
+        let Ok(()) = crate::math::rk4(&mut x, 2 * n, 0.0, dt, &k1, f);
         state.y[..n].copy_from_slice(&x[..n]);
         state.yd[..n].copy_from_slice(&x[n..2 * n]);
     }

@@ -196,14 +196,14 @@ fn timing(cx: &Ctx, c: &ControllerSection, sim: &SimSection) -> Result<(), Scena
             }
         }
     }
-    if c.delay > crate::sim::MAX_DELAY_TICKS {
+    if c.delay > pursuit_core::plant::MAX_DELAY_TICKS {
         return Err(cx.at(
             "controller.delay",
             format!(
                 "[controller] delay: {} ticks, at most {} (the simulator's and the RSI server's \
                  delay line)",
                 c.delay,
-                crate::sim::MAX_DELAY_TICKS
+                pursuit_core::plant::MAX_DELAY_TICKS
             ),
         ));
     }

@@ -32,7 +32,7 @@ mod metrics;
 
 /// Largest controller delay `[ticks]`: the length of the simulator's delay line (and the
 /// bound a scenario's `[controller] delay` is checked against when it loads).
-pub const MAX_DELAY_TICKS: usize = 15;
+pub use pursuit_core::plant::MAX_DELAY_TICKS;
 
 /// One trace row.
 #[derive(Debug, Clone, Copy)]
