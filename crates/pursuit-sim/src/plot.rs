@@ -53,6 +53,39 @@ pub enum PlotError {
     },
 }
 
+/// A figure that draws itself on any plotters backend: [`write_svg_png`] writes it once as SVG
+/// and once as PNG (the one place the project's plots are written).
+pub(crate) trait Figure {
+    /// Draw on `root` (the whole canvas).
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<(), String>
+    where
+        DB::ErrorType: 'static;
+}
+
+/// Write `figure` as the SVG `svg` and the PNG `png`, both `size` pixels.
+pub(crate) fn write_svg_png(
+    svg: &Path,
+    png: &Path,
+    size: (u32, u32),
+    figure: &impl Figure,
+) -> Result<(), PlotError> {
+    ensure_font();
+    let err = |p: &Path, message: String| PlotError::Draw {
+        path: p.display().to_string(),
+        message,
+    };
+    figure
+        .draw_on(SVGBackend::new(svg, size).into_drawing_area())
+        .map_err(|m| err(svg, m))?;
+    figure
+        .draw_on(BitMapBackend::new(png, size).into_drawing_area())
+        .map_err(|m| err(png, m))?;
+    Ok(())
+}
+
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     chart: &LineChart,
@@ -155,46 +188,38 @@ pub fn write_two_panel(
     top: &LineChart,
     bottom: &LineChart,
 ) -> Result<(), PlotError> {
-    ensure_font();
-    let svg = stem.with_extension("svg");
-    let png = stem.with_extension("png");
-    let err = |p: &Path, message: String| PlotError::Draw {
-        path: p.display().to_string(),
-        message,
-    };
-    draw_two(
-        SVGBackend::new(&svg, (900, 900)).into_drawing_area(),
-        title,
-        top,
-        bottom,
-    )
-    .map_err(|m| err(&svg, m))?;
-    draw_two(
-        BitMapBackend::new(&png, (900, 900)).into_drawing_area(),
-        title,
-        top,
-        bottom,
-    )
-    .map_err(|m| err(&png, m))?;
-    Ok(())
+    struct TwoPanel<'a>(&'a str, &'a LineChart<'a>, &'a LineChart<'a>);
+    impl Figure for TwoPanel<'_> {
+        fn draw_on<DB: DrawingBackend>(
+            &self,
+            root: DrawingArea<DB, plotters::coord::Shift>,
+        ) -> Result<(), String>
+        where
+            DB::ErrorType: 'static,
+        {
+            draw_two(root, self.0, self.1, self.2)
+        }
+    }
+    let (svg, png) = (stem.with_extension("svg"), stem.with_extension("png"));
+    write_svg_png(&svg, &png, (900, 900), &TwoPanel(title, top, bottom))
 }
 
 /// Write `chart` as `stem.svg` and `stem.png` (900×500).
 pub fn write_line_chart(stem: &Path, chart: &LineChart) -> Result<(), PlotError> {
-    ensure_font();
-    let svg = stem.with_extension("svg");
-    let png = stem.with_extension("png");
-    let err = |p: &Path, message: String| PlotError::Draw {
-        path: p.display().to_string(),
-        message,
-    };
-    draw(SVGBackend::new(&svg, (900, 500)).into_drawing_area(), chart).map_err(|m| err(&svg, m))?;
-    draw(
-        BitMapBackend::new(&png, (900, 500)).into_drawing_area(),
-        chart,
-    )
-    .map_err(|m| err(&png, m))?;
-    Ok(())
+    let (svg, png) = (stem.with_extension("svg"), stem.with_extension("png"));
+    write_svg_png(&svg, &png, (900, 500), chart)
+}
+
+impl Figure for LineChart<'_> {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        draw(root, self)
+    }
 }
 
 #[cfg(test)]

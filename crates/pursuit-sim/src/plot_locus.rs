@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
 
-use crate::plot::{ensure_font, PlotError};
+use crate::plot::{write_svg_png, Figure, PlotError};
 
 /// One pole of the locus.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -375,20 +375,24 @@ where
 
 /// Write `chart` as `STEM.svg` and `STEM.png` (900×700; the extensions are appended to `stem`).
 pub fn write_root_locus(stem: &Path, chart: &RootLocusChart) -> Result<(), PlotError> {
-    ensure_font();
     let with = |ext: &str| {
         let mut s = stem.as_os_str().to_owned();
         s.push(ext);
         PathBuf::from(s)
     };
-    let (svg, png) = (with(".svg"), with(".png"));
-    let err = |p: &Path, message: String| PlotError::Draw {
-        path: p.display().to_string(),
-        message,
-    };
-    draw(SVGBackend::new(&svg, SIZE).into_drawing_area(), chart).map_err(|m| err(&svg, m))?;
-    draw(BitMapBackend::new(&png, SIZE).into_drawing_area(), chart).map_err(|m| err(&png, m))?;
-    Ok(())
+    write_svg_png(&with(".svg"), &with(".png"), SIZE, chart)
+}
+
+impl Figure for RootLocusChart<'_> {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        draw(root, self)
+    }
 }
 
 #[cfg(test)]

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::plot::{ensure_font, PlotError};
+use crate::plot::{write_svg_png, Figure, PlotError};
 
 /// What to draw: the axes' names and numeric values per run, the metric per run.
 pub struct SweepChart<'a> {
@@ -188,18 +188,18 @@ where
 
 /// Write the chart as `stem.svg` and `stem.png` (900×600).
 pub fn write_sweep_chart(stem: &Path, chart: &SweepChart) -> Result<(), PlotError> {
-    ensure_font();
-    let svg = stem.with_extension("svg");
-    let png = stem.with_extension("png");
-    let err = |p: &Path, message: String| PlotError::Draw {
-        path: p.display().to_string(),
-        message,
-    };
-    draw(SVGBackend::new(&svg, (900, 600)).into_drawing_area(), chart).map_err(|m| err(&svg, m))?;
-    draw(
-        BitMapBackend::new(&png, (900, 600)).into_drawing_area(),
-        chart,
-    )
-    .map_err(|m| err(&png, m))?;
-    Ok(())
+    let (svg, png) = (stem.with_extension("svg"), stem.with_extension("png"));
+    write_svg_png(&svg, &png, (900, 600), chart)
+}
+
+impl Figure for SweepChart<'_> {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        draw(root, self)
+    }
 }
