@@ -1,0 +1,275 @@
+//! The per-class runs: one scenario per law, the estimator's and the reference filter's own
+//! error.
+
+use std::path::PathBuf;
+
+use nalgebra::Vector3;
+use pursuit_core::control::servo_ff::DEFAULT_SERVO_GAIN;
+use pursuit_core::estimator::{Estimator, EstimatorParams, FilterParams, KalmanParams};
+use pursuit_core::target::TargetState;
+use rayon::prelude::*;
+
+use super::{
+    class_law, ClassResult, EvalOptions, EvalReport, Lambda, LawSpec, MotionClass, RunFigures,
+    PERIOD, RMS_FROM,
+};
+use crate::measurement::MeasurementStream;
+use crate::scenario::{LoadOptions, Scenario, TargetSource};
+use crate::sim::{run, Sample, TraceSink};
+use crate::target_law::TargetLaw;
+
+/// The law of one run: its `[controller]` lines (the λ line included).
+fn law_lines(law: &LawSpec) -> String {
+    let servo = format!("xi = 0.8\n{}", lambda_line(&Lambda::Fixed(8.0)));
+    match law {
+        LawSpec::Pursuit(p) => format!(
+            "xi = {:?}\n{}{}",
+            p.xi,
+            lambda_line(&p.lambda),
+            if p.program {
+                "\nfeedback = \"program\""
+            } else {
+                ""
+            }
+        ),
+        LawSpec::ServoFf(k) => format!("{servo}\nlaw = \"servo-ff\"\nservo_gain = {k:?}"),
+        LawSpec::Baseline => format!("{servo}\nlaw = \"servo-baseline\""),
+    }
+}
+
+fn lambda_line(l: &Lambda) -> String {
+    match l {
+        Lambda::Fixed(v) => format!("lambda = {{ mode = \"fixed\", value = {v:?} }}"),
+        Lambda::Adaptive => {
+            "lambda = { mode = \"adaptive\", min = 3.0, max = 21.0, rate = 80.0, initial = 12.0 }"
+                .into()
+        }
+    }
+}
+
+fn scenario_text(p0: Vector3<f64>, controller_extra: &str, o: &EvalOptions) -> String {
+    let (seed, duration) = (o.seed, o.duration);
+    let limits = match &o.accel_limits {
+        Some(a) => format!(
+            "[limits]\naccel = [{}]\n",
+            a.iter()
+                .map(|v| format!("{v:?}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        None => String::new(),
+    };
+    format!(
+        r#"
+[robot]
+preset = "kr30-3-transport"
+[target]
+position = ["{:?}", "{:?}", "{:?}"]
+[measurement]
+rate = 25.0
+latency = 0.06
+noise_pos = 0.001
+orientation = false
+seed = {seed}
+[estimator]
+kind = "kalman"
+[initial]
+offset = [0.0, 0.0, 0.8]
+[controller]
+period = {PERIOD}
+delay = 0
+hold = "acceleration"
+{controller_extra}
+[drive]
+model = "servo2"
+T = 0.018
+zeta = 0.55
+[sim]
+duration = {duration}
+step = 0.0004
+trace_every = {PERIOD}
+rms_from = {RMS_FROM}
+{limits}"#,
+        p0.x, p0.y, p0.z
+    )
+}
+
+struct Discard;
+
+impl TraceSink for Discard {
+    fn sample(&mut self, _: &Sample) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+fn load(text: &str, law: &TargetLaw) -> Result<Scenario, String> {
+    let opts = LoadOptions {
+        base_dir: PathBuf::from("."),
+    };
+    let mut sc = Scenario::from_str(text, "eval.toml", "eval", &opts).map_err(|e| e.to_string())?;
+    sc.target = TargetSource::Law(law.clone());
+    Ok(sc)
+}
+
+/// One run of `law` on `law_target`'s class.
+pub(super) fn run_law(
+    p0: Vector3<f64>,
+    spec: &LawSpec,
+    o: &EvalOptions,
+    target: &TargetLaw,
+) -> Result<RunFigures, String> {
+    let sc = load(&scenario_text(p0, &law_lines(spec), o), target)?;
+    let s = run(&sc, &mut Discard).map_err(|e| e.to_string())?;
+    let tool = if s.diverged {
+        f64::INFINITY
+    } else {
+        s.rms_error_after_settle_m.unwrap_or(f64::INFINITY)
+    };
+    let f = |v: Option<f64>| v.unwrap_or(f64::NAN);
+    Ok(RunFigures {
+        tool_mm: tool * 1e3,
+        program_accel_rms: f(s.program_accel_rms_max_rad_s2),
+        actual_accel_rms: f(s.actual_accel_rms_max_rad_s2),
+        actual_accel_peak: f(s.actual_accel_peak_max_rad_s2),
+        program_jerk_rms: f(s.program_jerk_rms_max_rad_s3),
+        actual_jerk_rms: f(s.actual_jerk_rms_max_rad_s3),
+        time_at_limit_s: s.time_at_limit_s,
+        rejected: s.rejected_measurements,
+        used: s.measurements_used,
+    })
+}
+
+/// The RMS error [m] from 2 s of an estimator fed the scenario's measurement stream, at the
+/// controller ticks (what the law sees).
+fn estimator_rms(sc: &Scenario, params: EstimatorParams, law: &TargetLaw) -> Result<f64, String> {
+    let mp = sc
+        .measured
+        .as_ref()
+        .and_then(|m| m.measurement.clone())
+        .ok_or("no [measurement]")?;
+    let mut stream = MeasurementStream::new(mp).map_err(|e| e.to_string())?;
+    let mut est = Estimator::new(params).map_err(|e| e.to_string())?;
+    let truth = |t: f64| -> TargetState { law.sample(t) };
+    let (mut sum, mut n) = (0.0, 0usize);
+    let ticks = (sc.duration / PERIOD).round() as usize;
+    for k in 0..=ticks {
+        let t = k as f64 * PERIOD;
+        while let Some(m) = stream.poll(t, &truth) {
+            est.update(&m);
+        }
+        if t >= RMS_FROM {
+            let e = est.estimate(t);
+            sum += (e.target.position - law.sample(t).position).norm_squared();
+            n += 1;
+        }
+    }
+    Ok(if n == 0 {
+        f64::NAN
+    } else {
+        (sum / n as f64).sqrt()
+    })
+}
+
+fn eval_class(class: MotionClass, o: &EvalOptions) -> Result<ClassResult, String> {
+    let law = class_law(class, o.seed, o.duration)?;
+    let p0 = law.sample(0.0).position;
+    let mut gains = vec![DEFAULT_SERVO_GAIN];
+    gains.extend(
+        o.servo_gains
+            .iter()
+            .copied()
+            .filter(|&k| k != DEFAULT_SERVO_GAIN),
+    );
+    let mut laws = vec![
+        LawSpec::Pursuit(o.pursuit),
+        LawSpec::Baseline,
+        LawSpec::Pursuit(o.pursuit_program),
+    ];
+    laws.extend(gains.iter().map(|&k| LawSpec::ServoFf(k)));
+    let runs: Vec<RunFigures> = laws
+        .par_iter()
+        .map(|spec| run_law(p0, spec, o, &law))
+        .collect::<Result<_, _>>()?;
+    let sc = load(&scenario_text(p0, &law_lines(&laws[0]), o), &law)?;
+    let default = sc
+        .measured
+        .as_ref()
+        .map(|m| m.tracking.estimator)
+        .ok_or("no estimator")?;
+    let estimator = estimator_rms(&sc, default, &law)?;
+    let refs: Vec<f64> = o
+        .q_grid
+        .par_iter()
+        .map(|&q| {
+            let mut p = default;
+            p.filter = FilterParams::Kalman(KalmanParams {
+                q,
+                gate_chi2: f64::MAX,
+                adapt_max: 1.0,
+                ..match default.filter {
+                    FilterParams::Kalman(k) => k,
+                    _ => KalmanParams::default(),
+                }
+            });
+            p.reinit_after = u32::MAX;
+            estimator_rms(&sc, p, &law)
+        })
+        .collect::<Result<_, _>>()?;
+    let (ri, reference) =
+        refs.iter().copied().enumerate().fold(
+            (0, f64::INFINITY),
+            |b, (i, r)| if r < b.1 { (i, r) } else { b },
+        );
+    let (bi, _) = runs[3..]
+        .iter()
+        .enumerate()
+        .fold((0, f64::INFINITY), |b, (i, r)| {
+            if r.tool_mm < b.1 {
+                (i, r.tool_mm)
+            } else {
+                b
+            }
+        });
+    Ok(ClassResult {
+        class: class.name().into(),
+        pursuit: runs[0],
+        pursuit_program: runs[2],
+        servo_ff: runs[3],
+        servo_ff_best: runs[3 + bi],
+        servo_ff_best_k: gains[bi],
+        baseline: runs[1],
+        estimator_mm: estimator * 1e3,
+        reference_mm: reference * 1e3,
+        reference_q: o.q_grid.get(ri).copied().unwrap_or(f64::NAN),
+        pursuit_over_reference: runs[0].tool_mm / (reference * 1e3),
+    })
+}
+
+pub(super) fn check_duration(o: &EvalOptions) -> Result<(), String> {
+    if !(o.duration.is_finite() && o.duration > RMS_FROM + 0.5 && o.duration <= 600.0) {
+        return Err(format!(
+            "duration: must be in ({}, 600] s, got {}",
+            RMS_FROM + 0.5,
+            o.duration
+        ));
+    }
+    Ok(())
+}
+
+/// Run the evaluation on `classes` (runs in parallel on rayon; the result does not depend on
+/// the thread count).
+pub fn evaluate(classes: &[MotionClass], o: &EvalOptions) -> Result<EvalReport, String> {
+    check_duration(o)?;
+    let classes = classes
+        .par_iter()
+        .map(|&c| eval_class(c, o))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(EvalReport {
+        seed: o.seed,
+        duration_s: o.duration,
+        accel_limits_rad_s2: o.accel_limits.clone(),
+        pursuit: o.pursuit,
+        pursuit_program: o.pursuit_program,
+        classes,
+    })
+}
