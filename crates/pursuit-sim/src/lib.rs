@@ -25,6 +25,7 @@
 
 // Index loops over joints and matrix rows read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
+pub mod error_stats;
 pub mod eval_estimation;
 pub mod identify;
 pub mod latency;

@@ -14,7 +14,7 @@ impl RsiServer<'_> {
             self.stop_cause = None;
             self.stop_at = None;
             self.stopped_at = None;
-            self.tracking = Tracking::new(self.tracking.threshold);
+            self.tracking = Tracking::new(self.tracking.errors.threshold());
         }
         self.ipoc0 = ipoc;
         self.prev_q = q;

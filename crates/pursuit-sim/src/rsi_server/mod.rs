@@ -35,6 +35,7 @@ use pursuit_core::rsi::{
 use pursuit_core::{forward_kinematics, Data, Model, MAX_DOF};
 use serde::Serialize;
 
+use crate::error_stats::ErrorStats;
 use crate::latency::LatencyHistogram;
 use crate::measured::{MeasuredRun, Truth};
 use crate::scenario::{Hold, Mode, Scenario, TargetSource, Velocity};
@@ -108,53 +109,22 @@ enum Phase {
 /// Tracking error of the actual tool position against the scenario's target.
 #[derive(Debug, Clone, Copy)]
 struct Tracking {
-    threshold: f64,
+    /// Time of the last recorded error `[s]`.
     last_t: f64,
-    n: u64,
-    sumsq: f64,
-    max: f64,
-    last: f64,
-    last_above: Option<f64>,
-    settled_once: bool,
-    n_after: u64,
-    sumsq_after: f64,
-    max_after: f64,
+    errors: ErrorStats,
 }
 
 impl Tracking {
     fn new(threshold: f64) -> Tracking {
         Tracking {
-            threshold,
             last_t: f64::NAN,
-            n: 0,
-            sumsq: 0.0,
-            max: 0.0,
-            last: f64::NAN,
-            last_above: None,
-            settled_once: false,
-            n_after: 0,
-            sumsq_after: 0.0,
-            max_after: 0.0,
+            errors: ErrorStats::new(threshold),
         }
     }
 
     fn record(&mut self, t: f64, e: f64) {
         self.last_t = t;
-        self.n += 1;
-        self.sumsq += e * e;
-        self.max = self.max.max(e);
-        self.last = e;
-        if e >= self.threshold {
-            self.last_above = Some(t);
-            self.n_after = 0;
-            self.sumsq_after = 0.0;
-            self.max_after = 0.0;
-        } else {
-            self.settled_once = true;
-            self.n_after += 1;
-            self.sumsq_after += e * e;
-            self.max_after = self.max_after.max(e);
-        }
+        self.errors.record(t, e);
     }
 }
 
@@ -505,7 +475,8 @@ impl<'s> RsiServer<'s> {
     /// The tool's |e| against the true target at the last datagram `[m]`, if it was measured
     /// there (pursuing, a known truth).
     pub fn last_error_m(&self) -> Option<f64> {
-        (self.tracking.n > 0 && self.tracking.last_t == self.last_t).then_some(self.tracking.last)
+        (self.tracking.errors.count() > 0 && self.tracking.last_t == self.last_t)
+            .then_some(self.tracking.errors.last())
     }
 
     /// Time of the last well-formed datagram from the IPOC (in ms, or 1 per cycle) `[s]`.
@@ -527,9 +498,8 @@ impl<'s> RsiServer<'s> {
     /// The statistics so far.
     pub fn stats(&self) -> ServerStats {
         let s: &SessionStats = self.session.stats();
-        let tr = &self.tracking;
-        let settle_time_s =
-            (tr.settled_once && tr.last < tr.threshold).then(|| tr.last_above.unwrap_or(0.0));
+        let tr = &self.tracking.errors;
+        let settle_time_s = tr.settle_time();
         ServerStats {
             cycles: s.frames,
             datagrams: s.datagrams,
@@ -558,21 +528,15 @@ impl<'s> RsiServer<'s> {
             stop_cause: self.stop_cause,
             stop_at_s: self.stop_at,
             stopped_at_s: self.stopped_at,
-            tracked_cycles: tr.n,
-            error_rms_m: if tr.n > 0 {
-                (tr.sumsq / tr.n as f64).sqrt()
-            } else {
-                0.0
-            },
-            error_max_m: tr.max,
+            tracked_cycles: tr.count(),
+            error_rms_m: tr.rms().unwrap_or(0.0),
+            error_max_m: tr.max(),
             measurements_used: self.measured.as_ref().map(|m| m.report().counters.accepted),
             measurements_rejected: self.measured.as_ref().map(|m| m.report().counters.rejected),
-            error_final_m: if tr.n > 0 { tr.last } else { 0.0 },
+            error_final_m: if tr.count() > 0 { tr.last() } else { 0.0 },
             settle_time_s,
-            error_max_after_settle_m: settle_time_s.map(|_| tr.max_after),
-            error_rms_after_settle_m: settle_time_s
-                .filter(|_| tr.n_after > 0)
-                .map(|_| (tr.sumsq_after / tr.n_after as f64).sqrt()),
+            error_max_after_settle_m: settle_time_s.map(|_| tr.max_after_settle()),
+            error_rms_after_settle_m: settle_time_s.and(tr.rms_after_settle()),
         }
     }
 }

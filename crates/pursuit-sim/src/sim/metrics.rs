@@ -8,6 +8,7 @@ use pursuit_core::control::limits::JointLimits;
 use pursuit_core::{kinematics, Data, Model, TargetState, MAX_DOF};
 
 use super::{Sample, SimError, Summary, TraceSink};
+use crate::error_stats::ErrorStats;
 use crate::measured::{MeasuredReport, Truth};
 use crate::scenario::Scenario;
 
@@ -199,17 +200,12 @@ pub(super) fn observation(data: &Data, target: &TargetState, pose: bool) -> Obse
 
 /// Running metrics.
 struct Metrics {
-    threshold: f64,
-    last_above: Option<f64>,
-    settled_once: bool,
-    max_after: f64,
-    sum_sq_after: f64,
-    n_after: u64,
+    /// |e| of the tool against the true target.
+    errors: ErrorStats,
     rms_from: Option<f64>,
     sum_sq_from: f64,
     n_from: u64,
     final_speed: f64,
-    final_error: f64,
     phi_prev: Option<f64>,
     next_phi_sample: f64,
     phi_rise: f64,
@@ -227,17 +223,11 @@ struct Metrics {
 impl Metrics {
     fn new(threshold: f64, rms_from: Option<f64>) -> Metrics {
         Metrics {
-            threshold,
-            last_above: None,
-            settled_once: false,
-            max_after: 0.0,
-            sum_sq_after: 0.0,
-            n_after: 0,
+            errors: ErrorStats::new(threshold),
             rms_from,
             sum_sq_from: 0.0,
             n_from: 0,
             final_speed: f64::NAN,
-            final_error: f64::NAN,
             phi_prev: None,
             next_phi_sample: 0.0,
             phi_rise: 0.0,
@@ -272,23 +262,12 @@ impl Metrics {
         lambda: f64,
         sigma: f64,
     ) {
-        if obs.e_norm >= self.threshold {
-            self.last_above = Some(t);
-            self.max_after = 0.0;
-            self.sum_sq_after = 0.0;
-            self.n_after = 0;
-        } else {
-            self.settled_once = true;
-            self.max_after = self.max_after.max(obs.e_norm);
-            self.sum_sq_after += obs.e_norm * obs.e_norm;
-            self.n_after += 1;
-        }
+        self.errors.record(t, obs.e_norm);
         if self.rms_from.is_some_and(|from| t + 1e-12 >= from) {
             self.sum_sq_from += obs.e_norm * obs.e_norm;
             self.n_from += 1;
         }
         self.final_speed = qd.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
-        self.final_error = obs.e_norm;
         self.e_rot = obs.e_rot;
         if t + 1e-12 >= self.next_phi_sample {
             if let Some(phi) = obs.phi {
@@ -499,20 +478,15 @@ impl<'a> Observer<'a> {
             ticks,
             measured,
         } = outcome;
-        let settle_time_s = if m.settled_once && m.final_error < m.threshold && diverged.is_none() {
-            Some(m.last_above.unwrap_or(0.0))
-        } else {
-            None
-        };
+        // A diverged run did not settle.
+        let settle_time_s = m.errors.settle_time().filter(|_| diverged.is_none());
         Summary {
             settle_time_s,
-            final_error_m: m.final_error,
-            max_error_after_settle_m: settle_time_s.map(|_| m.max_after),
+            final_error_m: m.errors.last(),
+            max_error_after_settle_m: settle_time_s.map(|_| m.errors.max_after_settle()),
             rms_error_after_settle_m: match (m.rms_from, settle_time_s) {
                 (Some(_), _) if m.n_from > 0 => Some((m.sum_sq_from / m.n_from as f64).sqrt()),
-                (None, Some(_)) if m.n_after > 0 => {
-                    Some((m.sum_sq_after / m.n_after as f64).sqrt())
-                }
+                (None, Some(_)) => m.errors.rms_after_settle(),
                 _ => None,
             },
             rejected_measurements: measured.counters.rejected,
