@@ -17,8 +17,8 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use pursuit_core::control::drive::DriveParams;
 use pursuit_core::rsi::{
-    DatagramBuf, LateCounting, ReplyOutcome, RobotControllerSim, SimConfig, SimStatus, StopReason,
-    MAX_PIPELINE_DELAY,
+    DatagramBuf, LateCounting, ReplyOutcome, RobotControllerSim, SimConfig, SimStatus,
+    SimStopReason, MAX_PIPELINE_DELAY,
 };
 use pursuit_core::{ChainSpec, Model};
 use pursuit_sim::latency::LatencyHistogram;
@@ -497,7 +497,7 @@ fn report(a: &RsiSimArgs, sim: &RobotControllerSim, f: &Figures) -> Result<ExitC
     let s = *sim.stats();
     let stopped = match sim.status() {
         SimStatus::Running => None,
-        SimStatus::Stopped(StopReason::LateReplies { count }) => Some(count),
+        SimStatus::Stopped(SimStopReason::LateReplies { count }) => Some(count),
     };
     eprintln!(
         "pursuit rsi-sim: {} cycles in {elapsed:.3} s, {} accepted, {} missing, {} late, {} \

@@ -548,11 +548,14 @@ impl<'c> LiveCore<'c> {
                     .all(|v| v.abs() < REST_SPEED))
     }
 
-    /// Why the robot is stopping or stopped (`"target_lost"`, `"requested"`), if it is.
+    /// Why the robot is stopping or stopped (`"target_lost"`, `"requested"`; the tracker
+    /// stops for no other reason), if it is.
     pub fn stop_reason(&self) -> Option<&'static str> {
         match self.ts.phase() {
             Phase::Stopping(r) | Phase::Stopped(r) => Some(match r {
                 StopReason::TargetLost => "target_lost",
+                StopReason::TargetEnded => "target_ended",
+                StopReason::ControllerFault => "controller_fault",
                 StopReason::Requested => "requested",
             }),
             _ => None,

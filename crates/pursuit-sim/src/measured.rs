@@ -291,10 +291,7 @@ impl<'m> MeasuredRun<'m> {
             target_lost_at: self.state.target_lost_at,
             stopped_at: self.state.stopped_at,
             blends: self.state.blends,
-            stopped: matches!(
-                self.state.phase(),
-                Phase::Stopped(StopReason::TargetLost | StopReason::Requested)
-            ),
+            stopped: matches!(self.state.phase(), Phase::Stopped(_)),
         }
     }
 }

@@ -140,13 +140,35 @@ impl TrackingParams {
     }
 }
 
-/// Why the robot is being stopped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Why the robot is being stopped: the one stop vocabulary of the tracker ([`Phase`]) and the
+/// RSI server (`pursuit_sim::rsi_server`, its `stop_cause`; serialized kebab-case). The
+/// tracker stops only for [`StopReason::TargetLost`] and [`StopReason::Requested`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum StopReason {
-    /// The estimator lost the target (no measurement for `timeout + hold`).
+    /// The target was lost: the estimator had no measurement for `timeout + hold`, or the
+    /// law gave a non-finite target.
     TargetLost,
+    /// Past the scenario's duration (RSI server).
+    TargetEnded,
+    /// The controller could not evaluate the law, or produced a non-finite command (RSI
+    /// server).
+    ControllerFault,
     /// Requested from outside (e.g. Ctrl-C).
     Requested,
+}
+
+impl StopReason {
+    /// Short text (`target lost`, `end of the scenario`, `controller fault`,
+    /// `stop requested`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StopReason::TargetLost => "target lost",
+            StopReason::TargetEnded => "end of the scenario",
+            StopReason::ControllerFault => "controller fault",
+            StopReason::Requested => "stop requested",
+        }
+    }
 }
 
 /// Supervisor phase.

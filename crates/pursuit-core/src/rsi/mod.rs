@@ -46,7 +46,7 @@ mod tests;
 pub use parse::{parse_rob, parse_sen, RobFrame, SenFrame, Values6, AXIS_ATTRS, POSE_ATTRS};
 pub use session::{Clamped, Incoming, RsiSession, SessionConfig, SessionStats, StartSource};
 pub use sim::{
-    LateCounting, ReplyOutcome, RobotControllerSim, SimConfig, SimStats, SimStatus, StopReason,
+    LateCounting, ReplyOutcome, RobotControllerSim, SimConfig, SimStats, SimStatus, SimStopReason,
     MAX_PIPELINE_DELAY,
 };
 pub use write::{write_reply, write_rob, DatagramBuf, Reply};

@@ -108,9 +108,10 @@ impl Default for SimConfig {
     }
 }
 
-/// Why the simulated controller stopped.
+/// Why the simulated robot controller stopped RSI (its own reason, not the pursuit's
+/// [`crate::control::tracking::StopReason`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum StopReason {
+pub enum SimStopReason {
     /// Too many late or missing replies (`count` reached `max_late`).
     LateReplies {
         /// The count that reached the limit.
@@ -124,7 +125,7 @@ pub enum SimStatus {
     /// RSI running.
     Running,
     /// RSI stopped; no more datagrams.
-    Stopped(StopReason),
+    Stopped(SimStopReason),
 }
 
 /// What became of one reply.
@@ -321,7 +322,7 @@ impl RobotControllerSim {
                     LateCounting::Total => self.stats.late_total,
                 };
                 if count >= u64::from(self.cfg.max_late) {
-                    self.status = SimStatus::Stopped(StopReason::LateReplies { count });
+                    self.status = SimStatus::Stopped(SimStopReason::LateReplies { count });
                     return self.status;
                 }
             }

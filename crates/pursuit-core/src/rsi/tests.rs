@@ -527,7 +527,7 @@ fn sim_stops_after_max_late_replies() {
         } else {
             assert_eq!(
                 st,
-                SimStatus::Stopped(StopReason::LateReplies { count: 100 })
+                SimStatus::Stopped(SimStopReason::LateReplies { count: 100 })
             );
         }
     }
@@ -544,7 +544,7 @@ fn sim_stops_after_max_late_replies() {
     sim.end_cycle();
     assert_eq!(
         sim.end_cycle(),
-        SimStatus::Stopped(StopReason::LateReplies { count: 3 })
+        SimStatus::Stopped(SimStopReason::LateReplies { count: 3 })
     );
     // Malformed reply is ignored.
     let mut sim = RobotControllerSim::new(SimConfig::default()).unwrap();

@@ -8,7 +8,7 @@ impl RsiServer<'_> {
     /// The first frame of an RSI run: start over from the commanded pose; the step `[s]`
     /// (`None`: cannot pursue).
     pub(super) fn start_run(&mut self, q: [f64; 6], ipoc: u64) -> Option<f64> {
-        if self.phase != Phase::Waiting {
+        if self.phase != ServerPhase::Waiting {
             // A new RSI run (the session re-latched): start over, statistics of the
             // tracking included; a stop asked for earlier still holds.
             self.stop_cause = None;
@@ -27,12 +27,12 @@ impl RsiServer<'_> {
         if let Some(m) = self.measured.as_mut() {
             if m.restart(&self.state).is_err() {
                 // Cannot happen for a validated setup; never pursue without an estimator.
-                self.phase = Phase::Holding;
-                self.stop_cause = Some(StopCause::ControllerFault);
+                self.phase = ServerPhase::Holding;
+                self.stop_cause = Some(StopReason::ControllerFault);
                 return None;
             }
         }
-        self.phase = Phase::Tracking;
+        self.phase = ServerPhase::Tracking;
         Some(self.period)
     }
 
@@ -56,7 +56,7 @@ impl RsiServer<'_> {
 
     /// The tool's error against the true target at `t`, while pursuing a known truth.
     pub(super) fn record_error(&mut self, t: f64, q: &[f64; 6]) {
-        if self.phase == Phase::Tracking && !self.external && t <= self.duration + 1e-9 {
+        if self.phase == ServerPhase::Tracking && !self.external && t <= self.duration + 1e-9 {
             let target = self.truth.at(t);
             if target.is_finite() && forward_kinematics(self.model, &mut self.obs, q).is_ok() {
                 let e = (target.position - self.obs.world_from_tool().translation.vector).norm();
@@ -72,7 +72,7 @@ impl RsiServer<'_> {
         let base = if self.external { self.now } else { t };
         let t_cmd = base + self.delay as f64 * self.period;
         if !self.external && t_cmd > self.duration + 1e-9 {
-            self.begin_stop(StopCause::TargetEnded, t);
+            self.begin_stop(StopReason::TargetEnded, t);
             return;
         }
         // The estimator's own loss handling (extrapolate, then a smooth stop) runs inside the
@@ -92,11 +92,11 @@ impl RsiServer<'_> {
         if fault {
             self.controller_faults += 1;
             self.state.program = before;
-            self.begin_stop(StopCause::ControllerFault, t);
+            self.begin_stop(StopReason::ControllerFault, t);
         } else if let Some(lost_at) = lost {
-            self.stop_cause.get_or_insert(StopCause::TargetLost);
+            self.stop_cause.get_or_insert(StopReason::TargetLost);
             self.stop_at.get_or_insert(lost_at);
-            self.phase = Phase::Holding;
+            self.phase = ServerPhase::Holding;
             self.stopped_at = Some(t);
         }
     }
@@ -106,9 +106,9 @@ impl RsiServer<'_> {
         let t_cmd = t + self.delay as f64 * self.period;
         let target = self.truth.at(t_cmd);
         if t_cmd > self.duration + 1e-9 {
-            self.begin_stop(StopCause::TargetEnded, t);
+            self.begin_stop(StopReason::TargetEnded, t);
         } else if !target.is_finite() {
-            self.begin_stop(StopCause::TargetLost, t);
+            self.begin_stop(StopReason::TargetLost, t);
         } else {
             let before = self.state.program;
             let out = self.ctrl.step(
@@ -123,7 +123,7 @@ impl RsiServer<'_> {
             if matches!(out.status, TickStatus::Fault(_)) {
                 self.controller_faults += 1;
                 self.state.program = before;
-                self.begin_stop(StopCause::ControllerFault, t);
+                self.begin_stop(StopReason::ControllerFault, t);
             }
         }
     }
@@ -148,23 +148,25 @@ impl RsiServer<'_> {
             Velocity::Program => qd = self.state.program.qd,
         }
         self.prev_q = q;
-        if self.stop_requested && self.phase == Phase::Tracking {
-            self.begin_stop(StopCause::Requested, t);
+        if self.stop_requested && self.phase == ServerPhase::Tracking {
+            self.begin_stop(StopReason::Requested, t);
         }
         self.record_error(t, &q);
         match self.phase {
-            Phase::Waiting | Phase::Holding => {}
-            Phase::Tracking if self.measured.is_some() => self.tick_measured(t, &q, &qd[..6], dt),
-            Phase::Tracking => self.tick_law(t, &q, &qd[..6], dt),
-            Phase::Stopping { .. } => {}
+            ServerPhase::Waiting | ServerPhase::Holding => {}
+            ServerPhase::Tracking if self.measured.is_some() => {
+                self.tick_measured(t, &q, &qd[..6], dt)
+            }
+            ServerPhase::Tracking => self.tick_law(t, &q, &qd[..6], dt),
+            ServerPhase::Stopping { .. } => {}
         }
-        if let Phase::Stopping { ramp } = self.phase {
+        if let ServerPhase::Stopping { ramp } = self.phase {
             self.ramp(&ramp, dt, t);
         }
         self.command(t);
     }
 
-    pub(super) fn begin_stop(&mut self, cause: StopCause, t: f64) {
+    pub(super) fn begin_stop(&mut self, cause: StopReason, t: f64) {
         if self.stop_cause.is_none() {
             self.stop_cause = Some(cause);
             self.stop_at = Some(t);
@@ -177,11 +179,11 @@ impl RsiServer<'_> {
         if v[..6].iter().any(|&x| x != 0.0) {
             let mut limit = [1.0; MAX_DOF];
             limit[..6].copy_from_slice(&self.stop_decel);
-            self.phase = Phase::Stopping {
+            self.phase = ServerPhase::Stopping {
                 ramp: StopRamp::plan(v, &limit, 6),
             };
         } else {
-            self.phase = Phase::Holding;
+            self.phase = ServerPhase::Holding;
             self.stopped_at = Some(t);
         }
     }
@@ -189,7 +191,7 @@ impl RsiServer<'_> {
     pub(super) fn ramp(&mut self, ramp: &StopRamp, dt: f64, t: f64) {
         ramp.step(&mut self.state.program, 6, dt);
         if StopRamp::done(&self.state.program, 6) {
-            self.phase = Phase::Holding;
+            self.phase = ServerPhase::Holding;
             self.stopped_at = Some(t);
         }
     }
@@ -220,10 +222,10 @@ impl RsiServer<'_> {
                 self.state.program.qd = [0.0; MAX_DOF];
                 self.controller_faults += 1;
                 if self.stop_cause.is_none() {
-                    self.stop_cause = Some(StopCause::ControllerFault);
+                    self.stop_cause = Some(StopReason::ControllerFault);
                     self.stop_at = Some(t);
                 }
-                self.phase = Phase::Holding;
+                self.phase = ServerPhase::Holding;
                 self.stopped_at.get_or_insert(t);
             }
         }

@@ -68,34 +68,15 @@ impl Default for ServerOptions {
     }
 }
 
-/// Why the server stopped pursuing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum StopCause {
-    /// The law gave a non-finite target.
-    TargetLost,
-    /// Past the scenario's duration.
-    TargetEnded,
-    /// The controller could not evaluate the law (or produced a non-finite command).
-    ControllerFault,
-    /// Asked to (Ctrl-C).
-    Requested,
-}
+/// Why the server stopped pursuing: the tracker's stop vocabulary (re-exported here).
+pub use pursuit_core::control::tracking::StopReason;
 
-impl StopCause {
-    /// Short text.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            StopCause::TargetLost => "target lost",
-            StopCause::TargetEnded => "end of the scenario",
-            StopCause::ControllerFault => "controller fault",
-            StopCause::Requested => "stop requested",
-        }
-    }
-}
-
+/// What the server is doing. Not the tracker's [`pursuit_core::control::tracking::Phase`]:
+/// the server's stop carries its velocity ramp, and after it the server holds the program
+/// position whatever the reason (kept in `stop_cause`), while the tracker's phases carry the
+/// reason and leave the ramp to the law.
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Phase {
+enum ServerPhase {
     /// No well-formed datagram yet.
     Waiting,
     /// Pursuing the target.
@@ -195,7 +176,7 @@ pub struct ServerStats {
     /// Time of the last datagram, `(IPOC − IPOC₀)/1000` `[s]`.
     pub last_t_s: f64,
     /// Why pursuit stopped, if it did.
-    pub stop_cause: Option<StopCause>,
+    pub stop_cause: Option<StopReason>,
     /// When the stop began `[s]`.
     pub stop_at_s: Option<f64>,
     /// When the program velocity reached zero `[s]`.
@@ -245,9 +226,9 @@ pub struct RsiServer<'s> {
     last_ipoc: u64,
     last_t: f64,
     prev_q: [f64; 6],
-    phase: Phase,
+    phase: ServerPhase,
     stop_requested: bool,
-    stop_cause: Option<StopCause>,
+    stop_cause: Option<StopReason>,
     stop_at: Option<f64>,
     stopped_at: Option<f64>,
     controller_faults: u64,
@@ -367,7 +348,7 @@ impl<'s> RsiServer<'s> {
             last_ipoc: 0,
             last_t: 0.0,
             prev_q: [0.0; 6],
-            phase: Phase::Waiting,
+            phase: ServerPhase::Waiting,
             stop_requested: false,
             stop_cause: None,
             stop_at: None,
@@ -443,11 +424,11 @@ impl<'s> RsiServer<'s> {
 
     /// The pursuit has stopped and the program stands still (or nothing has started).
     pub fn is_holding(&self) -> bool {
-        self.phase == Phase::Holding
+        self.phase == ServerPhase::Holding
     }
 
     /// Why the pursuit stopped, if it did.
-    pub fn stop_cause(&self) -> Option<StopCause> {
+    pub fn stop_cause(&self) -> Option<StopReason> {
         self.stop_cause
     }
 
@@ -465,10 +446,10 @@ impl<'s> RsiServer<'s> {
     /// `holding`.
     pub fn phase_name(&self) -> &'static str {
         match self.phase {
-            Phase::Waiting => "waiting",
-            Phase::Tracking => "tracking",
-            Phase::Stopping { .. } => "stopping",
-            Phase::Holding => "holding",
+            ServerPhase::Waiting => "waiting",
+            ServerPhase::Tracking => "tracking",
+            ServerPhase::Stopping { .. } => "stopping",
+            ServerPhase::Holding => "holding",
         }
     }
 

@@ -29,7 +29,7 @@ fn server_cycle_allocates_nothing() {
         }
     });
     assert_eq!(count, 0, "{count} allocations");
-    assert_eq!(server.stop_cause(), Some(StopCause::Requested));
+    assert_eq!(server.stop_cause(), Some(StopReason::Requested));
     assert_eq!(server.stats().malformed, 1000);
 }
 
@@ -270,7 +270,7 @@ fn target_loss_ramps_the_robot_to_rest_within_its_limits() {
     let mut sim = robot(start_deg(&scenario), 120.0);
     let trace = run(&mut server, &mut sim, 750, |_, _| {});
     let st = server.stats();
-    assert_eq!(st.stop_cause, Some(StopCause::TargetLost), "{st:?}");
+    assert_eq!(st.stop_cause, Some(StopReason::TargetLost), "{st:?}");
     let stop_at = st.stop_at_s.unwrap();
     assert!((stop_at - 1.496).abs() < 0.0051, "{stop_at}");
     let stopped_at = st.stopped_at_s.unwrap();

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use pursuit_core::control::drive::DriveParams;
 use pursuit_core::rsi::{DatagramBuf, ReplyOutcome, RobotControllerSim, SimConfig, SimStatus};
 use pursuit_core::{forward_kinematics, Data};
-use pursuit_sim::rsi_server::{RsiServer, ServerOptions, ServerStats, StopCause};
+use pursuit_sim::rsi_server::{RsiServer, ServerOptions, ServerStats, StopReason};
 use pursuit_sim::scenario::{LoadOptions, Scenario, TargetSource};
 use pursuit_sim::sim::{self, Sample, Summary, TraceSink};
 
