@@ -13,6 +13,8 @@ use pursuit_core::control::controller::{ControllerParams, PursuitController, Tic
 use pursuit_core::control::lambda::LambdaTuner;
 use pursuit_core::control::law::{prepare, LawInput, Task};
 use pursuit_core::{forward_kinematics, kinematics, Data, Model, TargetState};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
 use super::RobotArgs;
@@ -151,22 +153,9 @@ impl TickBench<'_> {
     }
 }
 
-/// SplitMix64: a tiny seeded generator for reproducible benchmark inputs.
-pub struct SplitMix(pub u64);
-
-impl SplitMix {
-    pub fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// Seeded random (q, q̇) within the joint limits (±π where unlimited), q̇ in ±1 rad/s.
 pub fn random_states(model: &Model, count: usize, seed: u64) -> Vec<(Vec<f64>, Vec<f64>)> {
-    let mut rng = SplitMix(seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
         .map(|_| {
             let q = model
@@ -176,11 +165,11 @@ pub fn random_states(model: &Model, count: usize, seed: u64) -> Vec<(Vec<f64>, V
                     let pi = std::f64::consts::PI;
                     let [lo, hi] = j.position_limits.unwrap_or([-pi, pi]);
                     let (lo, hi) = (lo.max(-pi), hi.min(pi));
-                    lo + (hi - lo) * rng.next_f64()
+                    lo + (hi - lo) * rng.random::<f64>()
                 })
                 .collect();
             let qd = (0..model.nq())
-                .map(|_| 2.0 * rng.next_f64() - 1.0)
+                .map(|_| 2.0 * rng.random::<f64>() - 1.0)
                 .collect();
             (q, qd)
         })
