@@ -15,7 +15,6 @@ use pursuit_core::control::law::{prepare, LawInput, Task};
 use pursuit_core::{forward_kinematics, kinematics, Data, Model, TargetState};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde_json::json;
 
 use super::RobotArgs;
 
@@ -153,6 +152,21 @@ impl TickBench<'_> {
     }
 }
 
+/// The report of `pursuit bench --json` (through `serde_json::Value`: keys sorted).
+#[derive(serde::Serialize)]
+struct BenchReport<'a> {
+    robot: &'a str,
+    nq: usize,
+    fk_j_jdot_ns: f64,
+    tick_ns: f64,
+    fk_j_jdot_solve_ns: Option<f64>,
+    tick_task: &'static str,
+    tick_limits: bool,
+    stages_cumulative_ns: std::collections::BTreeMap<&'static str, f64>,
+    stages_ns: std::collections::BTreeMap<&'static str, f64>,
+    calls: usize,
+}
+
 /// Seeded random (q, q̇) within the joint limits (±π where unlimited), q̇ in ±1 rad/s.
 pub fn random_states(model: &Model, count: usize, seed: u64) -> Vec<(Vec<f64>, Vec<f64>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -274,24 +288,23 @@ fn print_timings(
     if json_out {
         println!(
             "{}",
-            json!({
-                "robot": model.name,
-                "nq": model.nq(),
-                "fk_j_jdot_ns": fk_ns,
-                "tick_ns": tick_ns,
-                "fk_j_jdot_solve_ns": solve_ns,
-                "tick_task": if params.law.task == Task::Pose { "pose" } else { "position" },
-                "tick_limits": params.limits.is_some(),
-                "stages_cumulative_ns": stage_ns
-                    .iter()
-                    .map(|(s, ns)| (s.name().to_string(), json!(ns)))
-                    .collect::<serde_json::Map<_, _>>(),
-                "stages_ns": stages_delta
-                    .iter()
-                    .map(|(s, ns)| (s.to_string(), json!(ns)))
-                    .collect::<serde_json::Map<_, _>>(),
-                "calls": calls,
+            serde_json::to_value(BenchReport {
+                robot: &model.name,
+                nq: model.nq(),
+                fk_j_jdot_ns: *fk_ns,
+                tick_ns,
+                fk_j_jdot_solve_ns: *solve_ns,
+                tick_task: if params.law.task == Task::Pose {
+                    "pose"
+                } else {
+                    "position"
+                },
+                tick_limits: params.limits.is_some(),
+                stages_cumulative_ns: stage_ns.iter().map(|(s, ns)| (s.name(), *ns)).collect(),
+                stages_ns: stages_delta.into_iter().collect(),
+                calls,
             })
+            .expect("the bench report serializes")
         );
     } else {
         println!(

@@ -5,7 +5,6 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::Args;
 use pursuit_core::{kinematics, Data};
-use serde_json::json;
 
 use super::{parse_joint_values, RobotArgs};
 
@@ -30,6 +29,15 @@ fn rows(m: impl Fn(usize, usize) -> f64, nr: usize, nc: usize) -> Vec<Vec<f64>> 
         .collect()
 }
 
+/// The report of `pursuit kinematics --json` (matrices as lists of rows; through
+/// `serde_json::Value`: keys sorted).
+#[derive(serde::Serialize)]
+struct KinematicsReport {
+    pose: Vec<Vec<f64>>,
+    jacobian: Vec<Vec<f64>>,
+    jacobian_dot: Vec<Vec<f64>>,
+}
+
 pub fn run(a: KinematicsArgs) -> Result<ExitCode> {
     let model = a.robot.load()?;
     let q = parse_joint_values(&a.q, "--q", &model)?;
@@ -47,7 +55,11 @@ pub fn run(a: KinematicsArgs) -> Result<ExitCode> {
     if a.json {
         println!(
             "{}",
-            json!({ "pose": pose, "jacobian": j, "jacobian_dot": jd })
+            serde_json::to_value(KinematicsReport {
+                pose,
+                jacobian: j,
+                jacobian_dot: jd,
+            })?
         );
     } else {
         let print = |title: &str, m: &[Vec<f64>]| {

@@ -12,29 +12,61 @@ pub fn slowest(fits: &[JointFit]) -> Option<&JointFit> {
     })
 }
 
+/// One joint's fit in the JSON report.
+#[derive(serde::Serialize)]
+struct JointJson<'a> {
+    name: &'a str,
+    #[serde(rename = "T")]
+    t: f64,
+    zeta: f64,
+    delay_s: f64,
+    fit_rms: f64,
+}
+
+/// The `[drive]` the report recommends.
+#[derive(serde::Serialize)]
+struct DriveJson {
+    model: &'static str,
+    #[serde(rename = "T")]
+    t: f64,
+    zeta: f64,
+}
+
+/// The JSON report (serialized through `serde_json::Value`: keys sorted).
+#[derive(serde::Serialize)]
+struct IdentifyReport<'a> {
+    file: &'a str,
+    joints: Vec<JointJson<'a>>,
+    drive: Option<DriveJson>,
+    slowest_joint: Option<&'a str>,
+    delay_s: Option<f64>,
+}
+
 /// The JSON of `pursuit identify --json`.
 pub fn report_json(file: &str, fits: &[JointFit]) -> serde_json::Value {
-    use serde_json::json;
-    let joints: Vec<_> = fits
+    let joints = fits
         .iter()
-        .map(|f| {
-            json!({
-                "name": f.name,
-                "T": f.t,
-                "zeta": f.zeta,
-                "delay_s": f.delay_s,
-                "fit_rms": f.fit_rms,
-            })
+        .map(|f| JointJson {
+            name: &f.name,
+            t: f.t,
+            zeta: f.zeta,
+            delay_s: f.delay_s,
+            fit_rms: f.fit_rms,
         })
         .collect();
     let s = slowest(fits);
-    json!({
-        "file": file,
-        "joints": joints,
-        "drive": s.map(|s| json!({"model": "servo2", "T": s.t, "zeta": s.zeta})),
-        "slowest_joint": s.map(|s| s.name.clone()),
-        "delay_s": s.map(|s| s.delay_s),
-    })
+    let report = IdentifyReport {
+        file,
+        joints,
+        drive: s.map(|s| DriveJson {
+            model: "servo2",
+            t: s.t,
+            zeta: s.zeta,
+        }),
+        slowest_joint: s.map(|s| s.name.as_str()),
+        delay_s: s.map(|s| s.delay_s),
+    };
+    serde_json::to_value(report).expect("the identify report serializes")
 }
 
 /// A `[drive]` section a scenario accepts: the slowest joint's model, the per-joint values in
