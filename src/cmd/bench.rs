@@ -13,7 +13,8 @@ use pursuit_core::control::controller::{ControllerParams, PursuitController, Tic
 use pursuit_core::control::lambda::LambdaTuner;
 use pursuit_core::control::law::{prepare, LawInput, Task};
 use pursuit_core::{forward_kinematics, kinematics, Data, Model, TargetState};
-use serde_json::json;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 use super::RobotArgs;
 
@@ -151,22 +152,24 @@ impl TickBench<'_> {
     }
 }
 
-/// SplitMix64: a tiny seeded generator for reproducible benchmark inputs.
-pub struct SplitMix(pub u64);
-
-impl SplitMix {
-    pub fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
+/// The report of `pursuit bench --json` (through `serde_json::Value`: keys sorted).
+#[derive(serde::Serialize)]
+struct BenchReport<'a> {
+    robot: &'a str,
+    nq: usize,
+    fk_j_jdot_ns: f64,
+    tick_ns: f64,
+    fk_j_jdot_solve_ns: Option<f64>,
+    tick_task: &'static str,
+    tick_limits: bool,
+    stages_cumulative_ns: std::collections::BTreeMap<&'static str, f64>,
+    stages_ns: std::collections::BTreeMap<&'static str, f64>,
+    calls: usize,
 }
 
 /// Seeded random (q, q̇) within the joint limits (±π where unlimited), q̇ in ±1 rad/s.
 pub fn random_states(model: &Model, count: usize, seed: u64) -> Vec<(Vec<f64>, Vec<f64>)> {
-    let mut rng = SplitMix(seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..count)
         .map(|_| {
             let q = model
@@ -176,11 +179,11 @@ pub fn random_states(model: &Model, count: usize, seed: u64) -> Vec<(Vec<f64>, V
                     let pi = std::f64::consts::PI;
                     let [lo, hi] = j.position_limits.unwrap_or([-pi, pi]);
                     let (lo, hi) = (lo.max(-pi), hi.min(pi));
-                    lo + (hi - lo) * rng.next_f64()
+                    lo + (hi - lo) * rng.random::<f64>()
                 })
                 .collect();
             let qd = (0..model.nq())
-                .map(|_| 2.0 * rng.next_f64() - 1.0)
+                .map(|_| 2.0 * rng.random::<f64>() - 1.0)
                 .collect();
             (q, qd)
         })
@@ -285,24 +288,23 @@ fn print_timings(
     if json_out {
         println!(
             "{}",
-            json!({
-                "robot": model.name,
-                "nq": model.nq(),
-                "fk_j_jdot_ns": fk_ns,
-                "tick_ns": tick_ns,
-                "fk_j_jdot_solve_ns": solve_ns,
-                "tick_task": if params.law.task == Task::Pose { "pose" } else { "position" },
-                "tick_limits": params.limits.is_some(),
-                "stages_cumulative_ns": stage_ns
-                    .iter()
-                    .map(|(s, ns)| (s.name().to_string(), json!(ns)))
-                    .collect::<serde_json::Map<_, _>>(),
-                "stages_ns": stages_delta
-                    .iter()
-                    .map(|(s, ns)| (s.to_string(), json!(ns)))
-                    .collect::<serde_json::Map<_, _>>(),
-                "calls": calls,
+            serde_json::to_value(BenchReport {
+                robot: &model.name,
+                nq: model.nq(),
+                fk_j_jdot_ns: *fk_ns,
+                tick_ns,
+                fk_j_jdot_solve_ns: *solve_ns,
+                tick_task: if params.law.task == Task::Pose {
+                    "pose"
+                } else {
+                    "position"
+                },
+                tick_limits: params.limits.is_some(),
+                stages_cumulative_ns: stage_ns.iter().map(|(s, ns)| (s.name(), *ns)).collect(),
+                stages_ns: stages_delta.into_iter().collect(),
+                calls,
             })
+            .expect("the bench report serializes")
         );
     } else {
         println!(

@@ -35,6 +35,7 @@ use pursuit_core::rsi::{
 use pursuit_core::{forward_kinematics, Data, Model, MAX_DOF};
 use serde::Serialize;
 
+use crate::error_stats::ErrorStats;
 use crate::latency::LatencyHistogram;
 use crate::measured::{MeasuredRun, Truth};
 use crate::scenario::{Hold, Mode, Scenario, TargetSource, Velocity};
@@ -67,34 +68,15 @@ impl Default for ServerOptions {
     }
 }
 
-/// Why the server stopped pursuing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum StopCause {
-    /// The law gave a non-finite target.
-    TargetLost,
-    /// Past the scenario's duration.
-    TargetEnded,
-    /// The controller could not evaluate the law (or produced a non-finite command).
-    ControllerFault,
-    /// Asked to (Ctrl-C).
-    Requested,
-}
+/// Why the server stopped pursuing: the tracker's stop vocabulary (re-exported here).
+pub use pursuit_core::control::tracking::StopReason;
 
-impl StopCause {
-    /// Short text.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            StopCause::TargetLost => "target lost",
-            StopCause::TargetEnded => "end of the scenario",
-            StopCause::ControllerFault => "controller fault",
-            StopCause::Requested => "stop requested",
-        }
-    }
-}
-
+/// What the server is doing. Not the tracker's [`pursuit_core::control::tracking::Phase`]:
+/// the server's stop carries its velocity ramp, and after it the server holds the program
+/// position whatever the reason (kept in `stop_cause`), while the tracker's phases carry the
+/// reason and leave the ramp to the law.
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Phase {
+enum ServerPhase {
     /// No well-formed datagram yet.
     Waiting,
     /// Pursuing the target.
@@ -108,53 +90,22 @@ enum Phase {
 /// Tracking error of the actual tool position against the scenario's target.
 #[derive(Debug, Clone, Copy)]
 struct Tracking {
-    threshold: f64,
+    /// Time of the last recorded error `[s]`.
     last_t: f64,
-    n: u64,
-    sumsq: f64,
-    max: f64,
-    last: f64,
-    last_above: Option<f64>,
-    settled_once: bool,
-    n_after: u64,
-    sumsq_after: f64,
-    max_after: f64,
+    errors: ErrorStats,
 }
 
 impl Tracking {
     fn new(threshold: f64) -> Tracking {
         Tracking {
-            threshold,
             last_t: f64::NAN,
-            n: 0,
-            sumsq: 0.0,
-            max: 0.0,
-            last: f64::NAN,
-            last_above: None,
-            settled_once: false,
-            n_after: 0,
-            sumsq_after: 0.0,
-            max_after: 0.0,
+            errors: ErrorStats::new(threshold),
         }
     }
 
     fn record(&mut self, t: f64, e: f64) {
         self.last_t = t;
-        self.n += 1;
-        self.sumsq += e * e;
-        self.max = self.max.max(e);
-        self.last = e;
-        if e >= self.threshold {
-            self.last_above = Some(t);
-            self.n_after = 0;
-            self.sumsq_after = 0.0;
-            self.max_after = 0.0;
-        } else {
-            self.settled_once = true;
-            self.n_after += 1;
-            self.sumsq_after += e * e;
-            self.max_after = self.max_after.max(e);
-        }
+        self.errors.record(t, e);
     }
 }
 
@@ -225,7 +176,7 @@ pub struct ServerStats {
     /// Time of the last datagram, `(IPOC − IPOC₀)/1000` `[s]`.
     pub last_t_s: f64,
     /// Why pursuit stopped, if it did.
-    pub stop_cause: Option<StopCause>,
+    pub stop_cause: Option<StopReason>,
     /// When the stop began `[s]`.
     pub stop_at_s: Option<f64>,
     /// When the program velocity reached zero `[s]`.
@@ -275,9 +226,9 @@ pub struct RsiServer<'s> {
     last_ipoc: u64,
     last_t: f64,
     prev_q: [f64; 6],
-    phase: Phase,
+    phase: ServerPhase,
     stop_requested: bool,
-    stop_cause: Option<StopCause>,
+    stop_cause: Option<StopReason>,
     stop_at: Option<f64>,
     stopped_at: Option<f64>,
     controller_faults: u64,
@@ -397,7 +348,7 @@ impl<'s> RsiServer<'s> {
             last_ipoc: 0,
             last_t: 0.0,
             prev_q: [0.0; 6],
-            phase: Phase::Waiting,
+            phase: ServerPhase::Waiting,
             stop_requested: false,
             stop_cause: None,
             stop_at: None,
@@ -473,11 +424,11 @@ impl<'s> RsiServer<'s> {
 
     /// The pursuit has stopped and the program stands still (or nothing has started).
     pub fn is_holding(&self) -> bool {
-        self.phase == Phase::Holding
+        self.phase == ServerPhase::Holding
     }
 
     /// Why the pursuit stopped, if it did.
-    pub fn stop_cause(&self) -> Option<StopCause> {
+    pub fn stop_cause(&self) -> Option<StopReason> {
         self.stop_cause
     }
 
@@ -495,17 +446,18 @@ impl<'s> RsiServer<'s> {
     /// `holding`.
     pub fn phase_name(&self) -> &'static str {
         match self.phase {
-            Phase::Waiting => "waiting",
-            Phase::Tracking => "tracking",
-            Phase::Stopping { .. } => "stopping",
-            Phase::Holding => "holding",
+            ServerPhase::Waiting => "waiting",
+            ServerPhase::Tracking => "tracking",
+            ServerPhase::Stopping { .. } => "stopping",
+            ServerPhase::Holding => "holding",
         }
     }
 
     /// The tool's |e| against the true target at the last datagram `[m]`, if it was measured
     /// there (pursuing, a known truth).
     pub fn last_error_m(&self) -> Option<f64> {
-        (self.tracking.n > 0 && self.tracking.last_t == self.last_t).then_some(self.tracking.last)
+        (self.tracking.errors.count() > 0 && self.tracking.last_t == self.last_t)
+            .then_some(self.tracking.errors.last())
     }
 
     /// Time of the last well-formed datagram from the IPOC (in ms, or 1 per cycle) `[s]`.
@@ -527,9 +479,8 @@ impl<'s> RsiServer<'s> {
     /// The statistics so far.
     pub fn stats(&self) -> ServerStats {
         let s: &SessionStats = self.session.stats();
-        let tr = &self.tracking;
-        let settle_time_s =
-            (tr.settled_once && tr.last < tr.threshold).then(|| tr.last_above.unwrap_or(0.0));
+        let tr = &self.tracking.errors;
+        let settle_time_s = tr.settle_time();
         ServerStats {
             cycles: s.frames,
             datagrams: s.datagrams,
@@ -558,21 +509,15 @@ impl<'s> RsiServer<'s> {
             stop_cause: self.stop_cause,
             stop_at_s: self.stop_at,
             stopped_at_s: self.stopped_at,
-            tracked_cycles: tr.n,
-            error_rms_m: if tr.n > 0 {
-                (tr.sumsq / tr.n as f64).sqrt()
-            } else {
-                0.0
-            },
-            error_max_m: tr.max,
+            tracked_cycles: tr.count(),
+            error_rms_m: tr.rms().unwrap_or(0.0),
+            error_max_m: tr.max(),
             measurements_used: self.measured.as_ref().map(|m| m.report().counters.accepted),
             measurements_rejected: self.measured.as_ref().map(|m| m.report().counters.rejected),
-            error_final_m: if tr.n > 0 { tr.last } else { 0.0 },
+            error_final_m: if tr.count() > 0 { tr.last() } else { 0.0 },
             settle_time_s,
-            error_max_after_settle_m: settle_time_s.map(|_| tr.max_after),
-            error_rms_after_settle_m: settle_time_s
-                .filter(|_| tr.n_after > 0)
-                .map(|_| (tr.sumsq_after / tr.n_after as f64).sqrt()),
+            error_max_after_settle_m: settle_time_s.map(|_| tr.max_after_settle()),
+            error_rms_after_settle_m: settle_time_s.and(tr.rms_after_settle()),
         }
     }
 }
