@@ -368,7 +368,7 @@ pub fn write_line(buf: &mut Vec<u8>, m: &Measurement, epoch_unix: Option<f64>) {
 
 /// The per-tick work of `pursuit live`, without sockets, threads or clocks: the caller gives
 /// the measurements received since the last tick ([`LiveCore::measurement`], stamped on the
-/// loop's clock) and calls [`LiveCore::tick`] once per period. [`Live::run`] drives it from the
+/// loop's clock) and calls [`LiveCore::tick`] once per period. `pursuit_rt::live::Live::run` drives it from the
 /// monotonic clock and a UDP socket; a test drives it from a simulated clock, which makes the
 /// run the same whatever the load on the machine.
 ///
@@ -412,7 +412,7 @@ pub struct LiveTick {
 }
 
 impl<'c> LiveCore<'c> {
-    /// Set up for `cfg` (validated by [`Live::bind`] or here).
+    /// Set up for `cfg` (validated by `pursuit_rt::live::Live::bind` or here).
     pub fn new(cfg: &'c LiveConfig) -> Result<LiveCore<'c>, LiveError> {
         let n = cfg.model.nq();
         let robot = DrivePlant::new(cfg.drive, n, &cfg.q0, &cfg.qd0, cfg.step);

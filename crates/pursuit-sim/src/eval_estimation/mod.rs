@@ -42,7 +42,7 @@ pub struct EvalOptions {
     /// The pursuit law as the evaluation runs it by default (issue 14's setup: λ = 8, ξ = 0.8,
     /// measured feedback).
     pub pursuit: PursuitConfig,
-    /// The pursuit law closed on its program ([`PursuitFeedback::Program`]): a second row.
+    /// The pursuit law closed on its program ([`PursuitFeedback::Program`](pursuit_core::control::tracking::PursuitFeedback::Program)): a second row.
     pub pursuit_program: PursuitConfig,
 }
 

@@ -151,7 +151,7 @@ pub(super) fn servo_front(front: &[(f64, f64)], x: f64) -> f64 {
 }
 
 /// The pursuit point (either feedback) with the lowest tool RMS relative to servo-ff's front
-/// at the same RMS actual acceleration ([`servo_front`]); `None` if a side has no finite
+/// at the same RMS actual acceleration (`servo_front`); `None` if a side has no finite
 /// point.
 pub fn pareto_verdict(c: &ParetoClass) -> Option<ParetoVerdict> {
     let mut servo: Vec<(f64, f64)> = c

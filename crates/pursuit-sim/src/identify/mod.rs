@@ -77,7 +77,7 @@ impl std::str::FromStr for Hold {
 pub struct Response {
     /// Joint names (from the measured columns' headers).
     pub names: Vec<String>,
-    /// Sample times [s], strictly increasing.
+    /// Sample times `[s]`, strictly increasing.
     pub t: Vec<f64>,
     /// Commanded positions, per joint.
     pub cmd: Vec<Vec<f64>>,
@@ -94,7 +94,7 @@ pub struct Response {
 pub struct IdentifyOptions {
     /// The command between samples.
     pub hold: Hold,
-    /// Largest delay tried [s] (capped at a fifth of the record).
+    /// Largest delay tried `[s]` (capped at a fifth of the record).
     pub max_delay: f64,
 }
 
@@ -112,11 +112,11 @@ impl Default for IdentifyOptions {
 pub struct JointFit {
     /// Joint name.
     pub name: String,
-    /// Time constant T [s].
+    /// Time constant T `[s]`.
     pub t: f64,
     /// Damping ratio ζ.
     pub zeta: f64,
-    /// Pure delay τ [s] (a whole number of median sample steps).
+    /// Pure delay τ `[s]` (a whole number of median sample steps).
     pub delay_s: f64,
     /// The delay in median sample steps.
     pub delay_samples: usize,

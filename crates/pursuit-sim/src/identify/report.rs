@@ -115,7 +115,7 @@ pub fn report_table(fits: &[JointFit]) -> String {
     o
 }
 
-/// Synthetic responses for tests and examples: the true drive (with `delay` [s]) simulated
+/// Synthetic responses for tests and examples: the true drive (with `delay` `[s]`) simulated
 /// finely on the command held between the sample times `t`, sampled at `t`, plus seeded
 /// Gaussian noise of `noise` × the motion's RMS.
 pub fn synthesize(

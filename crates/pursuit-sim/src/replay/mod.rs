@@ -1,6 +1,6 @@
 //! Replays: a run drawn as a 3-D stick figure, as an animated GIF (and PNG stills).
 //!
-//! The robot is drawn through its joint frames (from [`pursuit_core::kinematics`]): link
+//! The robot is drawn through its joint frames (from [`pursuit_core::kinematics()`]): link
 //! segments from the base through every movable joint's frame origin to the tool point, a
 //! marker on each joint, the tool frame's axes; the target as a ring with its frame's axes (pose
 //! tasks); the target's and the tool's paths as trails; the time and |e| in the corner. Four
