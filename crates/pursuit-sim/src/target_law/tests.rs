@@ -58,6 +58,7 @@ fn paper_law_exact_derivatives() {
     }
 }
 
+/// Polynomials, exponentials, roots, logarithms and tanh, against closed forms.
 #[test]
 fn derivatives_match_closed_forms() {
     let ts = [0.3, 0.7, 1.1, 2.5];
@@ -110,6 +111,12 @@ fn derivatives_match_closed_forms() {
         },
         &ts,
     );
+}
+
+/// The trigonometric, absolute-value, power and logarithm families, against closed forms.
+#[test]
+fn derivatives_of_trig_powers_and_logs_match_closed_forms() {
+    let ts = [0.3, 0.7, 1.1, 2.5];
     check(
         "atan2(sin(t), cos(t)) + atan(t) - asin(0.3*t) + acos(0.2*t)",
         |t| {
