@@ -74,8 +74,8 @@ fn projection(view: View, center: Vector3<f64>, radius: f64) -> Proj {
     }
 }
 
-/// Centre the box's projection (its `corners`) in the panel's drawing area.
-fn centre(p: &mut Panel, corners: &[Vector3<f64>]) {
+/// The extent `(a_min, a_max, b_min, b_max)` of the corners' raw projection in the panel.
+fn projected_bounds(p: &Panel, corners: &[Vector3<f64>]) -> (f64, f64, f64, f64) {
     let (mut a0, mut a1, mut b0, mut b1) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
@@ -89,6 +89,12 @@ fn centre(p: &mut Panel, corners: &[Vector3<f64>]) {
         b0 = b0.min(b);
         b1 = b1.max(b);
     }
+    (a0, a1, b0, b1)
+}
+
+/// Centre the box's projection (its `corners`) in the panel's drawing area.
+fn centre(p: &mut Panel, corners: &[Vector3<f64>]) {
+    let (a0, a1, b0, b1) = projected_bounds(p, corners);
     let (ax, ay, aw, ah) = drawing_area(p);
     p.cx = ax + aw / 2.0 - p.scale * (a0 + a1) / 2.0;
     p.cy = ay + ah / 2.0 + p.scale * (b0 + b1) / 2.0;
@@ -156,19 +162,7 @@ pub(super) fn drawing_area(p: &Panel) -> (f64, f64, f64, f64) {
 
 /// The largest scale at which the projected corners fit the panel's drawing area.
 pub(super) fn fit_scale(p: &Panel, corners: &[Vector3<f64>]) -> f64 {
-    let (mut a0, mut a1, mut b0, mut b1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for c in corners {
-        let (a, b) = p.proj.raw(c);
-        a0 = a0.min(a);
-        a1 = a1.max(a);
-        b0 = b0.min(b);
-        b1 = b1.max(b);
-    }
+    let (a0, a1, b0, b1) = projected_bounds(p, corners);
     let (_, _, aw, ah) = drawing_area(p);
     (aw / (a1 - a0).max(1e-9)).min(ah / (b1 - b0).max(1e-9))
 }

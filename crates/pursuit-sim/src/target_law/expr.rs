@@ -28,20 +28,9 @@ impl ExprLaw {
     }
 
     pub(super) fn sample(&self, t: f64) -> TargetState {
-        let [x, y, z] = [0, 1, 2].map(|i| self.position[i].eval(t));
-        let mut state = TargetState {
-            position: Vector3::new(x.value, y.value, z.value),
-            velocity: Vector3::new(x.first, y.first, z.first),
-            acceleration: Vector3::new(x.second, y.second, z.second),
-            ..TargetState::at_rest(Vector3::zeros())
-        };
-        if let Some(rpy) = &self.rpy {
-            let (r, w, dw) = rotation_from_rpy(rpy[0].eval(t), rpy[1].eval(t), rpy[2].eval(t));
-            state.orientation = r;
-            state.angular_velocity = w;
-            state.angular_acceleration = dw;
-        }
-        state
+        let xyz = [0, 1, 2].map(|i| self.position[i].eval(t));
+        let rpy = self.rpy.as_ref().map(|r| [0, 1, 2].map(|i| r[i].eval(t)));
+        state_from_jets(xyz, rpy)
     }
 }
 

@@ -469,6 +469,26 @@ impl TargetLaw {
     }
 }
 
+/// The target's state from its position components and, for a pose target, its roll, pitch and
+/// yaw (each with its first two time derivatives): the one assembly of a [`TargetState`] for the
+/// expression and the sample laws.
+pub(crate) fn state_from_jets(xyz: [Jet; 3], rpy: Option<[Jet; 3]>) -> TargetState {
+    let [x, y, z] = xyz;
+    let mut state = TargetState {
+        position: Vector3::new(x.value, y.value, z.value),
+        velocity: Vector3::new(x.first, y.first, z.first),
+        acceleration: Vector3::new(x.second, y.second, z.second),
+        ..TargetState::at_rest(Vector3::zeros())
+    };
+    if let Some([roll, pitch, yaw]) = rpy {
+        let (r, w, dw) = rotation_from_rpy(roll, pitch, yaw);
+        state.orientation = r;
+        state.angular_velocity = w;
+        state.angular_acceleration = dw;
+    }
+    state
+}
+
 /// Orientation, angular velocity and angular acceleration (base axes) from roll, pitch, yaw and
 /// their derivatives (fixed axes X-Y-Z: `R = Rz(yaw)·Ry(pitch)·Rx(roll)`); equations in the
 /// module documentation.

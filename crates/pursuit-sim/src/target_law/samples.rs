@@ -50,20 +50,9 @@ impl SampleLaw {
             let i = i.min(self.knots.len().saturating_sub(2));
             Locate::In(i, t - self.knots[i])
         };
-        let [x, y, z] = [0, 1, 2].map(|c| self.position[c].eval(at));
-        let mut state = TargetState {
-            position: Vector3::new(x.value, y.value, z.value),
-            velocity: Vector3::new(x.first, y.first, z.first),
-            acceleration: Vector3::new(x.second, y.second, z.second),
-            ..TargetState::at_rest(Vector3::zeros())
-        };
-        if let Some(rpy) = &self.rpy {
-            let (r, w, dw) = rotation_from_rpy(rpy[0].eval(at), rpy[1].eval(at), rpy[2].eval(at));
-            state.orientation = r;
-            state.angular_velocity = w;
-            state.angular_acceleration = dw;
-        }
-        state
+        let xyz = [0, 1, 2].map(|c| self.position[c].eval(at));
+        let rpy = self.rpy.as_ref().map(|r| [0, 1, 2].map(|c| r[c].eval(at)));
+        state_from_jets(xyz, rpy)
     }
 }
 
