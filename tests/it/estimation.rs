@@ -375,9 +375,17 @@ fn measured_scenario_errors_name_file_line_and_key() {
         ("fblaw.toml", "[measurement]\n[controller]\nperiod = 0.004\nlaw = \"servo-ff\"\nfeedback = \"program\"\n", "fblaw.toml:9: [controller] feedback: only used with law = \"pursuit\""),
         ("fbknown.toml", "[controller]\nperiod = 0.004\nfeedback = \"program\"\n", "fbknown.toml:7: [controller] feedback: only used with [measurement]"),
         ("fbval.toml", "[measurement]\n[controller]\nperiod = 0.004\nfeedback = \"actual\"\n", "fbval.toml:8: [controller] feedback: unknown variant `actual`"),
+        // The part's pose is the [target] law's at the trigger: a law not finite there
+        // (0/0 at t = 0.2 s) is refused at load, not run as a divergence.
+        ("ctrig.toml", "[conveyor]\nspeed = 0.2\ntrigger_time = 0.2\n[controller]\nperiod = 0.004\n", "ctrig.toml:7: [conveyor] trigger_time: the [target] law at t = 0.2 s gives no part pose"),
     ];
     for (name, text, needle) in cases {
         let p = dir.join(name);
+        let base = if name == "ctrig.toml" {
+            base.replace("\"0.3*t\"", "\"0.3*t + 0/(t - 0.2)\"")
+        } else {
+            base.to_string()
+        };
         std::fs::write(&p, format!("{base}{text}")).unwrap();
         let out = dir.join("out");
         assert_bad_input(

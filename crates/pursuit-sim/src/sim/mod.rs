@@ -194,6 +194,10 @@ pub enum SimError {
     /// Writing the trace failed.
     #[error("writing the trace: {0}")]
     Trace(#[from] std::io::Error),
+    /// The true target could not be set up (a `[conveyor]` part whose pose at the trigger is
+    /// not finite; a scenario loaded from TOML is refused at load instead).
+    #[error("[conveyor]: {0}")]
+    Target(#[from] crate::measurement::MeasurementError),
 }
 
 /// What both modes are wired to: the scenario, the true target and the integration step.
@@ -215,9 +219,9 @@ pub fn run(scenario: &Scenario, sink: &mut dyn TraceSink) -> Result<Summary, Sim
     let model = &scenario.model;
     let n = model.nq();
     let TargetSource::Law(law) = &scenario.target;
-    // Conveyor mode: the true target is the part on the belt, at the law's pose at the trigger.
-    // The parameters were validated (by the same constructor) when the scenario loaded.
-    let truth = Truth::new(law, scenario.measured.as_ref()).expect("[conveyor] validated at load");
+    // Conveyor mode: the true target is the part on the belt, at the law's pose at the trigger
+    // (checked by the same constructor when the scenario loaded).
+    let truth = Truth::new(law, scenario.measured.as_ref())?;
     let pose = scenario.controller.law.task == Task::Pose;
     // The program is held inside limits tightened by what the drives do beyond it (lag and
     // overshoot), so that the *actual* joints stay inside the model's limits.
