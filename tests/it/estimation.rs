@@ -375,6 +375,8 @@ fn measured_scenario_errors_name_file_line_and_key() {
         ("fblaw.toml", "[measurement]\n[controller]\nperiod = 0.004\nlaw = \"servo-ff\"\nfeedback = \"program\"\n", "fblaw.toml:9: [controller] feedback: only used with law = \"pursuit\""),
         ("fbknown.toml", "[controller]\nperiod = 0.004\nfeedback = \"program\"\n", "fbknown.toml:7: [controller] feedback: only used with [measurement]"),
         ("fbval.toml", "[measurement]\n[controller]\nperiod = 0.004\nfeedback = \"actual\"\n", "fbval.toml:8: [controller] feedback: unknown variant `actual`"),
+        ("amax.toml", "[measurement]\n[estimator]\nadapt_max = 0.5\n[controller]\nperiod = 0.004\n", "amax.toml:7: [estimator] adapt_max:"),
+        ("amaxabg.toml", "[measurement]\n[estimator]\nkind = \"abg\"\nadapt_max = 10.0\n[controller]\nperiod = 0.004\n", "amaxabg.toml:8: [estimator] adapt_max: key adapt_max does not apply"),
         // The part's pose is the [target] law's at the trigger: a law not finite there
         // (0/0 at t = 0.2 s) is refused at load, not run as a divergence.
         ("ctrig.toml", "[conveyor]\nspeed = 0.2\ntrigger_time = 0.2\n[controller]\nperiod = 0.004\n", "ctrig.toml:7: [conveyor] trigger_time: the [target] law at t = 0.2 s gives no part pose"),
@@ -500,4 +502,24 @@ fn eval_estimation_cli_writes_the_pareto_files() {
     let json: serde_json::Value = serde_json::from_slice(&free.stdout).unwrap();
     assert!(json["accel_limits_rad_s2"].is_null());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `[estimator] adapt_max` reaches the filter: 1 turns the process-noise adaptation off (a
+/// plain constant-acceleration filter), which changes the run; both track the paper's target.
+#[test]
+fn adapt_max_key_sets_the_adaptation_bound() {
+    let (adaptive, _) = simulate(&paper_measured("", CAMERA, 4.0));
+    let fixed_text = format!("{CAMERA}[estimator]\nadapt_max = 1.0\n");
+    let (fixed, _) = simulate(&paper_measured("", &fixed_text, 4.0));
+    let (a, f) = (
+        adaptive.rms_error_after_settle_m.unwrap(),
+        fixed.rms_error_after_settle_m.unwrap(),
+    );
+    eprintln!(
+        "adapt_max 1000 (default): rms {:.3} mm; adapt_max 1: rms {:.3} mm",
+        a * 1e3,
+        f * 1e3
+    );
+    assert_ne!(a, f, "the key must reach the filter");
+    assert!(a < 0.01 && f < 0.01, "{a} {f}");
 }

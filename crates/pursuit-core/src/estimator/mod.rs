@@ -504,7 +504,7 @@ pub enum EstimatorKind {
 /// optional (missing = the default of [`EstimatorParams`]).
 ///
 /// Keys: common `noise_pos`, `noise_rot`, `timeout`, `hold`, `reinit_after`; Kalman `q`,
-/// `q_rot`, `gate_chi2`; α-β-γ `bandwidth` \[rad/s\] or `alpha`, `beta`, `gamma`, `period`
+/// `q_rot`, `gate_chi2`, `adapt_max`; α-β-γ `bandwidth` \[rad/s\] or `alpha`, `beta`, `gamma`, `period`
 /// \[s\], `gate_sigmas`. A key of the other kind is an error.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -522,6 +522,8 @@ pub struct EstimatorConfig {
     pub noise_rot: Option<f64>,
     /// See [`KalmanParams::gate_chi2`].
     pub gate_chi2: Option<f64>,
+    /// See [`KalmanParams::adapt_max`].
+    pub adapt_max: Option<f64>,
     /// See [`AbgGains::from_bandwidth`].
     pub bandwidth: Option<f64>,
     /// See [`AbgGains::alpha`].
@@ -570,6 +572,7 @@ impl EstimatorConfig {
                     q_rot: self.q_rot.unwrap_or(k.q_rot),
                     noise_rot: self.noise_rot.unwrap_or(k.noise_rot),
                     gate_chi2: self.gate_chi2.unwrap_or(k.gate_chi2),
+                    adapt_max: self.adapt_max.unwrap_or(k.adapt_max),
                     ..k
                 })
             }
@@ -578,6 +581,7 @@ impl EstimatorConfig {
                     ("q", self.q),
                     ("q_rot", self.q_rot),
                     ("gate_chi2", self.gate_chi2),
+                    ("adapt_max", self.adapt_max),
                 ] {
                     if v.is_some() {
                         return Err(EstimatorError::KeyForOtherKind { key, kind: "abg" });
