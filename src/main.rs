@@ -14,7 +14,8 @@ fn main() -> ExitCode {
     let cli = match cmd::Cli::try_parse() {
         Ok(cli) => cli,
         // Help and version are printed as clap prints them (exit 0); a bad argument is one
-        // line like every other error (clap's first line, without its usage hint), exit 2.
+        // line like every other error (clap's message and tips joined, without the usage hint
+        // and the pointer to --help), exit 2.
         Err(e)
             if !e.use_stderr()
                 || e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand =>

@@ -86,7 +86,7 @@ pub struct LiveArgs {
     #[arg(long)]
     stop_decel: Option<f64>,
     /// Run the control loop at this SCHED_FIFO priority (Linux, needs the permission).
-    #[arg(long, value_name = "1-99", value_parser = super::rt_priority)]
+    #[arg(long, value_name = "1-99", value_parser = clap::value_parser!(i32).range(1..=99))]
     rt_priority: Option<i32>,
     /// Run the control loop only on this CPU (Linux).
     #[arg(long, value_name = "N")]

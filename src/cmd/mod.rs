@@ -147,37 +147,23 @@ pub fn tell_tip(m: &Model) {
     }
 }
 
-/// Parse comma-separated finite numbers, naming the option in errors.
-/// clap value parser: a positive, finite number (`must be positive, got …`).
+/// clap value parser: a positive, finite number (`must be positive and finite, got …`).
 pub fn positive_f64(text: &str) -> std::result::Result<f64, String> {
     let v: f64 = text.trim().parse().map_err(|e| format!("{e}"))?;
-    if v > 0.0 && v.is_finite() {
-        Ok(v)
-    } else {
-        Err(format!("must be positive and finite, got {v}"))
-    }
+    (v > 0.0 && v.is_finite())
+        .then_some(v)
+        .ok_or_else(|| format!("must be positive and finite, got {v}"))
 }
 
-/// clap value parser: a finite number ≥ 0 (`must be >= 0, got …`).
+/// clap value parser: a finite number ≥ 0 (`must be >= 0 and finite, got …`).
 pub fn non_negative_f64(text: &str) -> std::result::Result<f64, String> {
     let v: f64 = text.trim().parse().map_err(|e| format!("{e}"))?;
-    if v >= 0.0 && v.is_finite() {
-        Ok(v)
-    } else {
-        Err(format!("must be >= 0 and finite, got {v}"))
-    }
+    (v >= 0.0 && v.is_finite())
+        .then_some(v)
+        .ok_or_else(|| format!("must be >= 0 and finite, got {v}"))
 }
 
-/// clap value parser: a `SCHED_FIFO` priority, 1..=99.
-pub fn rt_priority(text: &str) -> std::result::Result<i32, String> {
-    let v: i32 = text.trim().parse().map_err(|e| format!("{e}"))?;
-    if (1..=99).contains(&v) {
-        Ok(v)
-    } else {
-        Err(format!("must be in 1..=99, got {v}"))
-    }
-}
-
+/// Parse comma-separated finite numbers, naming the option in errors.
 pub fn parse_values(text: &str, option: &str) -> Result<Vec<f64>> {
     text.split(',')
         .enumerate()
@@ -309,7 +295,7 @@ pub fn realtime_options(who: &str, cpu: Option<usize>, priority: Option<i32>) ->
         pin_to_cpu(cpu).map_err(|e| anyhow::anyhow!(e))?;
     }
     if let Some(p) = priority {
-        // the range is the value parser's (`rt_priority`)
+        // the range 1..=99 is checked by the option's value parser
         if let Err(e) = realtime(p) {
             eprintln!("{who}: warning: no real-time priority ({e}); timing may suffer");
         }

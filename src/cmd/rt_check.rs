@@ -24,7 +24,7 @@ pub struct RtCheckArgs {
     #[arg(long, value_name = "N")]
     cpu: Option<usize>,
     /// SCHED_FIFO priority (as `pursuit rsi --rt-priority`); a failure is a warning.
-    #[arg(long, value_name = "N", default_value_t = 10, value_parser = super::rt_priority)]
+    #[arg(long, value_name = "N", default_value_t = 10, value_parser = clap::value_parser!(i32).range(1..=99))]
     rt_priority: i32,
     /// Time one reply takes from the datagram to the send, µs (for the expected late replies;
     /// `pursuit rsi` prints its p50).

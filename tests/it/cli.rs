@@ -292,7 +292,7 @@ fn argument_errors_from_clap_are_one_line() {
     );
     assert_bad_input(
         &["live", "--listen", "127.0.0.1:0", "--rt-priority", "100"],
-        "'--rt-priority <1-99>': must be in 1..=99, got 100",
+        "'--rt-priority <1-99>': 100 is not in 1..=99",
     );
     assert_bad_input(&["rsi-sim", "--cycle-ms", "x"], "invalid value 'x'");
     assert_bad_input(

@@ -135,7 +135,7 @@ pub struct RsiArgs {
     new_run_gap_ms: u64,
     /// Run the cycle at real-time priority (Linux SCHED_FIFO 1..=99, memory locked); a
     /// failure is a warning.
-    #[arg(long, value_name = "N", value_parser = crate::cmd::rt_priority)]
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(i32).range(1..=99))]
     rt_priority: Option<i32>,
     /// Run the cycle only on this CPU (Linux); see `pursuit rt-check` for choosing one.
     #[arg(long, value_name = "N")]

@@ -58,6 +58,6 @@ fn bad_arguments_are_one_line_errors() {
     );
     assert_bad_input(
         &["rt-check", "--rt-priority", "0"],
-        "invalid value '0' for '--rt-priority <N>': must be in 1..=99, got 0",
+        "invalid value '0' for '--rt-priority <N>': 0 is not in 1..=99",
     );
 }
