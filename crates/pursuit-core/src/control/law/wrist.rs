@@ -43,23 +43,25 @@ pub(super) fn wrist_first(
     let Some(chol) = Cholesky::new(a) else {
         return;
     };
-    // N = I − Jᵀ·(JJᵀ + μ²)⁻¹·J, on the first n joints (the buffer's columns beyond n are 0).
-    let x: SMatrix<f64, 3, MAX_DOF> = chol.solve(&jp.into_owned());
-    let mut proj: SMatrix<f64, MAX_DOF, MAX_DOF> = -(jp.transpose() * x);
-    for c in 0..n {
-        proj[(c, c)] += 1.0;
-    }
-    // B = S·N·Sᵀ (an unused wrist slot: an identity row, and no column in N·Sᵀ).
-    let mut b = SMatrix::<f64, 3, 3>::identity();
+    // N·Sᵀ, the wrist columns of N = I − Jᵀ·(JJᵀ + μ²)⁻¹·J (only these are needed; an unused
+    // wrist slot has no column): column k is e_ik − Jᵀ·(JJᵀ + μ²)⁻¹·J_ik.
     let mut ns_t = SMatrix::<f64, MAX_DOF, 3>::zeros();
+    for (k, ik) in wrist.iter().enumerate() {
+        if let Some(ik) = *ik {
+            let x = chol.solve(&jp.column(ik).into_owned());
+            ns_t.set_column(k, &-(jp.transpose() * x));
+            ns_t[(ik, k)] += 1.0;
+        }
+    }
+    // B = S·N·Sᵀ (an unused wrist slot: an identity row).
+    let mut b = SMatrix::<f64, 3, 3>::identity();
     for (k, ik) in wrist.iter().enumerate() {
         let Some(ik) = *ik else { continue };
         for (l, il) in wrist.iter().enumerate() {
-            if let Some(il) = *il {
-                b[(k, l)] = proj[(ik, il)];
+            if il.is_some() {
+                b[(k, l)] = ns_t[(ik, l)];
             }
         }
-        ns_t.set_column(k, &proj.column(ik));
     }
     if !b.iter().all(|v| v.is_finite()) {
         return;
