@@ -158,9 +158,13 @@ impl ConveyorSource {
         non_negative("camera_latency", params.camera_latency)?;
         non_negative("noise_pos", params.noise_pos)?;
         non_negative("noise_rot", params.noise_rot)?;
-        // The part's pose: the [target] law's at the trigger time (not a key of [conveyor]).
-        for v in position0.iter().chain(orientation.matrix().iter()) {
-            finite("part pose at trigger_time", *v)?;
+        // The part's pose: the [target] law's at the trigger time.
+        if !position0
+            .iter()
+            .chain(orientation.matrix().iter())
+            .all(|v| v.is_finite())
+        {
+            return Err(MeasurementError::PartPose);
         }
         let mut src = ConveyorSource {
             params,

@@ -167,6 +167,9 @@ pub enum MeasurementError {
     /// The belt direction is zero or not finite.
     #[error("belt direction must be a non-zero finite vector")]
     BadDirection,
+    /// The part's pose on the belt (the `[target]` law's at the trigger time) is not finite.
+    #[error("the part's pose (the [target] law at the trigger time) is not finite")]
+    PartPose,
 }
 
 impl MeasurementError {
@@ -180,6 +183,7 @@ impl MeasurementError {
             MeasurementError::Probability(_) => "drop_probability",
             MeasurementError::TooManyInFlight(_) => "latency",
             MeasurementError::BadDirection => "direction",
+            MeasurementError::PartPose => "trigger_time",
         }
     }
 }

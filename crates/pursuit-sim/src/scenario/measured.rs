@@ -23,7 +23,8 @@ use crate::measured::{
     baseline_gain_rule, ConveyorSetup, MeasuredSetup, ABG_NOISE_POS_FLOOR, ABG_NOISE_ROT_FLOOR,
     KALMAN_NOISE_POS_FLOOR, KALMAN_NOISE_ROT_FLOOR,
 };
-use crate::measurement::{ConveyorParams, ConveyorSource, MeasurementParams};
+use crate::measurement::{ConveyorParams, MeasurementError, MeasurementParams};
+use crate::target_law::TargetLaw;
 
 /// `[controller] law`.
 #[derive(Deserialize, Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -277,7 +278,7 @@ fn belt_params(p: &ConveyorParams) -> BeltParams {
 }
 
 /// `[conveyor]`: one source of the target, no pose-estimator tuning.
-fn conveyor(cx: &Ctx, f: &File) -> Result<Option<ConveyorSetup>, ScenarioError> {
+fn conveyor(cx: &Ctx, f: &File, law: &TargetLaw) -> Result<Option<ConveyorSetup>, ScenarioError> {
     let Some(c) = &f.conveyor else {
         return Ok(None);
     };
@@ -295,22 +296,25 @@ fn conveyor(cx: &Ctx, f: &File) -> Result<Option<ConveyorSetup>, ScenarioError> 
         ));
     }
     let p = *c.get_ref();
-    if let Err(e) = ConveyorSource::new(
-        p,
-        nalgebra::Vector3::zeros(),
-        nalgebra::Rotation3::identity(),
-    ) {
-        let key = e.key();
-        return Err(cx.at_key(
-            Some(c.span()),
-            &format!("conveyor.{key}"),
-            format!("[conveyor] {key}: {e}"),
-        ));
-    }
-    Ok(Some(ConveyorSetup {
+    let setup = ConveyorSetup {
         params: p,
         belt: belt_params(&p),
-    }))
+    };
+    // The source the run builds (`measured::Truth`), from the part's real pose: the
+    // parameters are checked first, then the pose (the [target] law at the trigger time).
+    let at = law.sample(p.trigger_time);
+    if let Err(e) = setup.source(at.position, at.orientation) {
+        let key = e.key();
+        let message = match e {
+            MeasurementError::PartPose => format!(
+                "[conveyor] trigger_time: the [target] law at t = {} s gives no part pose (not finite)",
+                p.trigger_time
+            ),
+            _ => format!("[conveyor] {key}: {e}"),
+        };
+        return Err(cx.at_key(Some(c.span()), &format!("conveyor.{key}"), message));
+    }
+    Ok(Some(setup))
 }
 
 /// `[estimator]`: its parameters (noise defaults from the measurement noise, with a floor) and
@@ -451,6 +455,7 @@ fn setup(
     f: &File,
     model: &Model,
     controller: &ControllerParams,
+    target_law: &TargetLaw,
 ) -> Result<Option<MeasuredSetup>, ScenarioError> {
     let c = &f.controller;
     let law = c.law.as_ref().map_or(LawKey::Pursuit, |l| *l.get_ref());
@@ -466,7 +471,7 @@ fn setup(
         return Err(needs_discrete(cx, f));
     }
     let meas = measurement(cx, f.measurement.as_ref())?;
-    let conveyor = conveyor(cx, f)?;
+    let conveyor = conveyor(cx, f, target_law)?;
     let (est_params, blend) = estimator(cx, f.estimator.as_ref(), meas.as_ref(), c.period)?;
     let stop_decel = positive(cx, &c.stop_decel, "stop_decel", DEFAULT_STOP_DECEL)?;
     let tracking_law = tracking_law(cx, c, controller)?;
@@ -492,9 +497,10 @@ pub(super) fn resolve(
     f: &File,
     model: &Model,
     controller: &ControllerParams,
+    law: &TargetLaw,
 ) -> Result<Option<MeasuredSetup>, ScenarioError> {
     check_ranges(cx, true)?;
-    let measured = setup(cx, f, model, controller)?;
+    let measured = setup(cx, f, model, controller, law)?;
     check_ranges(cx, false)?;
     Ok(measured)
 }

@@ -332,21 +332,7 @@ fn resolve(f: File, cx: &Ctx, name: &str) -> Result<Scenario, ScenarioError> {
     let sim = sim::resolve(cx, &f.sim)?;
     let mode = c.mode();
     let lambda_bounds = controller::auto_lambda(cx, c, &mut controller, &drive, n, mode)?;
-    let measured = measured::resolve(cx, &f, &model, &controller)?;
-    // The part a `[conveyor]` carries is the `[target]` law's pose at the trigger time.
-    if let Err(e) = crate::measured::Truth::new(&target.law, measured.as_ref()) {
-        let t = measured
-            .as_ref()
-            .and_then(|m| m.conveyor.as_ref())
-            .map_or(f64::NAN, |c| c.params.trigger_time);
-        return Err(cx.at_key(
-            None,
-            "conveyor.trigger_time",
-            format!(
-                "[conveyor] trigger_time: the [target] law at t = {t} s gives no part pose: {e}"
-            ),
-        ));
-    }
+    let measured = measured::resolve(cx, &f, &model, &controller, &target.law)?;
     let rms_from = sim::rms_from(cx, &f.sim)?;
     let (q0, qd0) = initial::resolve(cx, &f.initial, &model, &target)?;
     debug_assert!(n <= MAX_DOF);
