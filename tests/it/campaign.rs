@@ -33,7 +33,24 @@ impl TraceSink for Tail {
         let finite =
             s.q.iter().chain(&s.qd).chain(&s.qdd).all(|v| v.is_finite()) && s.e_norm.is_finite();
         self.non_finite |= !finite;
-        if self.dump && ((s.t * 100.0).round() as i64) % 25 == 0 {
+        let window = std::env::var("CAMPAIGN_WINDOW").ok().and_then(|w| {
+            let v: Vec<f64> = w.split(',').filter_map(|x| x.parse().ok()).collect();
+            (v.len() == 2).then(|| (v[0], v[1]))
+        });
+        if let Some((a, b)) = window {
+            if s.t >= a && s.t <= b {
+                eprintln!(
+                    "t {:.2} e {:.4} σ {:.1e} q {:.3?} q̇ {:.3?} q̈ {:.1?} rot {:.3?}",
+                    s.t,
+                    s.e_norm,
+                    s.sigma_min,
+                    &s.q[..6],
+                    &s.qd[..6],
+                    &s.qdd[..6],
+                    s.e_rot
+                );
+            }
+        } else if self.dump && ((s.t * 100.0).round() as i64) % 25 == 0 {
             eprintln!(
                 "t {:.2} e {:.4} σ {:.1e} λ {:.1} q {:.3?} q̇ {:.3?}",
                 s.t, s.e_norm, s.sigma_min, s.lambda, &s.q, &s.qd
@@ -278,6 +295,9 @@ struct Figures {
     /// Of those, the ones still faster than 0.5 rad/s over the last 1.5 s.
     unreachable_fast: usize,
     singular_never_moved: usize,
+    /// Singular starts that stayed at rest where they were, correctly: the start is the
+    /// boundary point nearest the target (a critical point of the distance to it).
+    singular_at_boundary: usize,
     diverged: usize,
     failures: Vec<String>,
 }
@@ -456,8 +476,24 @@ fn campaign_run(seed: u64, f: &mut Figures) {
         fail(f, format!("program limits: {}", s.limit_violations));
     }
     if singular && s.max_joint_speed < 1e-3 {
-        f.singular_never_moved += 1;
-        fail(f, "singular start never moved".into());
+        // Staying at rest is right when the start is already where the arm must end: the
+        // target leaves along the stretched arm, so the start is a critical point of the
+        // distance to the target (`J_pᵀ·e = 0`, the orientation held). Those are counted apart;
+        // any other singular start that never moves is a failure.
+        let target = tail.last_target.map_or(p0, |(_, p)| p);
+        kinematics(&model, &mut d, &q0, &vec![0.0; n]).unwrap();
+        let jp = d.jacobian().rows(0, 3).into_owned();
+        let e = target - p0;
+        let gradient = (jp.transpose() * e).norm();
+        if kind != Kind::Reachable && gradient <= 1e-6 * jp.norm() * e.norm() {
+            f.singular_at_boundary += 1;
+        } else {
+            f.singular_never_moved += 1;
+            fail(
+                f,
+                format!("singular start never moved (|J_pᵀe| = {gradient:.3e})"),
+            );
+        }
     }
     match kind {
         Kind::Reachable => {
@@ -500,7 +536,7 @@ fn campaign(runs: u64, seed: u64) -> Figures {
 
 fn report(f: &Figures) -> String {
     format!(
-        "runs {} (singular starts {}, reachable {}, unreachable {}): non-finite {}, diverged {}, actual-limit violations {}, program-limit violations {}, reachable-not-converged {}, unreachable-not-at-rest {} (of which > 0.5 rad/s: {}), singular-start-never-moved {}\n{}",
+        "runs {} (singular starts {}, reachable {}, unreachable {}): non-finite {}, diverged {}, actual-limit violations {}, program-limit violations {}, reachable-not-converged {}, unreachable-not-at-rest {} (of which > 0.5 rad/s: {}), singular-start-never-moved {} (at rest at the nearest boundary point, correctly: {})\n{}",
         f.runs,
         f.singular_starts,
         f.reachable,
@@ -513,6 +549,7 @@ fn report(f: &Figures) -> String {
         f.unreachable_not_at_rest,
         f.unreachable_fast,
         f.singular_never_moved,
+        f.singular_at_boundary,
         // the asserted properties first, then the open ones
         f.failures
             .iter()
@@ -572,7 +609,8 @@ fn long_property_campaign() {
     assert_clean(&f);
 }
 
-/// One campaign run by its seed, with its trace every 0.25 s when `CAMPAIGN_DUMP` is set:
+/// One campaign run by its seed, with its trace every 0.25 s when `CAMPAIGN_DUMP` is set, or
+/// every sample (with the program q̈ and the orientation error) within `CAMPAIGN_WINDOW=t0,t1`:
 /// `SEED=… cargo test --release --test it campaign::one -- --ignored --nocapture`.
 #[test]
 #[ignore]

@@ -15,8 +15,18 @@
 //! Cartesian demand there fades as `(σᵢ/σ₀)²`, while the regular directions keep the full demand
 //! — so `q̈` stays continuous through singular configurations and an exactly singular start
 //! moves at once. An error that no bounded joint motion can remove along a direction (an
-//! unreachable target) is shortened there (see [`LawParams::reach_angle`]), so the arm comes to
-//! rest at the workspace boundary.
+//! unreachable target) is shortened there (see [`LawParams::reach_angle`]), and as the target
+//! goes out of reach (`ρ` from 1 to 0, see `solve.rs`) the output blends by `1 − ρ` into the
+//! gradient of a fixed potential,
+//!
+//! ```text
+//! q̈_out = Jᵀ(JJᵀ + μ_g²)⁻¹ · k2·ẽ − k1·q̇,   ẽ = [e_p·min(1, E₀/|e_p|); e_θ],  μ_g = σ_r/2
+//! ```
+//!
+//! (the Huber-shortened error `ẽ` of [`LawParams::reach_error`], damped in joint space), which
+//! comes to rest at the nearest boundary point whatever the joint limits take away: a clipped
+//! descent still descends, where the per-direction solve with configuration-dependent scaling
+//! can feed a limit cycle.
 
 use nalgebra::{SMatrix, SVector, Vector3, Vector6};
 
@@ -98,7 +108,8 @@ pub struct LawParams {
     /// `σ_r` `[m]`: below this singular value the joint motion the law may plan along a direction
     /// shrinks as `δ·(σ/σ_r)²`: near a singularity only a higher-order piece of an error along
     /// the weak direction is reachable (for a stretched elbow ≈ σ²/2κ, κ the curvature), and a
-    /// larger pull there throws the arm through the singular configuration. Default 0.3.
+    /// larger pull there throws the arm through the singular configuration. Out of reach, the
+    /// gradient pull is solved with the damping `σ_r/2` (see the module docs). Default 0.3.
     pub reach_sigma: f64,
 }
 
@@ -439,6 +450,7 @@ pub fn finish(
         pull,
         damp,
         error,
+        stiffness: k2,
         attenuate: true,
     };
     for r in m..6 {
@@ -450,13 +462,14 @@ pub fn finish(
     }
     // The singularity slowdown and the reach limit act per singular direction inside the solve
     // (see `solve_rows`): the regular directions keep the full demand.
-    let (y, sigma_min, damping) = solve_task(j, m, &rhs, params, &mut state.sigma_vector)?;
+    let solved = solve_task(j, m, &rhs, params, &mut state.sigma_vector)?;
+    let (y, sigma_min, damping) = (solved.y, solved.sigma_min, solved.damping);
     let mut qdd = [0.0; MAX_DOF];
     let mut qdd_drift = [0.0; MAX_DOF];
     let mut qdd_task = [0.0; MAX_DOF];
     let mut qdd_damp = [0.0; MAX_DOF];
     // Jᵀ·[y₀ y₁ y₂] (rows beyond m of y are zero)
-    let jty: SMatrix<f64, MAX_DOF, 3> = j.transpose() * y;
+    let jty: SMatrix<f64, MAX_DOF, 4> = j.transpose() * y;
     for c in 0..n {
         let (d, t) = (z[c] + jty[(c, 0)], jty[(c, 1)]);
         qdd_drift[c] = d;
@@ -481,6 +494,20 @@ pub fn finish(
             [&mut qdd_drift, &mut qdd_task, &mut qdd_damp],
         );
         for c in 0..n {
+            qdd[c] = qdd_drift[c] + qdd_task[c];
+        }
+    }
+    // Out of reach (ρ < 1): blend towards the gradient of a fixed potential — the shortened
+    // error's pull through `(JJᵀ + σ_r²)⁻¹` with joint damping `−k1·q̇` — which comes to rest at
+    // the nearest boundary point whatever the joint limits take away (a clipped gradient still
+    // descends; the per-direction solve does not).
+    let alpha = 1.0 - solved.reach;
+    if alpha > 0.0 {
+        for c in 0..n {
+            let damp = -k1 * p.qd[c];
+            qdd_drift[c] *= 1.0 - alpha;
+            qdd_damp[c] = (1.0 - alpha) * qdd_damp[c] + alpha * damp;
+            qdd_task[c] = (1.0 - alpha) * qdd_task[c] + alpha * (jty[(c, 3)] + damp);
             qdd[c] = qdd_drift[c] + qdd_task[c];
         }
     }

@@ -24,14 +24,19 @@ pub(crate) fn solve_damped(
         pull: *b1,
         damp: Vector6::zeros(),
         error: Vector6::zeros(),
+        stiffness: 0.0,
         attenuate: false,
     };
-    let (y, sigma, mu) = if m == 3 {
+    let s = if m == 3 {
         solve_rows::<3>(j, &rhs, params, warm)
     } else {
         solve_rows::<6>(j, &rhs, params, warm)
     }?;
-    Ok((y.fixed_columns::<2>(0).into_owned(), sigma, mu))
+    Ok((
+        s.y.fixed_columns::<2>(0).into_owned(),
+        s.sigma_min,
+        s.damping,
+    ))
 }
 
 /// The right-hand sides of the law's solve: the drift `b₀ = −J̇q̇ − J·z` and the Cartesian
@@ -45,9 +50,28 @@ pub(super) struct TaskRhs {
     pub pull: Vector6<f64>,
     pub damp: Vector6<f64>,
     pub error: Vector6<f64>,
+    /// `k2 = λ²`: the stiffness of the out-of-reach (gradient) pull.
+    pub stiffness: f64,
     /// Apply the singularity slowdown and the reach limit (the law); false: damped solve only
     /// (the baseline servo).
     pub attenuate: bool,
+}
+
+/// What [`solve_rows`] returns.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Solved {
+    /// `(JJᵀ + μ²)⁻¹` applied per direction to the drift, the demand and its damping share
+    /// (columns 0..3), and column 3: the out-of-reach pull `(JJᵀ + μ_g²)⁻¹·k2·ẽ`, `μ_g = σ_r/2` (zero while
+    /// every direction is within reach), `ẽ` the error with its position part shortened to
+    /// `E₀` (a fixed potential: its gradient brings the arm to rest at the nearest boundary
+    /// point).
+    pub y: SMatrix<f64, 6, 4>,
+    /// Smallest singular value (estimate on the regular path).
+    pub sigma_min: f64,
+    /// μ at σ_min.
+    pub damping: f64,
+    /// `ρ ∈ [0, 1]`: how far the error is within reach (1: every direction; see `solve_rows`).
+    pub reach: f64,
 }
 
 /// Solve with the law's rhs on `m` rows (see [`solve_rows`]).
@@ -57,7 +81,7 @@ pub(super) fn solve_task(
     rhs: &TaskRhs,
     params: &LawParams,
     warm: &mut Option<Vector6<f64>>,
-) -> Result<(SMatrix<f64, 6, 3>, f64, f64), LawError> {
+) -> Result<Solved, LawError> {
     if m == 3 {
         solve_rows::<3>(j, rhs, params, warm)
     } else {
@@ -79,7 +103,11 @@ const FAST_PATH_MARGIN: f64 = 1.05;
 ///   `σ_r = reach_sigma`: an error that would take more joint motion along that direction than
 ///   the linearised law can plan counts as out of reach there, so the demand stays bounded
 ///   however far the target is (the arm comes to rest at the boundary); and once any direction
-///   is out of reach the whole pull is shortened towards `reach_error` (direction kept).
+///   is out of reach the whole pull is shortened towards `reach_error` (direction kept);
+/// - how far the error is within reach, `ρ = minᵢ (1 − pᵢ·(1 − βᵢ))`, `pᵢ` the direction's
+///   positional weight ([`positional_weight`]; an orientation axis lost at a wrist singularity
+///   does not count): returned with the out-of-reach pull `(JJᵀ + μ_g²)⁻¹·k2·ẽ` (see
+///   [`Solved`]), towards which the law blends by `1 − ρ`.
 ///
 /// Away from singularities and with reachable errors all `wᵢ = 1/σᵢ²`, `βᵢ = 1`: exactly
 /// `(JJᵀ)⁻¹`, solved by Cholesky (the eigen-decomposition only runs on the weak path).
@@ -88,15 +116,15 @@ fn solve_rows<const M: usize>(
     rhs: &TaskRhs,
     params: &LawParams,
     warm: &mut Option<Vector6<f64>>,
-) -> Result<(SMatrix<f64, 6, 3>, f64, f64), LawError> {
+) -> Result<Solved, LawError> {
     // JJᵀ as one static product: the buffer's columns beyond n are zero.
     let jm = j.fixed_rows::<M>(0);
     let a: SMatrix<f64, M, M> = jm * jm.transpose();
     if !a.iter().all(|v| v.is_finite()) {
         return Err(LawError::Singular);
     }
-    let widen2 = |y: SMatrix<f64, M, 3>| {
-        let mut o = SMatrix::<f64, 6, 3>::zeros();
+    let widen2 = |y: SMatrix<f64, M, 4>| {
+        let mut o = SMatrix::<f64, 6, 4>::zeros();
         o.fixed_rows_mut::<M>(0).copy_from(&y);
         o
     };
@@ -152,9 +180,15 @@ fn solve_rows<const M: usize>(
                 dq2.is_finite() && dq2 <= bound * bound
             };
             if reachable {
-                let mut o = SMatrix::<f64, 6, 3>::zeros();
-                o.fixed_rows_mut::<M>(0).copy_from(&y.fixed_columns::<3>(1));
-                return Ok((o, sigma_est, 0.0));
+                let mut o = SMatrix::<f64, 6, 4>::zeros();
+                o.fixed_view_mut::<M, 3>(0, 0)
+                    .copy_from(&y.fixed_columns::<3>(1));
+                return Ok(Solved {
+                    y: o,
+                    sigma_min: sigma_est,
+                    damping: 0.0,
+                    reach: 1.0,
+                });
             }
         }
     }
@@ -179,12 +213,15 @@ fn solve_rows<const M: usize>(
     // rows are bounded by π and keep their pull, so the trade between position and
     // orientation at the boundary does not drift as the target goes further.)
     let ep_norm = rhs.error.fixed_rows::<3>(0).norm();
+    let mut reach = 1.0;
     let g = if rhs.attenuate && ep_norm > 0.0 {
-        // only directions that are mostly positional decide: an orientation axis lost (a wrist
+        // directions count by their positional weight: an orientation axis lost (a wrist
         // singularity) must not weaken the pull of a reachable position
-        let rho = (0..M)
-            .filter(|&i| vectors.column(i).fixed_rows::<3>(0).norm_squared() >= 0.5)
-            .fold(1.0f64, |r, i| r.min(reach_ratio(i, &rhs.error)));
+        let rho = (0..M).fold(1.0f64, |r, i| {
+            let share = positional_weight(vectors.column(i).fixed_rows::<3>(0).norm_squared());
+            r.min(1.0 - share * (1.0 - reach_ratio(i, &rhs.error)))
+        });
+        reach = rho;
         (rho.max(params.reach_error / ep_norm)).min(1.0)
     } else {
         1.0
@@ -194,7 +231,16 @@ fn solve_rows<const M: usize>(
         pull[r] *= g;
         error[r] *= g;
     }
-    let mut y = SMatrix::<f64, M, 3>::zeros();
+    let mut y = SMatrix::<f64, M, 4>::zeros();
+    // the out-of-reach pull: k2·ẽ, ẽ = the error with its position part shortened to E₀
+    let mut shortened = rhs.error;
+    if ep_norm > params.reach_error {
+        for r in 0..3 {
+            shortened[r] *= params.reach_error / ep_norm;
+        }
+    }
+    let mu_g = 0.5 * params.reach_sigma;
+    let mu_g2 = mu_g * mu_g;
     let mut sigma_min = f64::INFINITY;
     let mut mu_at_min = 0.0;
     let mut min_col = 0;
@@ -232,10 +278,16 @@ fn solve_rows<const M: usize>(
         } else {
             u.dot(&rhs.commanded.fixed_rows::<M>(0))
         };
+        let grad = if reach < 1.0 {
+            rhs.stiffness * u.dot(&shortened.fixed_rows::<M>(0)) / (lam + mu_g2)
+        } else {
+            0.0
+        };
         for r in 0..M {
             y[(r, 0)] += u[r] * w * cd;
             y[(r, 1)] += u[r] * w * task;
             y[(r, 2)] += u[r] * w * damp_part;
+            y[(r, 3)] += u[r] * grad;
         }
         if sigma < sigma_min {
             sigma_min = sigma;
@@ -250,7 +302,20 @@ fn solve_rows<const M: usize>(
     if !y.iter().all(|v| v.is_finite()) {
         return Err(LawError::Singular);
     }
-    Ok((widen2(y), sigma_min, mu_at_min))
+    Ok(Solved {
+        y: widen2(y),
+        sigma_min,
+        damping: mu_at_min,
+        reach,
+    })
+}
+
+/// How much a singular direction whose position rows carry `p = |u_pos|²` of its length counts
+/// as positional for the reach limit: 0 up to `p = 0.3`, 1 from `p = 0.7`, a smoothstep between
+/// (a hard threshold toggles the whole pull when a mixed direction's share crosses it).
+fn positional_weight(p: f64) -> f64 {
+    let x = ((p - 0.3) / 0.4).clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
 }
 
 /// Eigen-decomposition of a symmetric `M × M` matrix by cyclic Jacobi rotations (stack only,

@@ -33,10 +33,11 @@ fn only_the_singular_direction_is_attenuated() {
         pull: b,
         damp: Vector6::zeros(),
         error: b * 0.01,
+        stiffness: 144.0,
         attenuate: true,
     };
-    let (y, sigma_min, damping) =
-        solve_task(&j, 6, &rhs, &LawParams::default(), &mut None).unwrap();
+    let s = solve_task(&j, 6, &rhs, &LawParams::default(), &mut None).unwrap();
+    let (y, sigma_min, damping) = (s.y, s.sigma_min, s.damping);
     assert_eq!(sigma_min, 0.0);
     assert!((damping - 0.05).abs() < 1e-12);
     for r in 0..5 {
@@ -189,4 +190,50 @@ fn wrist_first_gives_the_wrist_its_posture_and_leaves_the_task() {
     for i in 0..6 {
         assert!((on.qdd_drift[i] + on.qdd_task[i] - on.qdd[i]).abs() < 1e-12);
     }
+}
+
+/// Far out of reach (a three-joint arm stretched exactly, the target 2 m further along it and
+/// 5 cm aside: the radial direction has σ = 0, so `ρ = 0`): the output is exactly the gradient
+/// pull of the shortened error, `q̈ = Jᵀ(JJᵀ + (σ_r/2)²)⁻¹·k2·ẽ − k1·q̇`.
+#[test]
+fn out_of_reach_the_law_is_the_gradient_of_the_shortened_error() {
+    let text = "name = \"rrr\"\nconvention = \"standard\"\nangle_unit = \"deg\"\n\
+        [[joint]]\nname = \"j1\"\ntheta = 0\nd = 0.5\na = 0\nalpha = 90\n\
+        [[joint]]\nname = \"j2\"\ntheta = 0\nd = 0\na = 1.0\nalpha = 0\n\
+        [[joint]]\nname = \"j3\"\ntheta = 0\nd = 0\na = 0.8\nalpha = 0\n";
+    let model = Model::from_dh_toml_str(text, "rrr.toml", &crate::ChainSpec::default()).unwrap();
+    let mut data = Data::new(&model);
+    let (q, qd) = ([0.3, 0.2, 0.0], [0.1, -0.2, 0.3]);
+    // the arm's direction: from the elbow joint's axis (at the end of link 1) to the tool
+    crate::forward_kinematics(&model, &mut data, &[0.3, 0.2, 0.0]).unwrap();
+    let tool = data.world_from_tool().translation.vector;
+    let shoulder = Vector3::new(0.0, 0.0, 0.5);
+    let along = (tool - shoulder).normalize();
+    let aside = along.cross(&Vector3::z()).normalize();
+    let target = TargetState::at_rest(tool + along * 2.0 + aside * 0.05);
+    let params = LawParams::default();
+    let lambda = 8.0;
+    let input = LawInput {
+        q: &q,
+        qd: &qd,
+        target: &target,
+        lambda,
+    };
+    let out = evaluate(&params, &model, &mut data, &mut LawState::default(), &input).unwrap();
+    let (k1, k2) = (2.0 * params.xi * lambda, lambda * lambda);
+    let j = data.jacobian().fixed_rows::<3>(0).into_owned();
+    let e = target.position - tool;
+    let shortened = e * (params.reach_error / e.norm());
+    let mu = 0.5 * params.reach_sigma;
+    let a = &j * j.transpose() + nalgebra::Matrix3::identity() * (mu * mu);
+    let grad = j.transpose() * a.cholesky().unwrap().solve(&(shortened * k2));
+    for c in 0..3 {
+        let want = grad[c] - k1 * qd[c];
+        assert!(
+            (out.qdd[c] - want).abs() < 1e-9,
+            "joint {c}: {} against {want}",
+            out.qdd[c]
+        );
+    }
+    assert!(out.sigma_min < 1e-6, "σ_min {}", out.sigma_min);
 }
