@@ -94,6 +94,9 @@ pub struct CsvTrace {
     out: BufWriter<File>,
     n: usize,
     pose: bool,
+    /// The row being formatted.
+    line: Vec<u8>,
+    digits: ryu::Buffer,
     /// Series for the plots.
     pub series: PlotSeries,
     /// Decimated joint positions and target for the replay.
@@ -109,6 +112,8 @@ impl CsvTrace {
             out: BufWriter::with_capacity(1 << 16, f),
             n: 0,
             pose: false,
+            line: Vec::with_capacity(1024),
+            digits: ryu::Buffer::new(),
             series: PlotSeries::new(2000),
             replay: ReplayTrack::new(0, 2000),
         })
@@ -120,15 +125,51 @@ impl CsvTrace {
     }
 }
 
-/// Shortest round-trip formatting of an f64 (`ryu`-style via Rust's Display); a value that is
-/// not finite is written as an empty cell (undefined: φ while undefined, σ_min before a
-/// discrete run's first tick, anything after a non-finite divergence), never as `inf`/`NaN`.
-fn num(out: &mut impl Write, v: f64) -> std::io::Result<()> {
-    if v.is_finite() {
-        write!(out, "{v}")
-    } else {
-        Ok(())
+/// Shortest round-trip formatting of an f64, byte for byte as Rust's Display writes it, appended
+/// to `out`; a value that is not finite is written as an empty cell (undefined: φ while
+/// undefined, σ_min before a discrete run's first tick, anything after a non-finite
+/// divergence), never as `inf`/`NaN`.
+///
+/// The digits come from `ryu` (several times faster than `core::fmt`): both give the shortest
+/// digits that round-trip, the closest to the value; they differ only when the value lies
+/// exactly halfway between two such (Display rounds the tie up, ryu to even), and then, or
+/// when ryu would use an exponent, Display itself writes the value.
+pub(crate) fn push_num(out: &mut Vec<u8>, v: f64, buf: &mut ryu::Buffer) {
+    if !v.is_finite() {
+        return;
     }
+    let s = buf.format_finite(v).as_bytes();
+    // ryu writes integers as "1234.0", Display as "1234"
+    let s = s.strip_suffix(b".0").unwrap_or(s);
+    let frac = s
+        .iter()
+        .position(|&c| c == b'.')
+        .map_or(0, |p| s.len() - p - 1);
+    if s.contains(&b'e') || halfway_possible(v, frac) {
+        // infallible: writing to a Vec
+        let _ = write!(out, "{v}");
+    } else {
+        out.extend_from_slice(s);
+    }
+}
+
+/// Whether shortest digits with `frac` fractional digits (0 for an integer) could be a tie:
+/// `v = M·2^E` with M odd has an exact decimal expansion ending in a 5 at the digit 10^E, so the
+/// value can lie halfway between two candidates only at the digit 10^(E+1), and only if E < 0.
+fn halfway_possible(v: f64, frac: usize) -> bool {
+    let bits = v.to_bits();
+    let biased = ((bits >> 52) & 0x7ff) as i64;
+    let m = bits & ((1u64 << 52) - 1);
+    let (mant, e) = if biased == 0 {
+        (m, -1074)
+    } else {
+        (m | (1u64 << 52), biased - 1075)
+    };
+    if mant == 0 {
+        return false;
+    }
+    let e = e + i64::from(mant.trailing_zeros());
+    e < 0 && frac as i64 == -(e + 1)
 }
 
 /// The columns of trace.csv for `n` joints (`pose`: a 6-D task, with `e_rot`), in order.
@@ -195,19 +236,17 @@ impl TraceSink for CsvTrace {
             e_norm: Some(s.e_norm),
             sigma_min: Some(s.sigma_min),
         });
-        let o = &mut self.out;
-        let mut result = Ok(());
+        let (line, digits) = (&mut self.line, &mut self.digits);
+        line.clear();
         let mut first = true;
         trace_values(s, self.n, self.pose, |v| {
-            if result.is_ok() && !std::mem::take(&mut first) {
-                result = o.write_all(b",");
+            if !std::mem::take(&mut first) {
+                line.push(b',');
             }
-            if result.is_ok() {
-                result = num(o, v);
-            }
+            push_num(line, v, digits);
         });
-        result?;
-        o.write_all(b"\n")
+        line.push(b'\n');
+        self.out.write_all(line)
     }
 
     fn end(&mut self) -> std::io::Result<()> {
@@ -330,4 +369,64 @@ pub enum RunError {
     /// Drawing the replay.
     #[error(transparent)]
     Replay(#[from] ReplayError),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn both(v: f64, buf: &mut ryu::Buffer) -> (String, String) {
+        let mut out = Vec::new();
+        push_num(&mut out, v, buf);
+        (String::from_utf8(out).unwrap(), format!("{v}"))
+    }
+
+    /// `push_num` writes what Display writes: integers, signed zeros, exponents' ranges, the
+    /// halfway ties (where ryu alone would round to even) and a million pseudo-random values.
+    #[test]
+    fn push_num_is_display() {
+        let mut buf = ryu::Buffer::new();
+        let fixed = [
+            0.0,
+            -0.0,
+            1.0,
+            -2.5,
+            1e15,
+            1e16,
+            1e17,
+            1e-5,
+            1e-7,
+            123456789012345680.0,
+            5e-324,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            201409170638417.13,
+            881490291707823.3,
+        ];
+        for v in fixed {
+            let (a, b) = both(v, &mut buf);
+            assert_eq!(a, b, "{v:e}");
+        }
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        for i in 0..1_000_000u64 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let v = match i % 4 {
+                0 => f64::from_bits(x),
+                1 => (x >> 11) as f64 / 2f64.powi((x % 64) as i32),
+                2 => ((x % 2_000_000) as f64 - 1e6) * 1e-6,
+                _ => ((x >> 12) as f64 / (1u64 << 52) as f64 - 0.5) * 7.0,
+            };
+            if v.is_finite() {
+                let (a, b) = both(v, &mut buf);
+                assert_eq!(a, b, "{v:e}");
+            }
+        }
+        let mut out = Vec::new();
+        for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            push_num(&mut out, v, &mut buf);
+        }
+        assert!(out.is_empty());
+    }
 }

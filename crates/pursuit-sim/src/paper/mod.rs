@@ -6,6 +6,8 @@
 //! lowered λmax.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, OnceLock};
 
 use pursuit_core::stability::{
     critical_lambda, least_damping, Hold, LoopParams, Sampling, StabilityError, Timing,
@@ -14,7 +16,7 @@ use serde::Serialize;
 
 use crate::output::{write_json, CsvTrace, OutputError, PlotSeries, RunError};
 use crate::plot::{write_line_chart, write_two_panel, LineChart, Series};
-use crate::replay::{Replay, ReplayOptions};
+use crate::replay::{Replay, ReplayOptions, ReplaySample};
 use crate::scenario::{LoadOptions, Scenario};
 use crate::sim::Summary;
 
@@ -174,6 +176,17 @@ pub struct StabilityRow {
 
 /// The predicted stability edge for each drive of the study (ξ = 0.8), beside the paper's λmax.
 pub fn stability_table() -> Result<Vec<StabilityRow>, StabilityError> {
+    stability_cached().clone()
+}
+
+/// [`stability_table`], computed once per process (summary.json, report.md and `pursuit
+/// paper`'s lines all show it).
+fn stability_cached() -> &'static Result<Vec<StabilityRow>, StabilityError> {
+    static TABLE: OnceLock<Result<Vec<StabilityRow>, StabilityError>> = OnceLock::new();
+    TABLE.get_or_init(compute_stability_table)
+}
+
+fn compute_stability_table() -> Result<Vec<StabilityRow>, StabilityError> {
     let mut rows: Vec<StabilityRow> = Vec::new();
     for c in cases().iter().filter(|c| c.lambda_mode == "adaptive") {
         let cont = LoopParams::continuous(c.drive_t, c.drive_zeta, XI);
@@ -267,7 +280,22 @@ pub fn paper_replay_options() -> ReplayOptions {
     }
 }
 
-fn run_case(case: &PaperCase, dir: &Path) -> Result<CaseResult, PaperError> {
+/// A case simulated: its result, its scenario and the replay's samples.
+struct Simulated {
+    result: CaseResult,
+    scenario: Scenario,
+    samples: Vec<ReplaySample>,
+}
+
+fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
+    move |source| OutputError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// Simulate one case: writes `cases/<case>/` (scenario.toml, trace.csv, summary.json).
+fn simulate_case(case: &PaperCase, dir: &Path) -> Result<Simulated, PaperError> {
     let text = case.scenario_toml();
     let scenario = Scenario::from_str(
         &text,
@@ -282,101 +310,170 @@ fn run_case(case: &PaperCase, dir: &Path) -> Result<CaseResult, PaperError> {
         message: e.to_string(),
     })?;
     let case_dir = dir.join("cases").join(case.slug());
-    std::fs::create_dir_all(&case_dir).map_err(|e| OutputError::Io {
-        path: case_dir.display().to_string(),
-        source: e,
-    })?;
-    std::fs::write(case_dir.join("scenario.toml"), &text).map_err(|e| OutputError::Io {
-        path: case_dir.display().to_string(),
-        source: e,
-    })?;
+    std::fs::create_dir_all(&case_dir).map_err(io_error(&case_dir))?;
+    std::fs::write(case_dir.join("scenario.toml"), &text).map_err(io_error(&case_dir))?;
     let mut trace = CsvTrace::create(&case_dir.join("trace.csv"))?;
     let summary = crate::sim::run(&scenario, &mut trace).map_err(RunError::from)?;
     write_json(&case_dir.join("summary.json"), &summary)?;
-    // The replay, beside the case's plot (drawn here, on the case's thread).
-    let plots = dir.join("plots");
-    std::fs::create_dir_all(&plots).map_err(|e| OutputError::Io {
-        path: plots.display().to_string(),
-        source: e,
-    })?;
+    Ok(Simulated {
+        samples: trace.replay.samples(),
+        result: CaseResult {
+            case: case.clone(),
+            summary,
+            series: trace.series,
+        },
+        scenario,
+    })
+}
+
+/// The replay of one case: `plots/<case>_replay.gif`.
+fn write_case_replay(
+    case: &PaperCase,
+    scenario: &Scenario,
+    samples: &[ReplaySample],
+    plots: &Path,
+) -> Result<(), PaperError> {
     let opts = ReplayOptions {
         title: format!("{}, T = {} s", case.label(), case.drive_t),
         ..paper_replay_options()
     };
-    Replay::new(&scenario.model, &trace.replay.samples(), &opts)
+    Replay::new(&scenario.model, samples, &opts)
         .and_then(|r| r.write_gif(&plots.join(format!("{}_replay.gif", case.slug()))))
         .map_err(RunError::from)?;
-    Ok(CaseResult {
-        case: case.clone(),
-        summary,
-        series: trace.series,
-    })
+    Ok(())
 }
 
-/// Run every case (on up to two threads; results in case order), calling `progress` with a
-/// line per finished case.
+/// Errors of the study's tasks, kept by the order of the sequential study (cases in order,
+/// then the plots) so that the error reported does not depend on the threads' timing.
+struct Failures(Mutex<Vec<(usize, PaperError)>>);
+
+impl Failures {
+    fn keep(&self, order: usize, r: Result<(), PaperError>) {
+        if let Err(e) = r {
+            self.0
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push((order, e));
+        }
+    }
+
+    fn first(self) -> Option<PaperError> {
+        let mut v = self.0.into_inner().unwrap_or_else(|p| p.into_inner());
+        v.sort_by_key(|(order, _)| *order);
+        v.into_iter().next().map(|(_, e)| e)
+    }
+}
+
+/// The drives of the overlays, each overlaid case's group.
+const OVERLAY_DRIVES: [f64; 2] = [0.018, 0.036];
+
+fn overlay_group(c: &PaperCase) -> Option<usize> {
+    if c.lambda_mode == "fixed" {
+        return None;
+    }
+    OVERLAY_DRIVES.iter().position(|&t| t == c.drive_t)
+}
+
+/// Run every case, calling `progress` with a line per simulated case (in the order they
+/// finish), and write the study's outputs; results in case order.
+///
+/// Everything runs as tasks on the current rayon pool: the cases' simulations first, each
+/// followed by its replay and its plot; a drive's overlays once its cases are simulated;
+/// summary.json and report.md at the end. Every file is written by one task, so the outputs do
+/// not depend on the threads.
 pub fn run_study(
     dir: &Path,
     progress: &(dyn Fn(&CaseResult) + Sync),
 ) -> Result<Vec<CaseResult>, PaperError> {
-    std::fs::create_dir_all(dir).map_err(|e| OutputError::Io {
-        path: dir.display().to_string(),
-        source: e,
-    })?;
+    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    let plots = dir.join("plots");
+    std::fs::create_dir_all(&plots).map_err(io_error(&plots))?;
     let all = cases();
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .clamp(1, 2);
-    let mut slots: Vec<Option<Result<CaseResult, PaperError>>> =
-        (0..all.len()).map(|_| None).collect();
-    std::thread::scope(|s| {
-        let chunks: Vec<Vec<(usize, &PaperCase)>> = (0..threads)
-            .map(|k| {
-                all.iter()
-                    .enumerate()
-                    .filter(|(i, _)| i % threads == k)
-                    .collect()
-            })
-            .collect();
-        let handles: Vec<_> = chunks
-            .into_iter()
-            .map(|chunk| {
-                s.spawn(move || {
-                    chunk
-                        .into_iter()
-                        .map(|(i, c)| {
-                            let r = run_case(c, dir);
-                            if let Ok(r) = &r {
-                                progress(r);
-                            }
-                            (i, r)
+    let n = all.len();
+    let done: Vec<OnceLock<CaseResult>> = (0..n).map(|_| OnceLock::new()).collect();
+    let pending: Vec<AtomicUsize> = OVERLAY_DRIVES
+        .iter()
+        .enumerate()
+        .map(|(g, _)| AtomicUsize::new(all.iter().filter(|c| overlay_group(c) == Some(g)).count()))
+        .collect();
+    let failures = Failures(Mutex::new(Vec::new()));
+    {
+        let (done, pending, failures, plots) = (&done, &pending, &failures, &plots);
+        rayon::scope(|s| {
+            // the linear analysis (summary.json, report.md and the caller's lines), beside the cases
+            s.spawn(|_| {
+                let _ = stability_cached();
+            });
+            for (i, case) in all.iter().enumerate() {
+                s.spawn(move |s| {
+                    let sim = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        simulate_case(case, dir)
+                    }))
+                    .unwrap_or_else(|_| {
+                        Err(PaperError::Case {
+                            case: case.slug(),
+                            message: "the case's thread panicked".into(),
                         })
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        for h in handles {
-            // A panicking case thread is a bug; report it as a case error rather than abort.
-            if let Ok(results) = h.join() {
-                for (i, r) in results {
-                    slots[i] = Some(r);
-                }
+                    });
+                    let sim = match sim {
+                        Ok(sim) => sim,
+                        Err(e) => return failures.keep(i, Err(e)),
+                    };
+                    progress(&sim.result);
+                    let r = done[i].get_or_init(|| sim.result);
+                    let (scenario, samples) = (sim.scenario, sim.samples);
+                    s.spawn(move |_| {
+                        failures.keep(i, write_case_replay(case, &scenario, &samples, plots))
+                    });
+                    s.spawn(move |_| failures.keep(n + i, write_case_plot(r, plots)));
+                    if let Some(g) = overlay_group(case) {
+                        if pending[g].fetch_sub(1, Ordering::AcqRel) == 1 {
+                            let group: Vec<&CaseResult> = done
+                                .iter()
+                                .filter_map(OnceLock::get)
+                                .filter(|r| overlay_group(&r.case) == Some(g))
+                                .collect();
+                            for (k, which) in Overlay::ALL.into_iter().enumerate() {
+                                let group = group.clone();
+                                s.spawn(move |_| {
+                                    failures.keep(
+                                        2 * n + 3 * g + k,
+                                        write_overlay(plots, OVERLAY_DRIVES[g], which, &group),
+                                    )
+                                });
+                            }
+                        }
+                    }
+                });
             }
-        }
-    });
-    let mut results = Vec::new();
-    for (i, slot) in slots.into_iter().enumerate() {
-        match slot {
-            Some(r) => results.push(r?),
-            None => {
-                return Err(PaperError::Case {
-                    case: all[i].slug(),
-                    message: "the case's thread panicked".into(),
-                })
-            }
+        });
+    }
+    let mut results = Vec::with_capacity(n);
+    let mut missing = None;
+    for (i, r) in done.iter().enumerate() {
+        match r.get() {
+            Some(r) => results.push(r.clone()),
+            None => missing = missing.or(Some(i)),
         }
     }
-    write_outputs(dir, &results)?;
+    if let Some(e) = failures.first() {
+        return Err(e);
+    }
+    if let Some(i) = missing {
+        return Err(PaperError::Case {
+            case: all[i].slug(),
+            message: "the case did not finish".into(),
+        });
+    }
+    write_json(
+        &dir.join("summary.json"),
+        &StudySummary {
+            cases: &results,
+            stability: stability_table().ok(),
+        },
+    )?;
+    let path = dir.join("report.md");
+    std::fs::write(&path, report(&results)).map_err(io_error(&path))?;
     Ok(results)
 }
 
@@ -387,88 +484,89 @@ struct StudySummary<'a> {
     stability: Option<Vec<StabilityRow>>,
 }
 
-fn write_outputs(dir: &Path, results: &[CaseResult]) -> Result<(), PaperError> {
-    write_json(
-        &dir.join("summary.json"),
-        &StudySummary {
-            cases: results,
-            stability: stability_table().ok(),
+/// The paper-figure plot of one case: `plots/<case>.svg` and `.png` (|e| above φ).
+fn write_case_plot(r: &CaseResult, plots: &Path) -> Result<(), PaperError> {
+    let fig = r
+        .case
+        .figure
+        .map_or(String::new(), |f| format!("Fig. {f}: "));
+    let title = format!("{fig}{}, T = {} s", r.case.label(), r.case.drive_t);
+    write_two_panel(
+        &plots.join(r.case.slug()),
+        &title,
+        &LineChart {
+            title: "(a) |e(t)|".into(),
+            x_label: "t [s]".into(),
+            y_label: "|e| [m]".into(),
+            series: vec![Series {
+                label: String::new(),
+                points: &r.series.e,
+            }],
+            y_range: None,
         },
-    )?;
-    let plots = dir.join("plots");
-    std::fs::create_dir_all(&plots).map_err(|e| OutputError::Io {
-        path: plots.display().to_string(),
-        source: e,
-    })?;
-    for r in results {
-        let fig = r
-            .case
-            .figure
-            .map_or(String::new(), |f| format!("Fig. {f}: "));
-        let title = format!("{fig}{}, T = {} s", r.case.label(), r.case.drive_t);
-        write_two_panel(
-            &plots.join(r.case.slug()),
-            &title,
-            &LineChart {
-                title: "(a) |e(t)|".into(),
-                x_label: "t [s]".into(),
-                y_label: "|e| [m]".into(),
-                series: vec![Series {
-                    label: String::new(),
-                    points: &r.series.e,
-                }],
-                y_range: None,
-            },
-            &LineChart {
-                title: "(b) φ(t)".into(),
-                x_label: "t [s]".into(),
-                y_label: "φ [deg]".into(),
-                series: vec![Series {
-                    label: String::new(),
-                    points: &r.series.phi,
-                }],
-                y_range: None,
-            },
-        )
-        .map_err(OutputError::from)?;
+        &LineChart {
+            title: "(b) φ(t)".into(),
+            x_label: "t [s]".into(),
+            y_label: "φ [deg]".into(),
+            series: vec![Series {
+                label: String::new(),
+                points: &r.series.phi,
+            }],
+            y_range: None,
+        },
+    )
+    .map_err(OutputError::from)?;
+    Ok(())
+}
+
+/// The overlays of a drive's cases.
+#[derive(Clone, Copy)]
+enum Overlay {
+    Error,
+    Phi,
+    Lambda,
+}
+
+impl Overlay {
+    const ALL: [Overlay; 3] = [Overlay::Error, Overlay::Phi, Overlay::Lambda];
+}
+
+/// `plots/overlay_T<T>_<name>.svg` and `.png`: one series of every case of `group`.
+fn write_overlay(
+    plots: &Path,
+    t: f64,
+    which: Overlay,
+    group: &[&CaseResult],
+) -> Result<(), PaperError> {
+    let (name, y) = match which {
+        Overlay::Error => ("error", "|e| [m]"),
+        Overlay::Phi => ("phi", "φ [deg]"),
+        Overlay::Lambda => ("lambda", "λ [1/s]"),
+    };
+    fn pick(which: Overlay, r: &CaseResult) -> &[(f64, f64)] {
+        match which {
+            Overlay::Error => &r.series.e,
+            Overlay::Phi => &r.series.phi,
+            Overlay::Lambda => &r.series.lambda,
+        }
     }
-    for t in [0.018, 0.036] {
-        let group: Vec<&CaseResult> = results
-            .iter()
-            .filter(|r| r.case.drive_t == t && r.case.lambda_mode != "fixed")
-            .collect();
-        let overlay = |name: &str,
-                       y: &str,
-                       pick: &dyn Fn(&CaseResult) -> &[(f64, f64)],
-                       y_range: Option<(f64, f64)>|
-         -> Result<(), PaperError> {
-            write_line_chart(
-                &plots.join(format!("overlay_T{:03.0}_{name}", t * 1000.0)),
-                &LineChart {
-                    title: format!("T = {t} s: {y}, all cases"),
-                    x_label: "t [s]".into(),
-                    y_label: y.into(),
-                    series: group
-                        .iter()
-                        .map(|r| Series {
-                            label: r.case.label(),
-                            points: pick(r),
-                        })
-                        .collect(),
-                    y_range,
-                },
-            )
-            .map_err(OutputError::from)?;
-            Ok(())
-        };
-        overlay("error", "|e| [m]", &|r| &r.series.e, None)?;
-        overlay("phi", "φ [deg]", &|r| &r.series.phi, None)?;
-        overlay("lambda", "λ [1/s]", &|r| &r.series.lambda, None)?;
-    }
-    std::fs::write(dir.join("report.md"), report(results)).map_err(|e| OutputError::Io {
-        path: dir.join("report.md").display().to_string(),
-        source: e,
-    })?;
+    write_line_chart(
+        &plots.join(format!("overlay_T{:03.0}_{name}", t * 1000.0)),
+        &LineChart {
+            title: format!("T = {t} s: {y}, all cases"),
+            x_label: "t [s]".into(),
+            y_label: y.into(),
+            series: group
+                .iter()
+                .map(|r| Series {
+                    label: r.case.label(),
+                    points: pick(which, r),
+                })
+                .collect(),
+            y_range: None,
+        },
+    )
+    .map_err(OutputError::from)?;
     Ok(())
 }
 
