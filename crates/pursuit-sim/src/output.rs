@@ -96,7 +96,7 @@ pub struct CsvTrace {
     pose: bool,
     /// The row being formatted.
     line: Vec<u8>,
-    digits: ryu::Buffer,
+    digits: zmij::Buffer,
     /// Series for the plots.
     pub series: PlotSeries,
     /// Decimated joint positions and target for the replay.
@@ -113,7 +113,7 @@ impl CsvTrace {
             n: 0,
             pose: false,
             line: Vec::with_capacity(1024),
-            digits: ryu::Buffer::new(),
+            digits: zmij::Buffer::new(),
             series: PlotSeries::new(2000),
             replay: ReplayTrack::new(0, 2000),
         })
@@ -130,16 +130,16 @@ impl CsvTrace {
 /// undefined, σ_min before a discrete run's first tick, anything after a non-finite
 /// divergence), never as `inf`/`NaN`.
 ///
-/// The digits come from `ryu` (several times faster than `core::fmt`): both give the shortest
+/// The digits come from `zmij` (Schubfach; several times faster than `core::fmt`): both give the shortest
 /// digits that round-trip, the closest to the value; they differ only when the value lies
-/// exactly halfway between two such (Display rounds the tie up, ryu to even), and then, or
-/// when ryu would use an exponent, Display itself writes the value.
-pub(crate) fn push_num(out: &mut Vec<u8>, v: f64, buf: &mut ryu::Buffer) {
+/// exactly halfway between two such (Display rounds the tie up, zmij to even), and then, or
+/// when zmij would use an exponent, Display itself writes the value.
+pub(crate) fn push_num(out: &mut Vec<u8>, v: f64, buf: &mut zmij::Buffer) {
     if !v.is_finite() {
         return;
     }
     let s = buf.format_finite(v).as_bytes();
-    // ryu writes integers as "1234.0", Display as "1234"
+    // zmij writes integers as "1234.0", Display as "1234"
     let s = s.strip_suffix(b".0").unwrap_or(s);
     let frac = s
         .iter()
@@ -375,17 +375,17 @@ pub enum RunError {
 mod tests {
     use super::*;
 
-    fn both(v: f64, buf: &mut ryu::Buffer) -> (String, String) {
+    fn both(v: f64, buf: &mut zmij::Buffer) -> (String, String) {
         let mut out = Vec::new();
         push_num(&mut out, v, buf);
         (String::from_utf8(out).unwrap(), format!("{v}"))
     }
 
     /// `push_num` writes what Display writes: integers, signed zeros, exponents' ranges, the
-    /// halfway ties (where ryu alone would round to even) and a million pseudo-random values.
+    /// halfway ties (where zmij alone would round to even) and a million pseudo-random values.
     #[test]
     fn push_num_is_display() {
-        let mut buf = ryu::Buffer::new();
+        let mut buf = zmij::Buffer::new();
         let fixed = [
             0.0,
             -0.0,

@@ -8,12 +8,14 @@ use plotters::prelude::*;
 
 static FONT: Once = Once::new();
 
+/// The embedded font: DejaVu Sans.
+pub(crate) static FONT_BYTES: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+
 /// Register the embedded DejaVu Sans as plotters' "sans-serif" (once per process).
 pub fn ensure_font() {
     FONT.call_once(|| {
-        let bytes: &'static [u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
         // Registration fails only for an invalid font file, which is a build-time constant.
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, bytes);
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT_BYTES);
     });
 }
 

@@ -85,6 +85,7 @@ mod projection;
 mod render;
 #[cfg(test)]
 mod tests;
+mod text;
 mod track;
 
 use encode::*;

@@ -103,5 +103,6 @@ pub(super) struct Figure {
     pub(super) tool_rot: Rotation3<f64>,
 }
 
-/// Receives each drawn frame: its number and its RGB pixels.
-pub(super) type FrameSink<'a> = dyn FnMut(usize, &[u8]) -> Result<(), ReplayError> + 'a;
+/// Receives each drawn frame: its number, its RGB pixels and the previous frame's (the
+/// background, without the robot, for the first frame).
+pub(super) type FrameSink<'a> = dyn FnMut(usize, &[u8], &[u8]) -> Result<(), ReplayError> + 'a;

@@ -140,12 +140,11 @@ impl Replay {
         let delay = (100.0 / self.opts.fps).round().max(1.0) as u16;
         let mut quant = palette.quantizer();
         let mut idx = vec![0u8; w * h];
-        let mut prev = vec![0u8; w * h * 3];
         let mut sub = Vec::with_capacity(w * h);
         let mut coded = Vec::with_capacity(w * h / 4);
         let mut lzw = lzw::Lzw::new();
         let last = times.len() - 1;
-        self.render(path, &times, &mut |k, rgb| {
+        self.render(path, &times, &mut |k, rgb, prev| {
             // the last frame stays a second before the loop starts over
             let delay = if k == last { delay + 100 } else { delay };
             coded.clear();
@@ -161,7 +160,7 @@ impl Replay {
                 }
             } else {
                 // only what changed: the rest transparent (the previous frame shows through)
-                let (x0, y0, x1, y1) = changed_box(rgb, &prev, w, h, 3);
+                let (x0, y0, x1, y1) = changed_box(rgb, prev, w, h, 3);
                 sub.clear();
                 if x1 < x0 {
                     sub.push(TRANSPARENT);
@@ -204,7 +203,6 @@ impl Replay {
                 }
             };
             enc.write_lzw_pre_encoded_frame(&frame).map_err(gif_err)?;
-            prev.copy_from_slice(rgb);
             Ok(())
         })?;
         let mut out = enc.into_inner().map_err(gif_err)?;
@@ -256,7 +254,7 @@ impl Replay {
             )));
         }
         let mut out = Ok(());
-        self.render(path, &[t], &mut |_, rgb| {
+        self.render(path, &[t], &mut |_, rgb, _| {
             out = write_png(path, rgb, self.opts.width, self.opts.height);
             Ok(())
         })?;
@@ -267,7 +265,7 @@ impl Replay {
     pub fn write_frames_png(&self, dir: &Path) -> Result<usize, ReplayError> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let times = self.frame_times();
-        self.render(dir, &times, &mut |k, rgb| {
+        self.render(dir, &times, &mut |k, rgb, _| {
             write_png(
                 &dir.join(format!("frame_{k:04}.png")),
                 rgb,
@@ -292,10 +290,12 @@ impl Replay {
             message,
         };
         // The background with the trails drawn so far; each frame is a copy of it with the
-        // robot, the target and the header text on top.
+        // robot, the target and the header text on top, drawn in turn in one of two buffers
+        // (the other holds the previous frame).
         let mut background = vec![255u8; (w * h * 3) as usize];
         self.draw_static(&mut background, w, h).map_err(draw_err)?;
-        let mut frame = background.clone();
+        let mut frames = [background.clone(), background.clone()];
+        let mut header = super::text::GlyphCache::new(12.0).map_err(draw_err)?;
         let mut k = 0usize;
         let mut last_px: Vec<[Option<(i32, i32)>; 2]> = vec![[None, None]; self.panels.len()];
         self.draw_trails(&mut background, w, h, 0, &mut last_px)
@@ -306,10 +306,12 @@ impl Replay {
                 self.draw_trails(&mut background, w, h, k, &mut last_px)
                     .map_err(draw_err)?;
             }
+            let [even, odd] = &mut frames;
+            let (frame, prev) = if f % 2 == 0 { (even, odd) } else { (odd, even) };
             frame.copy_from_slice(&background);
-            self.draw_dynamic(&mut frame, w, h, k, t)
+            self.draw_dynamic(frame, w, h, k, t, &mut header)
                 .map_err(draw_err)?;
-            emit(f, &frame)?;
+            emit(f, frame, prev)?;
         }
         Ok(())
     }
@@ -442,6 +444,7 @@ impl Replay {
         h: u32,
         k: usize,
         t: f64,
+        header: &mut super::text::GlyphCache,
     ) -> Result<(), String> {
         let root = canvas(buf, w, h)?;
         let e = |e: DrawingAreaErrorKind<_>| e.to_string();
@@ -501,8 +504,7 @@ impl Replay {
         if let Some(sv) = s.sigma_min.filter(|v| v.is_finite()) {
             text.push_str(&format!("   σmin = {sv:.3}"));
         }
-        let font = ("sans-serif", 12).into_font().color(&colors::TEXT);
-        root.draw(&Text::new(text, (4, 3), font)).map_err(e)?;
-        Ok(())
+        drop(root);
+        header.draw(buf, (w, h), &text, (4, 3), &colors::TEXT)
     }
 }
