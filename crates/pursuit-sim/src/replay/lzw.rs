@@ -103,11 +103,7 @@ impl Lzw {
             if x == run && k > 0 && k < self.run_max {
                 // jump along the run as far as known strings reach
                 let room = self.run_max - k;
-                let n = rest[i..]
-                    .iter()
-                    .take(room)
-                    .take_while(|&&b| b == run)
-                    .count();
+                let n = run_length(&rest[i..], run, room);
                 k += n;
                 code = u32::from(self.runs[k]);
                 i += n;
@@ -162,8 +158,48 @@ impl Lzw {
     }
 }
 
+/// How many bytes at the start of `s`, at most `max`, equal `b` (eight at a time).
+#[inline]
+fn run_length(s: &[u8], b: u8, max: usize) -> usize {
+    let s = &s[..max.min(s.len())];
+    let splat = u64::from_ne_bytes([b; 8]);
+    let mut chunks = s.chunks_exact(8);
+    let mut n = 0;
+    for c in &mut chunks {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(c);
+        let x = u64::from_le_bytes(w) ^ splat;
+        if x != 0 {
+            return n + (x.trailing_zeros() / 8) as usize;
+        }
+        n += 8;
+    }
+    n + chunks.remainder().iter().take_while(|&&c| c == b).count()
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn run_length_counts_the_leading_run() {
+        let s: Vec<u8> = (0..40)
+            .map(|i| if i == 19 || i == 37 { 3 } else { 255 })
+            .collect();
+        for start in 0..s.len() {
+            for max in 0..=s.len() + 2 {
+                let want = s[start..]
+                    .iter()
+                    .take(max)
+                    .take_while(|&&b| b == 255)
+                    .count();
+                assert_eq!(
+                    super::run_length(&s[start..], 255, max),
+                    want,
+                    "{start} {max}"
+                );
+            }
+        }
+    }
+
     use super::*;
     use std::borrow::Cow;
 

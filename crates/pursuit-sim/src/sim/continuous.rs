@@ -15,10 +15,14 @@ use pursuit_core::{Data, TargetState, MAX_DOF};
 use super::metrics::{observation, JointState, Observer, Outcome};
 use super::{SimError, Wiring};
 
+/// The ODE state's entries: `[q_p, q̇_p, y, ẏ]`, n each (the right-hand side works on these
+/// in place, without copies).
+type State = [f64; 4 * MAX_DOF];
+
 /// Fixed-size ODE state: `[q_p, q̇_p, y, ẏ]`, n each.
 #[derive(Clone, Copy)]
 struct Ode {
-    x: [f64; 4 * MAX_DOF],
+    x: State,
 }
 
 impl Ode {
@@ -109,26 +113,26 @@ pub(super) fn run(
 
 impl Continuous<'_> {
     /// The actual joint state of `o` (the drive outputs; the program for ideal drives).
-    fn actual(&self, o: &Ode) -> JointState {
+    fn actual(&self, o: &State) -> JointState {
         let n = self.w.n;
         let (off_q, off_qd) = if self.servo { (2 * n, 3 * n) } else { (0, n) };
         let mut q = [0.0; MAX_DOF];
         let mut qd = [0.0; MAX_DOF];
-        q[..n].copy_from_slice(&o.x[off_q..off_q + n]);
-        qd[..n].copy_from_slice(&o.x[off_qd..off_qd + n]);
+        q[..n].copy_from_slice(&o[off_q..off_q + n]);
+        qd[..n].copy_from_slice(&o[off_qd..off_qd + n]);
         (q, qd)
     }
 
     /// Drive part of the derivative: ÿ = (u − y − 2ζTẏ)/T² with u = program position.
-    fn drive_rhs(&self, o: &Ode, u: &[f64; MAX_DOF], d: &mut Ode) {
+    fn drive_rhs(&self, o: &State, u: &[f64; MAX_DOF], d: &mut State) {
         let n = self.w.n;
         if self.servo {
             let mut s = DriveState::default();
-            s.y[..n].copy_from_slice(&o.x[2 * n..3 * n]);
-            s.yd[..n].copy_from_slice(&o.x[3 * n..4 * n]);
+            s.y[..n].copy_from_slice(&o[2 * n..3 * n]);
+            s.yd[..n].copy_from_slice(&o[3 * n..4 * n]);
             let a = self.w.scenario.drive.acceleration(&s, u, n);
-            d.x[2 * n..3 * n].copy_from_slice(&o.x[3 * n..4 * n]);
-            d.x[3 * n..4 * n].copy_from_slice(&a[..n]);
+            d[2 * n..3 * n].copy_from_slice(&o[3 * n..4 * n]);
+            d[3 * n..4 * n].copy_from_slice(&a[..n]);
         }
     }
 
@@ -151,15 +155,15 @@ impl Continuous<'_> {
         &self,
         work: &mut StageWork,
         p: &Prepared,
-        o: &Ode,
+        o: &State,
         t: f64,
         lambda: f64,
-        d: &mut Ode,
+        d: &mut State,
     ) -> Result<Stage, String> {
         let (n, sc) = (self.w.n, self.w.scenario);
         let (mut pq, mut pqd) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
-        pq[..n].copy_from_slice(&o.x[..n]);
-        pqd[..n].copy_from_slice(&o.x[n..2 * n]);
+        pq[..n].copy_from_slice(&o[..n]);
+        pqd[..n].copy_from_slice(&o[n..2 * n]);
         let acc = accelerate(
             &sc.controller.law,
             &sc.model,
@@ -179,12 +183,10 @@ impl Continuous<'_> {
         )
         .map_err(|e| e.to_string())?;
         let (qdd, saturated, out) = (acc.qdd, acc.saturation.is_some(), acc.law);
-        for i in 0..n {
-            d.x[i] = o.x[n + i];
-            d.x[n + i] = qdd[i];
-        }
+        d[..n].copy_from_slice(&o[n..2 * n]);
+        d[n..2 * n].copy_from_slice(&qdd[..n]);
         let mut u = [0.0; MAX_DOF];
-        u[..n].copy_from_slice(&o.x[..n]);
+        u[..n].copy_from_slice(&o[..n]);
         self.drive_rhs(o, &u, d);
         Ok((qdd, out.sigma_min, saturated))
     }
@@ -193,10 +195,10 @@ impl Continuous<'_> {
     fn rhs(
         &self,
         work: &mut StageWork,
-        o: &Ode,
+        o: &State,
         t: f64,
         lambda: f64,
-        d: &mut Ode,
+        d: &mut State,
     ) -> Result<Stage, String> {
         let n = self.w.n;
         let (q, qd) = self.actual(o);
@@ -226,7 +228,7 @@ impl Continuous<'_> {
     ) -> Result<Result<(f64, Ode), String>, SimError> {
         let (n, h, sc) = (self.w.n, self.w.h, self.w.scenario);
         let t = k as f64 * h;
-        let (q, qd) = self.actual(ode);
+        let (q, qd) = self.actual(&ode.x);
         let target = self.target(work, t);
         let input = LawInput {
             q: &q[..n],
@@ -244,15 +246,16 @@ impl Continuous<'_> {
             .tuner
             .step(&mut state.lambda, &self.ctrl.tuner_input(&p), dt)
             .lambda;
-        let (qdd, sigma, saturated) = match self.finish_rhs(work, &p, ode, t, lambda, &mut k1) {
+        let (qdd, sigma, saturated) = match self.finish_rhs(work, &p, &ode.x, t, lambda, &mut k1.x)
+        {
             Ok(v) => v,
             Err(e) => return Ok(Err(format!("controller fault: {e}"))),
         };
         let (pq, pqd) = (&ode.x[..n], &ode.x[n..2 * n]);
         obs.program(t, pq, pqd, &qdd[..n], saturated, h);
-        obs.effort.actual(t, &self.actual(ode).1[..n], h);
+        obs.effort.actual(t, &self.actual(&ode.x).1[..n], h);
         let seen = (target, observation(&work.data, &target, self.w.pose));
-        let actual = self.actual(ode);
+        let actual = self.actual(&ode.x);
         match obs.observe_and_trace(t, &actual, &qdd, lambda, sigma, Some(seen))? {
             Some(reason) => Ok(Err(reason)),
             None => Ok(Ok((lambda, k1))),
@@ -270,10 +273,7 @@ impl Continuous<'_> {
         k1: &Ode,
     ) -> Result<(), String> {
         rk4(&mut ode.x, self.len, t, self.w.h, &k1.x, |x, tau, d| {
-            let mut o = Ode { x: *d };
-            self.rhs(work, &Ode { x: *x }, tau, lambda, &mut o)?;
-            *d = o.x;
-            Ok::<(), String>(())
+            self.rhs(work, x, tau, lambda, d).map(|_| ())
         })?;
         // The limits bound each RK4 stage's acceleration, not the combination: project the
         // program back into its position range and speed limit (an outward velocity at a
