@@ -145,7 +145,9 @@ pub(crate) fn push_num(out: &mut Vec<u8>, v: f64, buf: &mut zmij::Buffer) {
         .iter()
         .position(|&c| c == b'.')
         .map_or(0, |p| s.len() - p - 1);
-    if s.contains(&b'e') || halfway_possible(v, frac) {
+    // an exponent ("e-308" at most) ends the text
+    let exponent = s[s.len().saturating_sub(5)..].contains(&b'e');
+    if exponent || halfway_possible(v, frac) {
         // infallible: writing to a Vec
         let _ = write!(out, "{v}");
     } else {

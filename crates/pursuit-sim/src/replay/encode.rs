@@ -82,12 +82,20 @@ pub(super) struct Quantizer {
 }
 
 impl Quantizer {
+    #[inline]
     pub(super) fn index(&mut self, c: [u8; 3]) -> u8 {
         let bin = ((c[0] as usize >> 3) << 10) | ((c[1] as usize >> 3) << 5) | (c[2] as usize >> 3);
         let i = self.table[bin];
         if i != TRANSPARENT {
             return i;
         }
+        self.fill(bin, c)
+    }
+
+    /// The index of a colour whose bin has not been seen yet (and the bin's entry filled).
+    #[cold]
+    #[inline(never)]
+    fn fill(&mut self, bin: usize, c: [u8; 3]) -> u8 {
         // a drawing colour if one falls in the bin (they fall in distinct bins, see the test),
         // else the palette colour nearest to the bin's centre
         let exact = colors::ALL
@@ -112,6 +120,7 @@ impl Quantizer {
 
 /// Bounding box (x0, y0, x1, y1), inclusive, of the pixels (`bpp` bytes each) that differ
 /// between two `w × h` images; x1 < x0 if none.
+#[cfg(test)]
 pub(super) fn changed_box(
     a: &[u8],
     b: &[u8],
@@ -119,19 +128,38 @@ pub(super) fn changed_box(
     h: usize,
     bpp: usize,
 ) -> (usize, usize, usize, usize) {
+    changed_spans(a, b, w, h, bpp, &mut Vec::new())
+}
+
+/// [`changed_box`], and in `spans` each row's first and last differing pixel (`None`: the row
+/// is unchanged).
+pub(super) fn changed_spans(
+    a: &[u8],
+    b: &[u8],
+    w: usize,
+    h: usize,
+    bpp: usize,
+    spans: &mut Vec<Option<(usize, usize)>>,
+) -> (usize, usize, usize, usize) {
     let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
     let stride = w * bpp;
+    spans.clear();
     for y in 0..h {
         let (ra, rb) = (
             &a[y * stride..(y + 1) * stride],
             &b[y * stride..(y + 1) * stride],
         );
         if ra == rb {
+            spans.push(None);
             continue;
         }
-        let (first, last) = (first_difference(ra, rb), last_difference(ra, rb));
-        x0 = x0.min(first / bpp);
-        x1 = x1.max(last / bpp);
+        let (first, last) = (
+            first_difference(ra, rb) / bpp,
+            last_difference(ra, rb) / bpp,
+        );
+        spans.push(Some((first, last)));
+        x0 = x0.min(first);
+        x1 = x1.max(last);
         y0 = y0.min(y);
         y1 = y1.max(y);
     }

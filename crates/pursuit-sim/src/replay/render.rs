@@ -141,6 +141,7 @@ impl Replay {
         let mut quant = palette.quantizer();
         let mut idx = vec![0u8; w * h];
         let mut sub = Vec::with_capacity(w * h);
+        let mut spans = Vec::with_capacity(h);
         let mut coded = Vec::with_capacity(w * h / 4);
         let mut lzw = lzw::Lzw::new();
         let last = times.len() - 1;
@@ -160,7 +161,7 @@ impl Replay {
                 }
             } else {
                 // only what changed: the rest transparent (the previous frame shows through)
-                let (x0, y0, x1, y1) = changed_box(rgb, prev, w, h, 3);
+                let (x0, y0, x1, y1) = changed_spans(rgb, prev, w, h, 3, &mut spans);
                 sub.clear();
                 if x1 < x0 {
                     sub.push(TRANSPARENT);
@@ -168,14 +169,13 @@ impl Replay {
                     let bw = x1 - x0 + 1;
                     sub.resize((y1 - y0 + 1) * bw, TRANSPARENT);
                     for (y, out) in (y0..=y1).zip(sub.chunks_exact_mut(bw)) {
-                        let row = 3 * (y * w + x0)..3 * (y * w + x1 + 1);
-                        let (a, b) = (&rgb[row.clone()], &prev[row]);
                         // only the row's changed span needs a look (the rest stays transparent)
-                        if a == b {
+                        let Some((first, last)) = spans[y] else {
                             continue;
-                        }
-                        let (f, l) = (first_difference(a, b) / 3, last_difference(a, b) / 3);
-                        let (a, b) = (&a[3 * f..3 * (l + 1)], &b[3 * f..3 * (l + 1)]);
+                        };
+                        let (f, l) = (first - x0, last - x0);
+                        let row = 3 * (y * w + first)..3 * (y * w + last + 1);
+                        let (a, b) = (&rgb[row.clone()], &prev[row]);
                         let out = &mut out[f..=l];
                         for ((pa, pb), o) in a.chunks_exact(3).zip(b.chunks_exact(3)).zip(out) {
                             let (ca, cb) = ([pa[0], pa[1], pa[2]], [pb[0], pb[1], pb[2]]);
