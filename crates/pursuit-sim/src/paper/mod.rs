@@ -343,6 +343,19 @@ fn write_case_replay(
     Ok(())
 }
 
+/// `f`, with a panic (a bug) reported as an error of `case` rather than taking the study down.
+fn guarded<T>(
+    case: &PaperCase,
+    f: impl FnOnce() -> Result<T, PaperError>,
+) -> Result<T, PaperError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|_| {
+        Err(PaperError::Case {
+            case: case.slug(),
+            message: "the case's thread panicked".into(),
+        })
+    })
+}
+
 /// Errors of the study's tasks, kept by the order of the sequential study (cases in order,
 /// then the plots) so that the error reported does not depend on the threads' timing.
 struct Failures(Mutex<Vec<(usize, PaperError)>>);
@@ -406,16 +419,7 @@ pub fn run_study(
             });
             for (i, case) in all.iter().enumerate() {
                 s.spawn(move |s| {
-                    let sim = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        simulate_case(case, dir)
-                    }))
-                    .unwrap_or_else(|_| {
-                        Err(PaperError::Case {
-                            case: case.slug(),
-                            message: "the case's thread panicked".into(),
-                        })
-                    });
-                    let sim = match sim {
+                    let sim = match guarded(case, || simulate_case(case, dir)) {
                         Ok(sim) => sim,
                         Err(e) => return failures.keep(i, Err(e)),
                     };
@@ -423,7 +427,10 @@ pub fn run_study(
                     let r = done[i].get_or_init(|| sim.result);
                     let (scenario, samples) = (sim.scenario, sim.samples);
                     s.spawn(move |_| {
-                        failures.keep(i, write_case_replay(case, &scenario, &samples, plots))
+                        failures.keep(
+                            i,
+                            guarded(case, || write_case_replay(case, &scenario, &samples, plots)),
+                        )
                     });
                     s.spawn(move |_| failures.keep(n + i, write_case_plot(r, plots)));
                     if let Some(g) = overlay_group(case) {
