@@ -16,7 +16,9 @@ use super::lambda::{
 use super::law::{
     finish, prepare, LawError, LawInput, LawOutput, LawParams, LawState, Prepared, Task,
 };
-use super::limits::{enforce, enforce_within, joint_bounds, JointLimits, LimitKind, Saturation};
+use super::limits::{
+    clamp_each, enforce, enforce_within, joint_bounds, JointLimits, LimitKind, Saturation,
+};
 use crate::kinematics::Data;
 use crate::model::{Model, MAX_DOF};
 use crate::target::TargetState;
@@ -289,6 +291,18 @@ pub fn accelerate(
                 let (q2, s2) = enforce_within(&b, n, &d2, &pull);
                 if !s2.is_some_and(|s| s.clamped) {
                     (qdd, saturation) = (q2, s2);
+                }
+                // Out of reach (the law blending into its gradient by 1 − ρ) the direction of
+                // the demand matters less than that every free joint keeps its share: a joint
+                // held at its position limit must not stop the damping of the others (with one
+                // common scale it does, and the arm coasts). Blend towards each joint clamped
+                // into its own bounds by the same 1 − ρ (both are inside the bounds).
+                let alpha = 1.0 - out.reach;
+                if alpha > 0.0 {
+                    let c = clamp_each(&b, n, drift, &task);
+                    for i in 0..n {
+                        qdd[i] = (1.0 - alpha) * qdd[i] + alpha * c[i];
+                    }
                 }
             }
         } else {

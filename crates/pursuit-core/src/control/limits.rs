@@ -524,6 +524,31 @@ pub fn enforce_within(
     (out, sat)
 }
 
+/// Each joint's `drift + task` clamped into its own bounds (position side first where they
+/// clash): what the joints can still do when no common scale keeps the demand's direction.
+pub fn clamp_each(
+    b: &Bounds,
+    n: usize,
+    drift: &[f64; MAX_DOF],
+    task: &[f64; MAX_DOF],
+) -> [f64; MAX_DOF] {
+    let mut out = [0.0; MAX_DOF];
+    for i in 0..n.min(MAX_DOF) {
+        let ((lo, klo), (hi, _)) = b[i];
+        let want = drift[i] + task[i];
+        out[i] = if lo > hi {
+            if klo == LimitKind::Position {
+                lo
+            } else {
+                hi
+            }
+        } else {
+            want.clamp(lo, hi)
+        };
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

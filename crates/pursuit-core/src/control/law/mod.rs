@@ -223,6 +223,9 @@ pub struct LawOutput {
     pub sigma_min: f64,
     /// Damping `μ` applied in the solve (0 away from singularities).
     pub damping: f64,
+    /// `ρ ∈ [0, 1]`: how far the error is within reach (1: in every direction); the output is
+    /// blended by `1 − ρ` into the out-of-reach gradient (see the module docs).
+    pub reach: f64,
 }
 
 /// Why an evaluation failed (Copy; no allocation).
@@ -525,5 +528,6 @@ pub fn finish(
         commanded_accel: commanded,
         sigma_min,
         damping,
+        reach: solved.reach,
     })
 }
