@@ -20,10 +20,12 @@
 //! gradient of a fixed potential,
 //!
 //! ```text
-//! q̈_out = Jᵀ(JJᵀ + μ_g²)⁻¹ · k2·ẽ − k1·q̇,   ẽ = [e_p·min(1, E₀/|e_p|); e_θ],  μ_g = σ_r/2
+//! q̈_out = Jᵀ(JJᵀ + μ_g²)⁻¹ · k2·ẽ − k1·q̇,   ẽ = [e_p·min(1, E₀/|e_p|); sin θ·n],  μ_g = σ_r/2
 //! ```
 //!
-//! (the Huber-shortened error `ẽ` of [`LawParams::reach_error`], damped in joint space), which
+//! (the position error Huber-shortened to [`LawParams::reach_error`], the orientation error
+//! `e_θ = θ·n` as the gradient of `1 − cos θ`, smooth through θ = π where the rotation vector
+//! flips; damped in joint space), which
 //! comes to rest at the nearest boundary point whatever the joint limits take away: a clipped
 //! descent still descends, where the per-direction solve with configuration-dependent scaling
 //! can feed a limit cycle.

@@ -61,10 +61,10 @@ pub(super) struct TaskRhs {
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Solved {
     /// `(JJᵀ + μ²)⁻¹` applied per direction to the drift, the demand and its damping share
-    /// (columns 0..3), and column 3: the out-of-reach pull `(JJᵀ + μ_g²)⁻¹·k2·ẽ`, `μ_g = σ_r/2` (zero while
-    /// every direction is within reach), `ẽ` the error with its position part shortened to
-    /// `E₀` (a fixed potential: its gradient brings the arm to rest at the nearest boundary
-    /// point).
+    /// (columns 0..3), and column 3: the out-of-reach pull `(JJᵀ + μ_g²)⁻¹·k2·ẽ`,
+    /// `μ_g = σ_r/2` (zero while every direction is within reach), `ẽ` the error with its position part shortened to
+    /// `E₀` and its orientation part `θ·n` taken as `sin θ·n` (a fixed potential: its
+    /// gradient brings the arm to rest at the nearest boundary point).
     pub y: SMatrix<f64, 6, 4>,
     /// Smallest singular value (estimate on the regular path).
     pub sigma_min: f64,
@@ -237,6 +237,16 @@ fn solve_rows<const M: usize>(
     if ep_norm > params.reach_error {
         for r in 0..3 {
             shortened[r] *= params.reach_error / ep_norm;
+        }
+    }
+    if M == 6 {
+        // the orientation potential 1 − cos θ (gradient sin θ along the axis: smooth through
+        // θ = π, where the rotation vector's direction flips)
+        let theta = rhs.error.fixed_rows::<3>(3).norm();
+        if theta > 1e-9 {
+            for r in 3..6 {
+                shortened[r] *= theta.sin() / theta;
+            }
         }
     }
     let mu_g = 0.5 * params.reach_sigma;
