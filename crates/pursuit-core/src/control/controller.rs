@@ -278,6 +278,16 @@ pub fn accelerate(
             // The bounds of this tick, once for both passes.
             let b = joint_bounds(lim, n, pl.q, pl.qd, pl.dt);
             (qdd, saturation) = enforce_within(&b, n, drift, &task);
+            // Which joints a position limit holds against the law's demand: the law counts
+            // the reach of the error without them (`LawState::record_held`).
+            let mut held = [false; MAX_DOF];
+            for i in 0..n {
+                let ((lo, klo), (hi, khi)) = b[i];
+                let want = drift[i] + task[i];
+                held[i] = (want > hi && khi == LimitKind::Position)
+                    || (want < lo && klo == LimitKind::Position);
+            }
+            state.record_held(&held[..n]);
             if saturation.is_some() {
                 // A limit takes part of the demand: scale only the target's pull and keep the
                 // tool-velocity damping whole (scaled with the pull, nothing would slow a tool

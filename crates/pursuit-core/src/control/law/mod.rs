@@ -43,7 +43,7 @@ mod tests;
 mod wrist;
 
 pub(crate) use solve::solve_damped;
-use solve::{solve_task, TaskRhs};
+use solve::{reach_without, solve_task, TaskRhs};
 use wrist::wrist_first;
 pub use wrist::WRIST_FIRST_THRESHOLD;
 
@@ -253,6 +253,9 @@ pub enum LawError {
     },
 }
 
+/// How fast the held indicator of [`LawState::record_held`] follows, per tick (≈ 10 ticks).
+pub const HOLD_RATE: f64 = 0.1;
+
 /// State of the law kept between evaluations: the warm start of the σ_min estimate and the
 /// posture [`Posture::Hold`] holds (latched from the measured `q` of the first evaluation
 /// unless set).
@@ -260,6 +263,7 @@ pub enum LawError {
 pub struct LawState {
     sigma_vector: Option<Vector6<f64>>,
     posture: Option<[f64; MAX_DOF]>,
+    held: [f64; MAX_DOF],
 }
 
 impl LawState {
@@ -270,6 +274,16 @@ impl LawState {
             *o = *v;
         }
         self.posture = Some(p);
+    }
+
+    /// Record, after the joint limits, which joints a position limit held against the law's
+    /// demand this tick: each joint's indicator `h ∈ [0, 1]` moves by `HOLD_RATE` towards
+    /// 1 (held) or 0. The next evaluations count the reach of the error for the joints left
+    /// free (`J`'s columns weighted by `1 − h`).
+    pub fn record_held(&mut self, held: &[bool]) {
+        for (h, now) in self.held.iter_mut().zip(held) {
+            *h += HOLD_RATE * (f64::from(u8::from(*now)) - *h);
+        }
     }
 
     /// The posture held, once latched.
@@ -456,6 +470,7 @@ pub fn finish(
         damp,
         error,
         stiffness: k2,
+        reach_cap: 1.0,
         attenuate: true,
     };
     for r in m..6 {
@@ -467,6 +482,7 @@ pub fn finish(
     }
     // The singularity slowdown and the reach limit act per singular direction inside the solve
     // (see `solve_rows`): the regular directions keep the full demand.
+    rhs.reach_cap = reach_without(j, m, &state.held, &rhs.error, params);
     let solved = solve_task(j, m, &rhs, params, &mut state.sigma_vector)?;
     let (y, sigma_min, damping) = (solved.y, solved.sigma_min, solved.damping);
     let mut qdd = [0.0; MAX_DOF];

@@ -25,6 +25,7 @@ pub(crate) fn solve_damped(
         damp: Vector6::zeros(),
         error: Vector6::zeros(),
         stiffness: 0.0,
+        reach_cap: 1.0,
         attenuate: false,
     };
     let s = if m == 3 {
@@ -52,6 +53,9 @@ pub(super) struct TaskRhs {
     pub error: Vector6<f64>,
     /// `k2 = λ²`: the stiffness of the out-of-reach (gradient) pull.
     pub stiffness: f64,
+    /// An upper bound on `ρ` from outside the solve (the reach of the joints the limits leave
+    /// free, [`reach_without`]); 1: none. Below 1 the spectral path is taken.
+    pub reach_cap: f64,
     /// Apply the singularity slowdown and the reach limit (the law); false: damped solve only
     /// (the baseline servo).
     pub attenuate: bool,
@@ -157,7 +161,7 @@ fn solve_rows<const M: usize>(
         w.fixed_rows_mut::<M>(0).copy_from(&x);
         *warm = Some(w);
         let sigma_est = eig.max(0.0).sqrt();
-        let regular = !(s0 > 0.0 && sigma_est < s0 * FAST_PATH_MARGIN);
+        let regular = !(s0 > 0.0 && sigma_est < s0 * FAST_PATH_MARGIN) && rhs.reach_cap >= 1.0;
         // Every direction within reach (βᵢ = 1 ⟺ |uᵢᵀe|/σᵢ ≤ δ·min(1, σᵢ/σ_r)²) if the whole
         // joint motion the error asks for, eᵀ(JJᵀ)⁻¹e = Σ (uᵢᵀe/σᵢ)², is within the bound of
         // the weakest direction (σ_est, an upper estimate of σ_min, taken with the margin).
@@ -217,11 +221,8 @@ fn solve_rows<const M: usize>(
     let g = if rhs.attenuate && ep_norm > 0.0 {
         // directions count by their positional weight: an orientation axis lost (a wrist
         // singularity) must not weaken the pull of a reachable position
-        let rho = (0..M).fold(1.0f64, |r, i| {
-            let share = positional_weight(vectors.column(i).fixed_rows::<3>(0).norm_squared());
-            r.min(1.0 - share * (1.0 - reach_ratio(i, &rhs.error)))
-        });
-        reach = rho;
+        let rho = reach_of::<M>(&values, &vectors, &rhs.error, params);
+        reach = rho.min(rhs.reach_cap);
         (rho.max(params.reach_error / ep_norm)).min(1.0)
     } else {
         1.0
@@ -318,6 +319,56 @@ fn solve_rows<const M: usize>(
         damping: mu_at_min,
         reach,
     })
+}
+
+/// `ρ = minᵢ (1 − pᵢ·(1 − βᵢ))` over the eigen-decomposition `(values, vectors)` of `JJᵀ`
+/// (see [`solve_rows`]).
+fn reach_of<const M: usize>(
+    values: &SVector<f64, M>,
+    vectors: &SMatrix<f64, M, M>,
+    error: &Vector6<f64>,
+    params: &LawParams,
+) -> f64 {
+    (0..M).fold(1.0f64, |r, i| {
+        let u = vectors.column(i);
+        let ce = u.dot(&error.fixed_rows::<M>(0)).abs();
+        let sigma = values[i].max(0.0).sqrt();
+        let reach = sigma * params.reach_angle * (sigma / params.reach_sigma).min(1.0).powi(2);
+        let beta = if ce > reach { reach / ce } else { 1.0 };
+        let share = positional_weight(u.fixed_rows::<3>(0).norm_squared());
+        r.min(1.0 - share * (1.0 - beta))
+    })
+}
+
+/// `ρ` of the error for the joints the limits leave free: each column `i` of `J` weighted by
+/// `1 − held[i]` (`held` ∈ [0, 1], how far the joint is held at a position limit against the
+/// law's demand). 1 when no joint is held.
+pub(super) fn reach_without(
+    j: &SMatrix<f64, 6, MAX_DOF>,
+    m: usize,
+    held: &[f64; MAX_DOF],
+    error: &Vector6<f64>,
+    params: &LawParams,
+) -> f64 {
+    if held.iter().all(|h| *h <= 1e-3) {
+        return 1.0;
+    }
+    let mut jh = *j;
+    for (c, h) in held.iter().enumerate() {
+        let w = 1.0 - h.clamp(0.0, 1.0);
+        for r in 0..6 {
+            jh[(r, c)] *= w;
+        }
+    }
+    if m == 3 {
+        let jm = jh.fixed_rows::<3>(0);
+        let (values, vectors) = symmetric_eigen::<3>(&(jm * jm.transpose()));
+        reach_of::<3>(&values, &vectors, error, params)
+    } else {
+        let jm = jh.fixed_rows::<6>(0);
+        let (values, vectors) = symmetric_eigen::<6>(&(jm * jm.transpose()));
+        reach_of::<6>(&values, &vectors, error, params)
+    }
 }
 
 /// How much a singular direction whose position rows carry `p = |u_pos|²` of its length counts

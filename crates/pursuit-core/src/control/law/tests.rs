@@ -34,6 +34,7 @@ fn only_the_singular_direction_is_attenuated() {
         damp: Vector6::zeros(),
         error: b * 0.01,
         stiffness: 144.0,
+        reach_cap: 1.0,
         attenuate: true,
     };
     let s = solve_task(&j, 6, &rhs, &LawParams::default(), &mut None).unwrap();
@@ -236,4 +237,45 @@ fn out_of_reach_the_law_is_the_gradient_of_the_shortened_error() {
         );
     }
     assert!(out.sigma_min < 1e-6, "σ_min {}", out.sigma_min);
+}
+
+/// A joint that a position limit holds counts as gone for the reach: an error the other joints
+/// cannot remove along some direction is out of reach (`ρ < 1`), and the law blends towards its
+/// gradient; with no joint held, the same error is within reach.
+#[test]
+fn a_held_joint_takes_its_reach_away() {
+    let text = "name = \"rrr\"\nconvention = \"standard\"\nangle_unit = \"deg\"\n\
+        [[joint]]\nname = \"j1\"\ntheta = 0\nd = 0.5\na = 0\nalpha = 90\n\
+        [[joint]]\nname = \"j2\"\ntheta = 0\nd = 0\na = 1.0\nalpha = 0\n\
+        [[joint]]\nname = \"j3\"\ntheta = 0\nd = 0\na = 0.8\nalpha = 0\n";
+    let model = Model::from_dh_toml_str(text, "rrr.toml", &crate::ChainSpec::default()).unwrap();
+    let mut data = Data::new(&model);
+    let q = [0.3, 0.6, 0.9];
+    crate::forward_kinematics(&model, &mut data, &q).unwrap();
+    let target = TargetState::at_rest(
+        data.world_from_tool().translation.vector + Vector3::new(0.1, -0.2, 0.15),
+    );
+    let params = LawParams::default();
+    let input = LawInput {
+        q: &q,
+        qd: &[0.0; 3],
+        target: &target,
+        lambda: 8.0,
+    };
+    let mut state = LawState::default();
+    let free = evaluate(&params, &model, &mut data, &mut state, &input).unwrap();
+    assert_eq!(free.reach, 1.0);
+    for _ in 0..100 {
+        state.record_held(&[false, true, false]);
+    }
+    let held = evaluate(&params, &model, &mut data, &mut state, &input).unwrap();
+    assert!(held.reach < 0.1, "ρ = {}", held.reach);
+    assert!(held.qdd.iter().all(|v| v.is_finite()));
+    // released: the indicator decays and the reach comes back
+    for _ in 0..200 {
+        state.record_held(&[false, false, false]);
+    }
+    let back = evaluate(&params, &model, &mut data, &mut state, &input).unwrap();
+    assert_eq!(back.reach, 1.0);
+    assert_eq!(back.qdd, free.qdd);
 }
