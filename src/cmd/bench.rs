@@ -9,7 +9,9 @@ use anyhow::Result;
 use clap::{Args, ValueEnum};
 use nalgebra::{Rotation3, Vector3};
 use pursuit_core::control::controller::{accelerate, ControllerState, Shaping};
-use pursuit_core::control::controller::{ControllerParams, PursuitController, TickInput};
+use pursuit_core::control::controller::{
+    ControllerParams, ProgramState, PursuitController, TickInput,
+};
 use pursuit_core::control::lambda::LambdaTuner;
 use pursuit_core::control::law::{prepare, LawInput, Task};
 use pursuit_core::{forward_kinematics, kinematics, Data, Model, TargetState};
@@ -145,6 +147,10 @@ impl TickBench<'_> {
                 }
             }
             Stage::Tick => {
+                // a tick at this state: the program where the joints are (in a run the
+                // program follows the measured state within the drive's lag; left to
+                // integrate over unrelated random inputs it winds into the joint limits)
+                st.program = ProgramState::new(q, qd);
                 let out = ctrl.step(st, &TickInput { q, qd, target }, 0.004);
                 std::hint::black_box(out);
             }

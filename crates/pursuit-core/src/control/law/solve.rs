@@ -361,14 +361,49 @@ pub(super) fn reach_without(
         }
     }
     if m == 3 {
-        let jm = jh.fixed_rows::<3>(0);
-        let (values, vectors) = symmetric_eigen::<3>(&(jm * jm.transpose()));
-        reach_of::<3>(&values, &vectors, error, params)
+        reach_of_rows::<3>(&jh, error, params)
     } else {
-        let jm = jh.fixed_rows::<6>(0);
-        let (values, vectors) = symmetric_eigen::<6>(&(jm * jm.transpose()));
-        reach_of::<6>(&values, &vectors, error, params)
+        reach_of_rows::<6>(&jh, error, params)
     }
+}
+
+/// `ρ` for the first `M` rows of `j`: 1 at once when the whole joint motion the error asks for,
+/// `eᵀ(JJᵀ)⁻¹e`, is within the bound of the weakest direction (σ_min estimated by inverse
+/// iteration on the Cholesky factor, as on the law's regular path); otherwise from the
+/// eigen-decomposition.
+fn reach_of_rows<const M: usize>(
+    j: &SMatrix<f64, 6, MAX_DOF>,
+    error: &Vector6<f64>,
+    params: &LawParams,
+) -> f64 {
+    let jm = j.fixed_rows::<M>(0);
+    let a: SMatrix<f64, M, M> = jm * jm.transpose();
+    if let Some(chol) = Cholesky::new(a) {
+        let mut x = SVector::<f64, M>::from_element(1.0).normalize();
+        let mut eig = f64::INFINITY;
+        for _ in 0..4 {
+            let y = chol.solve(&x);
+            let norm = y.norm();
+            if !norm.is_finite() || norm <= 0.0 {
+                eig = 0.0;
+                break;
+            }
+            eig = x.dot(&y) / y.dot(&y);
+            x = y / norm;
+        }
+        let sigma = eig.max(0.0).sqrt();
+        let e = SVector::<f64, M>::from_fn(|r, _| error[r]);
+        let dq2 = e.dot(&chol.solve(&e));
+        let bound = params.reach_angle
+            * (sigma / (params.reach_sigma * FAST_PATH_MARGIN))
+                .min(1.0)
+                .powi(2);
+        if dq2.is_finite() && dq2 <= bound * bound {
+            return 1.0;
+        }
+    }
+    let (values, vectors) = symmetric_eigen::<M>(&a);
+    reach_of::<M>(&values, &vectors, error, params)
 }
 
 /// How much a singular direction whose position rows carry `p = |u_pos|²` of its length counts
