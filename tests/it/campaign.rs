@@ -24,6 +24,8 @@ struct Tail {
     max_speed: f64,
     non_finite: bool,
     dump: bool,
+    /// `CAMPAIGN_WINDOW=t0,t1`: every sample in `[t0, t1]`.
+    window: Option<(f64, f64)>,
     last_target: Option<(f64, Vector3<f64>)>,
     max_turn_rate: f64,
 }
@@ -33,11 +35,7 @@ impl TraceSink for Tail {
         let finite =
             s.q.iter().chain(&s.qd).chain(&s.qdd).all(|v| v.is_finite()) && s.e_norm.is_finite();
         self.non_finite |= !finite;
-        let window = std::env::var("CAMPAIGN_WINDOW").ok().and_then(|w| {
-            let v: Vec<f64> = w.split(',').filter_map(|x| x.parse().ok()).collect();
-            (v.len() == 2).then(|| (v[0], v[1]))
-        });
-        if let Some((a, b)) = window {
+        if let Some((a, b)) = self.window {
             if s.t >= a && s.t <= b {
                 eprintln!(
                     "t {:.2} e {:.4} σ {:.1e} q {:.3?} q̇ {:.3?} q̈ {:.1?} rot {:.3?}",
@@ -79,6 +77,10 @@ fn run_tail(sc: &Scenario) -> (Summary, Tail) {
         max_speed: 0.0,
         non_finite: false,
         dump: std::env::var_os("CAMPAIGN_DUMP").is_some(),
+        window: std::env::var("CAMPAIGN_WINDOW").ok().and_then(|w| {
+            let v: Vec<f64> = w.split(',').filter_map(|x| x.parse().ok()).collect();
+            (v.len() == 2).then(|| (v[0], v[1]))
+        }),
         last_target: None,
         max_turn_rate: 0.0,
     };

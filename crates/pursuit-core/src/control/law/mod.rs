@@ -489,7 +489,7 @@ pub fn finish(
     let mut qdd_drift = [0.0; MAX_DOF];
     let mut qdd_task = [0.0; MAX_DOF];
     let mut qdd_damp = [0.0; MAX_DOF];
-    // Jᵀ·[y₀ y₁ y₂] (rows beyond m of y are zero)
+    // Jᵀ·[y₀ y₁ y₂ y₃] (rows beyond m of y are zero)
     let jty: SMatrix<f64, MAX_DOF, 4> = j.transpose() * y;
     for c in 0..n {
         let (d, t) = (z[c] + jty[(c, 0)], jty[(c, 1)]);
@@ -519,7 +519,7 @@ pub fn finish(
         }
     }
     // Out of reach (ρ < 1): blend towards the gradient of a fixed potential — the shortened
-    // error's pull through `(JJᵀ + σ_r²)⁻¹` with joint damping `−k1·q̇` — which comes to rest at
+    // error's pull through `(JJᵀ + (σ_r/2)²)⁻¹` with joint damping `−k1·q̇` — which comes to rest at
     // the nearest boundary point whatever the joint limits take away (a clipped gradient still
     // descends; the per-direction solve does not).
     let alpha = 1.0 - solved.reach;

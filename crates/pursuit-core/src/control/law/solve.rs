@@ -66,9 +66,9 @@ pub(super) struct TaskRhs {
 pub(super) struct Solved {
     /// `(JJᵀ + μ²)⁻¹` applied per direction to the drift, the demand and its damping share
     /// (columns 0..3), and column 3: the out-of-reach pull `(JJᵀ + μ_g²)⁻¹·k2·ẽ`,
-    /// `μ_g = σ_r/2` (zero while every direction is within reach), `ẽ` the error with its position part shortened to
-    /// `E₀` and its orientation part `θ·n` taken as `sin θ·n` (a fixed potential: its
-    /// gradient brings the arm to rest at the nearest boundary point).
+    /// `μ_g = σ_r/2` (zero while every direction is within reach), `ẽ` the error with its
+    /// position part shortened to `E₀` and its orientation part `θ·n` taken as `sin θ·n` (a
+    /// fixed potential: its gradient brings the arm to rest at the nearest boundary point).
     pub y: SMatrix<f64, 6, 4>,
     /// Smallest singular value (estimate on the regular path).
     pub sigma_min: f64,
@@ -133,7 +133,6 @@ fn solve_rows<const M: usize>(
         o
     };
     let s0 = params.sigma_threshold;
-    let delta = params.reach_angle;
     // σ_min² = smallest eigenvalue of JJᵀ by inverse iteration, warm-started from the last call
     // (one step when warm, four from scratch). An exactly singular JJᵀ (no Cholesky factor)
     // takes the spectral path.
@@ -145,18 +144,7 @@ fn solve_rows<const M: usize>(
             _ => (SVector::<f64, M>::from_element(1.0), 4),
         };
         x.normalize_mut();
-        let mut eig = f64::INFINITY;
-        for _ in 0..iterations {
-            let y = chol.solve(&x);
-            let norm = y.norm();
-            if !norm.is_finite() || norm <= 0.0 {
-                eig = 0.0;
-                break;
-            }
-            // Rayleigh quotient of JJᵀ at y: yᵀ(JJᵀ)y / yᵀy = yᵀx / yᵀy.
-            eig = x.dot(&y) / y.dot(&y);
-            x = y / norm;
-        }
+        let eig = smallest_eigenvalue(&chol, &mut x, iterations);
         let mut w = Vector6::zeros();
         w.fixed_rows_mut::<M>(0).copy_from(&x);
         *warm = Some(w);
@@ -177,11 +165,7 @@ fn solve_rows<const M: usize>(
             let y = chol.solve(&b);
             let reachable = !rhs.attenuate || {
                 let dq2 = SVector::<f64, M>::from_fn(|r, _| rhs.error[r]).dot(&y.column(0));
-                let bound = delta
-                    * (sigma_est / (params.reach_sigma * FAST_PATH_MARGIN))
-                        .min(1.0)
-                        .powi(2);
-                dq2.is_finite() && dq2 <= bound * bound
+                within_reach_bound(dq2, sigma_est, params)
             };
             if reachable {
                 let mut o = SMatrix::<f64, 6, 4>::zeros();
@@ -201,15 +185,10 @@ fn solve_rows<const M: usize>(
     let sigma_of = |i: usize| values[i].max(0.0).sqrt();
     let reach_ratio = |i: usize, error: &Vector6<f64>| {
         let ce = vectors.column(i).dot(&error.fixed_rows::<M>(0)).abs();
-        let sigma = sigma_of(i);
-        let reach = sigma * delta * (sigma / params.reach_sigma).min(1.0).powi(2);
-        if ce > reach {
-            reach / ce
-        } else {
-            1.0
-        }
+        reach_ratio_of(sigma_of(i), ce, params)
     };
-    // Out of reach: ρ = min βᵢ < 1 (over the mostly positional directions). The position rows of the pull are then scaled by g so that
+    // Out of reach: ρ = minᵢ (1 − pᵢ·(1 − βᵢ)) < 1 (each direction by its positional weight pᵢ).
+    // The position rows of the pull are then scaled by g so that
     // the position error they regulate has length max(ρ·|e_p|, E₀) (at most |e_p|): the
     // direction towards the target is kept (the regular directions still bring the tool to the
     // boundary point nearest the target) while the stiffness that a far target's error adds
@@ -332,12 +311,53 @@ fn reach_of<const M: usize>(
     (0..M).fold(1.0f64, |r, i| {
         let u = vectors.column(i);
         let ce = u.dot(&error.fixed_rows::<M>(0)).abs();
-        let sigma = values[i].max(0.0).sqrt();
-        let reach = sigma * params.reach_angle * (sigma / params.reach_sigma).min(1.0).powi(2);
-        let beta = if ce > reach { reach / ce } else { 1.0 };
+        let beta = reach_ratio_of(values[i].max(0.0).sqrt(), ce, params);
         let share = positional_weight(u.fixed_rows::<3>(0).norm_squared());
         r.min(1.0 - share * (1.0 - beta))
     })
+}
+
+/// `βᵢ = min(1, Rᵢ/cᵢ)` of a direction with singular value `σ` and error component `cᵢ ≥ 0`,
+/// `Rᵢ = σ·δ·min(1, σ/σ_r)²` (see [`solve_rows`]).
+fn reach_ratio_of(sigma: f64, ce: f64, params: &LawParams) -> f64 {
+    let reach = sigma * params.reach_angle * (sigma / params.reach_sigma).min(1.0).powi(2);
+    if ce > reach {
+        reach / ce
+    } else {
+        1.0
+    }
+}
+
+/// Smallest eigenvalue of `A = LLᵀ` by `iterations` steps of inverse iteration from the unit
+/// vector `x` (left at the last iterate): the Rayleigh quotient `yᵀAy/yᵀy = yᵀx/yᵀy` of the
+/// last step; 0 when a step is not finite.
+fn smallest_eigenvalue<const M: usize>(
+    chol: &Cholesky<f64, nalgebra::Const<M>>,
+    x: &mut SVector<f64, M>,
+    iterations: usize,
+) -> f64 {
+    let mut eig = f64::INFINITY;
+    for _ in 0..iterations {
+        let y = chol.solve(x);
+        let norm = y.norm();
+        if !norm.is_finite() || norm <= 0.0 {
+            return 0.0;
+        }
+        eig = x.dot(&y) / y.dot(&y);
+        *x = y / norm;
+    }
+    eig
+}
+
+/// Whether the whole joint motion an error asks for, `dq2 = eᵀ(JJᵀ)⁻¹e`, is within the reach
+/// bound of the weakest direction (`σ_est` an upper estimate of σ_min, taken with the margin):
+/// then every direction is within reach (`βᵢ = 1`).
+fn within_reach_bound(dq2: f64, sigma_est: f64, params: &LawParams) -> bool {
+    let bound = params.reach_angle
+        * (sigma_est / (params.reach_sigma * FAST_PATH_MARGIN))
+            .min(1.0)
+            .powi(2);
+    dq2.is_finite() && dq2 <= bound * bound
 }
 
 /// `ρ` of the error for the joints the limits leave free: each column `i` of `J` weighted by
@@ -380,25 +400,9 @@ fn reach_of_rows<const M: usize>(
     let a: SMatrix<f64, M, M> = jm * jm.transpose();
     if let Some(chol) = Cholesky::new(a) {
         let mut x = SVector::<f64, M>::from_element(1.0).normalize();
-        let mut eig = f64::INFINITY;
-        for _ in 0..4 {
-            let y = chol.solve(&x);
-            let norm = y.norm();
-            if !norm.is_finite() || norm <= 0.0 {
-                eig = 0.0;
-                break;
-            }
-            eig = x.dot(&y) / y.dot(&y);
-            x = y / norm;
-        }
-        let sigma = eig.max(0.0).sqrt();
+        let sigma = smallest_eigenvalue(&chol, &mut x, 4).max(0.0).sqrt();
         let e = SVector::<f64, M>::from_fn(|r, _| error[r]);
-        let dq2 = e.dot(&chol.solve(&e));
-        let bound = params.reach_angle
-            * (sigma / (params.reach_sigma * FAST_PATH_MARGIN))
-                .min(1.0)
-                .powi(2);
-        if dq2.is_finite() && dq2 <= bound * bound {
+        if within_reach_bound(e.dot(&chol.solve(&e)), sigma, params) {
             return 1.0;
         }
     }

@@ -193,20 +193,26 @@ fn wrist_first_gives_the_wrist_its_posture_and_leaves_the_task() {
     }
 }
 
+/// A three-joint arm: a vertical base joint, then two parallel joints (links 1.0 and 0.8 m),
+/// stretched at q3 = 0.
+fn rrr_arm() -> Model {
+    let text = "name = \"rrr\"\nconvention = \"standard\"\nangle_unit = \"deg\"\n\
+        [[joint]]\nname = \"j1\"\ntheta = 0\nd = 0.5\na = 0\nalpha = 90\n\
+        [[joint]]\nname = \"j2\"\ntheta = 0\nd = 0\na = 1.0\nalpha = 0\n\
+        [[joint]]\nname = \"j3\"\ntheta = 0\nd = 0\na = 0.8\nalpha = 0\n";
+    Model::from_dh_toml_str(text, "rrr.toml", &crate::ChainSpec::default()).unwrap()
+}
+
 /// Far out of reach (a three-joint arm stretched exactly, the target 2 m further along it and
 /// 5 cm aside: the radial direction has σ = 0, so `ρ = 0`): the output is exactly the gradient
 /// pull of the shortened error, `q̈ = Jᵀ(JJᵀ + (σ_r/2)²)⁻¹·k2·ẽ − k1·q̇`.
 #[test]
 fn out_of_reach_the_law_is_the_gradient_of_the_shortened_error() {
-    let text = "name = \"rrr\"\nconvention = \"standard\"\nangle_unit = \"deg\"\n\
-        [[joint]]\nname = \"j1\"\ntheta = 0\nd = 0.5\na = 0\nalpha = 90\n\
-        [[joint]]\nname = \"j2\"\ntheta = 0\nd = 0\na = 1.0\nalpha = 0\n\
-        [[joint]]\nname = \"j3\"\ntheta = 0\nd = 0\na = 0.8\nalpha = 0\n";
-    let model = Model::from_dh_toml_str(text, "rrr.toml", &crate::ChainSpec::default()).unwrap();
+    let model = rrr_arm();
     let mut data = Data::new(&model);
     let (q, qd) = ([0.3, 0.2, 0.0], [0.1, -0.2, 0.3]);
     // the arm's direction: from the elbow joint's axis (at the end of link 1) to the tool
-    crate::forward_kinematics(&model, &mut data, &[0.3, 0.2, 0.0]).unwrap();
+    crate::forward_kinematics(&model, &mut data, &q).unwrap();
     let tool = data.world_from_tool().translation.vector;
     let shoulder = Vector3::new(0.0, 0.0, 0.5);
     let along = (tool - shoulder).normalize();
@@ -244,11 +250,7 @@ fn out_of_reach_the_law_is_the_gradient_of_the_shortened_error() {
 /// gradient; with no joint held, the same error is within reach.
 #[test]
 fn a_held_joint_takes_its_reach_away() {
-    let text = "name = \"rrr\"\nconvention = \"standard\"\nangle_unit = \"deg\"\n\
-        [[joint]]\nname = \"j1\"\ntheta = 0\nd = 0.5\na = 0\nalpha = 90\n\
-        [[joint]]\nname = \"j2\"\ntheta = 0\nd = 0\na = 1.0\nalpha = 0\n\
-        [[joint]]\nname = \"j3\"\ntheta = 0\nd = 0\na = 0.8\nalpha = 0\n";
-    let model = Model::from_dh_toml_str(text, "rrr.toml", &crate::ChainSpec::default()).unwrap();
+    let model = rrr_arm();
     let mut data = Data::new(&model);
     let q = [0.3, 0.6, 0.9];
     crate::forward_kinematics(&model, &mut data, &q).unwrap();
