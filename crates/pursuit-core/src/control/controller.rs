@@ -14,7 +14,8 @@ use super::lambda::{
     AdaptiveParams, LambdaPolicy, LambdaState, LambdaTuner, TunerInput, TunerOutput,
 };
 use super::law::{
-    finish, prepare, LawError, LawInput, LawOutput, LawParams, LawState, Prepared, Task,
+    finish, finish_fixed, prepare, Fixed, LawError, LawInput, LawOutput, LawParams, LawState,
+    Prepared, Task,
 };
 use super::limits::{
     clamp_each, enforce, enforce_within, joint_bounds, JointLimits, LimitKind, Saturation,
@@ -230,6 +231,29 @@ pub struct Accelerated {
     pub saturation: Option<Saturation>,
 }
 
+/// How many times a tick's demand is solved again with the joints a position limit holds
+/// fixed ([`accelerate`]): each pass can find further held joints.
+const SNS_PASSES: usize = 3;
+
+/// The law's `(q̈, task, damping)` parts with the approach ramp (`ramp` < 1) on the task part
+/// (the drift part is the arm's own motion); at the end of the ramp, the law's demand unchanged.
+#[inline]
+fn ramped(
+    out: &LawOutput,
+    n: usize,
+    ramp: f64,
+) -> ([f64; MAX_DOF], [f64; MAX_DOF], [f64; MAX_DOF]) {
+    let (mut qdd, mut task, mut damp) = (out.qdd, out.qdd_task, out.qdd_damp);
+    if ramp < 1.0 {
+        for i in 0..n {
+            task[i] *= ramp;
+            damp[i] *= ramp;
+            qdd[i] = out.qdd_drift[i] + task[i];
+        }
+    }
+    (qdd, task, damp)
+}
+
 /// The second half of a tick: the law's `q̈` for `lambda` ([`finish`]), then the joint limits
 /// on the program ([`enforce`]: the Cartesian demand scaled so that every joint stays
 /// admissible, the direction of the commanded acceleration kept). The one place both the
@@ -245,79 +269,102 @@ pub fn accelerate(
     shaping: Shaping,
 ) -> Result<Accelerated, LawError> {
     let Shaping { limits, ramp } = shaping;
-    let out = finish(law, model, data, state, p, lambda)?;
+    let mut out = finish(law, model, data, state, p, lambda)?;
     let n = model.nq();
-    // The approach ramp (`ramp` < 1) scales the task part (the drift part is the arm's own
-    // motion); at the end of the ramp, the law's demand unchanged. `out` keeps the law's
-    // output; the ramped parts go to `qdd`, `task` and `damp`.
-    let (mut qdd, mut task, mut damp) = (out.qdd, out.qdd_task, out.qdd_damp);
-    if ramp < 1.0 {
-        for i in 0..n {
-            task[i] *= ramp;
-            damp[i] *= ramp;
-            qdd[i] = out.qdd_drift[i] + task[i];
+    let Some(pl) = limits else {
+        let (qdd, _, _) = ramped(&out, n, ramp);
+        return Ok(Accelerated {
+            qdd,
+            law: out,
+            saturation: None,
+        });
+    };
+    // During the ramp the acceleration limits ramp up too: a demand far beyond them (a far
+    // start) then reaches them smoothly, not in one tick.
+    let ramped_limits;
+    let lim = if ramp < 1.0 {
+        let mut r = *pl.limits;
+        for a in r.acceleration.iter_mut().take(n) {
+            *a *= ramp.max(RAMP_FLOOR);
         }
+        ramped_limits = r;
+        &ramped_limits
+    } else {
+        pl.limits
+    };
+    if !(pl.dt > 0.0 && pl.dt.is_finite()) {
+        // No step to enforce over: the demand as it is.
+        let (_, task, _) = ramped(&out, n, ramp);
+        let (qdd, saturation) = enforce(lim, n, pl.q, pl.qd, pl.dt, &out.qdd_drift, &task);
+        return Ok(Accelerated {
+            qdd,
+            law: out,
+            saturation,
+        });
     }
-    let mut saturation = None;
-    if let Some(pl) = limits {
-        // During the ramp the acceleration limits ramp up too: a demand far beyond them (a
-        // far start) then reaches them smoothly, not in one tick.
-        let ramped;
-        let lim = if ramp < 1.0 {
-            let mut r = *pl.limits;
-            for a in r.acceleration.iter_mut().take(n) {
-                *a *= ramp.max(RAMP_FLOOR);
+    // The bounds of this tick, once for every pass.
+    let b = joint_bounds(lim, n, pl.q, pl.qd, pl.dt);
+    // Which joints a position limit holds against the law's demand: the law counts the reach
+    // of the error without them (`LawState::record_held`), and this tick's demand is solved
+    // again with each held at its bound (saturation in the null space: the free joints make
+    // up for them), until no further joint is held.
+    let mut fixed = Fixed {
+        joints: [false; MAX_DOF],
+        qdd: [0.0; MAX_DOF],
+    };
+    let mut recorded = false;
+    for _ in 0..SNS_PASSES {
+        let (_, task, _) = ramped(&out, n, ramp);
+        let mut more = false;
+        for i in 0..n {
+            let ((lo, klo), (hi, khi)) = b[i];
+            let want = out.qdd_drift[i] + task[i];
+            if fixed.joints[i] {
+                continue;
             }
-            ramped = r;
-            &ramped
-        } else {
-            pl.limits
-        };
-        let drift = &out.qdd_drift;
-        if pl.dt > 0.0 && pl.dt.is_finite() {
-            // The bounds of this tick, once for both passes.
-            let b = joint_bounds(lim, n, pl.q, pl.qd, pl.dt);
-            (qdd, saturation) = enforce_within(&b, n, drift, &task);
-            // Which joints a position limit holds against the law's demand: the law counts
-            // the reach of the error without them (`LawState::record_held`).
-            let mut held = [false; MAX_DOF];
+            if want > hi && khi == LimitKind::Position {
+                (fixed.joints[i], fixed.qdd[i], more) = (true, hi, true);
+            } else if want < lo && klo == LimitKind::Position {
+                (fixed.joints[i], fixed.qdd[i], more) = (true, lo, true);
+            }
+        }
+        if !recorded {
+            state.record_held(&fixed.joints[..n]);
+            recorded = true;
+        }
+        if !more {
+            break;
+        }
+        out = finish_fixed(law, model, data, state, p, lambda, &fixed)?;
+    }
+    let (_, task, damp) = ramped(&out, n, ramp);
+    let drift = &out.qdd_drift;
+    let (mut qdd, mut saturation) = enforce_within(&b, n, drift, &task);
+    if saturation.is_some() {
+        // A limit takes part of the demand: scale only the target's pull and keep the
+        // tool-velocity damping whole (scaled with the pull, nothing would slow a tool that the
+        // limits keep from its target: it would coast on `−J⁺J̇q̇` into the next limit). If the
+        // damping itself is inadmissible, scale both as before.
+        let (mut d2, mut pull) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+        for i in 0..n {
+            d2[i] = drift[i] + damp[i];
+            pull[i] = task[i] - damp[i];
+        }
+        let (q2, s2) = enforce_within(&b, n, &d2, &pull);
+        if !s2.is_some_and(|s| s.clamped) {
+            (qdd, saturation) = (q2, s2);
+        }
+        // Out of reach (the law blending into its gradient by 1 − ρ) the direction of the
+        // demand matters less than that every free joint keeps its share: a joint held at its
+        // position limit must not stop the damping of the others (with one common scale it
+        // does, and the arm coasts). Blend towards each joint clamped into its own bounds by
+        // the same 1 − ρ (both are inside the bounds).
+        let alpha = 1.0 - out.reach;
+        if alpha > 0.0 {
+            let c = clamp_each(&b, n, drift, &task);
             for i in 0..n {
-                let ((lo, klo), (hi, khi)) = b[i];
-                let want = drift[i] + task[i];
-                held[i] = (want > hi && khi == LimitKind::Position)
-                    || (want < lo && klo == LimitKind::Position);
+                qdd[i] = (1.0 - alpha) * qdd[i] + alpha * c[i];
             }
-            state.record_held(&held[..n]);
-            if saturation.is_some() {
-                // A limit takes part of the demand: scale only the target's pull and keep the
-                // tool-velocity damping whole (scaled with the pull, nothing would slow a tool
-                // that the limits keep from its target: it would coast on `−J⁺J̇q̇` into the
-                // next limit). If the damping itself is inadmissible, scale both as before.
-                let (mut d2, mut pull) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
-                for i in 0..n {
-                    d2[i] = drift[i] + damp[i];
-                    pull[i] = task[i] - damp[i];
-                }
-                let (q2, s2) = enforce_within(&b, n, &d2, &pull);
-                if !s2.is_some_and(|s| s.clamped) {
-                    (qdd, saturation) = (q2, s2);
-                }
-                // Out of reach (the law blending into its gradient by 1 − ρ) the direction of
-                // the demand matters less than that every free joint keeps its share: a joint
-                // held at its position limit must not stop the damping of the others (with one
-                // common scale it does, and the arm coasts). Blend towards each joint clamped
-                // into its own bounds by the same 1 − ρ (both are inside the bounds).
-                let alpha = 1.0 - out.reach;
-                if alpha > 0.0 {
-                    let c = clamp_each(&b, n, drift, &task);
-                    for i in 0..n {
-                        qdd[i] = (1.0 - alpha) * qdd[i] + alpha * c[i];
-                    }
-                }
-            }
-        } else {
-            // No step to enforce over: the demand as it is.
-            (qdd, saturation) = enforce(lim, n, pl.q, pl.qd, pl.dt, drift, &task);
         }
     }
     // The law's output as `finish` gave it (the ramp and the limits act on `qdd` only).
@@ -480,5 +527,79 @@ impl<'m> PursuitController<'m> {
             saturation,
             status,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::law::{prepare, LawInput};
+    use nalgebra::{SVector, Vector3};
+
+    /// A redundant arm (the KR 30-3's six joints on a position task) with one joint at its
+    /// position limit and the target's demand pushing it beyond: that joint stays at the bound,
+    /// and the free joints make up for it — the tool's acceleration is the law's command
+    /// exactly (saturation in the null space), not the command scaled down.
+    #[test]
+    fn a_joint_held_at_its_limit_leaves_the_task_to_the_others() {
+        let model = Model::preset("kr30-3").unwrap();
+        let mut data = Data::new(&model);
+        let q = [0.3, -1.2, 1.5, 0.4, 0.9, -0.5];
+        crate::forward_kinematics(&model, &mut data, &q).unwrap();
+        let tool = data.world_from_tool().translation.vector;
+        let target = TargetState::at_rest(tool + Vector3::new(0.05, 0.08, -0.03));
+        let params = LawParams {
+            task: Task::Position,
+            ..LawParams::default()
+        };
+        let input = LawInput {
+            q: &q,
+            qd: &[0.0; 6],
+            target: &target,
+            lambda: 8.0,
+        };
+        let mut state = LawState::default();
+        let p = prepare(&params, &model, &mut data, &input).unwrap();
+        let free = finish(&params, &model, &data, &mut state.clone(), &p, 8.0).unwrap();
+        // the joint the demand moves most of those the others can stand in for well (σ_min
+        // of the position Jacobian without it above the reach limit's σ_r), its limit where
+        // it is now
+        let (j, _) = data.jacobian_buf();
+        let without = |k: usize| {
+            let mut jf = j.fixed_rows::<3>(0).columns(0, 6).into_owned();
+            jf.column_mut(k).fill(0.0);
+            jf.singular_values().min()
+        };
+        let k = (0..6)
+            .filter(|k| free.qdd[*k] != 0.0 && without(*k) > params.reach_sigma)
+            .max_by(|a, b| free.qdd[*a].abs().total_cmp(&free.qdd[*b].abs()))
+            .unwrap();
+        let mut lim = JointLimits::unlimited();
+        if free.qdd[k] > 0.0 {
+            lim.upper[k] = q[k];
+        } else {
+            lim.lower[k] = q[k];
+        }
+        let (mut qp, qdp) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+        qp[..6].copy_from_slice(&q);
+        let shaping = Shaping {
+            limits: Some(ProgramLimits {
+                limits: &lim,
+                q: &qp,
+                qd: &qdp,
+                dt: 0.004,
+            }),
+            ramp: 1.0,
+        };
+        let out = accelerate(&params, &model, &data, &mut state, &p, 8.0, shaping).unwrap();
+        assert_eq!(out.qdd[k], 0.0, "the held joint stays at its bound");
+        let tool_accel =
+            j.fixed_rows::<3>(0) * SVector::<f64, MAX_DOF>::from_column_slice(&out.qdd);
+        let want = free.commanded_accel.fixed_rows::<3>(0).into_owned();
+        assert!(
+            (tool_accel - want).norm() < 1e-9 * want.norm(),
+            "tool {tool_accel:?} against the command {want:?}"
+        );
+        assert!(out.saturation.is_none());
     }
 }

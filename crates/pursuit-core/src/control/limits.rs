@@ -128,6 +128,10 @@ fn bounds(
     if l.upper[i].is_finite() {
         let room = l.upper[i] - q;
         tighten_hi(2.0 * (room - qd * dt) / (dt * dt), LimitKind::Position);
+        // and the room after the tick at least half a tick at the speed then
+        // (`x' ≥ |u|·dt/2`): near the bound the joint stops *on* it in one more tick instead
+        // of reaching it with speed left (which only a turn-round can absorb: a bounce)
+        tighten_hi((room - 1.5 * qd * dt) / (dt * dt), LimitKind::Position);
         if a_max.is_finite() {
             tighten_hi(
                 (braking_speed(0.9 * a_max, room, qd, dt) - qd) / dt,
@@ -144,6 +148,7 @@ fn bounds(
     if l.lower[i].is_finite() {
         let room = q - l.lower[i];
         tighten_lo(-2.0 * (room + qd * dt) / (dt * dt), LimitKind::Position);
+        tighten_lo(-(room + 1.5 * qd * dt) / (dt * dt), LimitKind::Position);
         if a_max.is_finite() {
             tighten_lo(
                 (-braking_speed(0.9 * a_max, room, -qd, dt) - qd) / dt,
@@ -612,6 +617,41 @@ mod tests {
             qd[0]
         );
         assert!((q[1] + 1.0).abs() < 1e-3 && qd[1].abs() < 1e-2);
+    }
+
+    /// Pushed into its limit without end, a joint comes to rest *at* it: no bounce (reaching
+    /// the bound exactly with speed left, a tick's constant acceleration can only turn it round,
+    /// and the demand sends it back: a period-2 cycle of ±4·room/dt² that never decays).
+    #[test]
+    fn a_joint_pushed_into_its_limit_comes_to_rest_there() {
+        let l = lim();
+        let dt = 0.004;
+        // from just short of the limit, moving towards it
+        let (mut q, mut qd) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+        q[0] = 1.0 - 3e-5;
+        qd[0] = 0.01;
+        let mut task = [0.0; MAX_DOF];
+        task[0] = 50.0;
+        let mut last = [0.0; 3];
+        for k in 0..200 {
+            let (qdd, _) = enforce(&l, 1, &q, &qd, dt, &[0.0; MAX_DOF], &task);
+            assert!(l.admits(0, q[0], qd[0], qdd[0]));
+            q[0] += qd[0] * dt + 0.5 * qdd[0] * dt * dt;
+            qd[0] += qdd[0] * dt;
+            if k >= 197 {
+                last[k - 197] = qdd[0];
+            }
+        }
+        assert!(
+            (q[0] - 1.0).abs() < 1e-9 && qd[0].abs() < 1e-9,
+            "{} {}",
+            q[0],
+            qd[0]
+        );
+        assert!(
+            last.iter().all(|a| a.abs() < 1e-6),
+            "still bouncing: {last:?}"
+        );
     }
 
     #[test]

@@ -395,6 +395,16 @@ pub fn prepare(
     Ok(p)
 }
 
+/// Joints whose acceleration is fixed for one evaluation ([`finish_fixed`]): the joints a
+/// position limit holds, each at the acceleration its bound allows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fixed {
+    /// Which joints are fixed (first n used).
+    pub joints: [bool; MAX_DOF],
+    /// Their accelerations `[rad/s²]` (the others unused).
+    pub qdd: [f64; MAX_DOF],
+}
+
 /// Second half of [`evaluate`]: `q̈` for gain `lambda`, from a [`Prepared`] made on the same
 /// `data`.
 #[inline]
@@ -406,12 +416,64 @@ pub fn finish(
     p: &Prepared,
     lambda: f64,
 ) -> Result<LawOutput, LawError> {
+    finish_inner(params, model, data, state, p, lambda, None)
+}
+
+/// [`finish`] with some joints' accelerations fixed (saturation in the null space, as in
+/// Flacco, De Luca & Khatib's SNS at the acceleration level): those joints' columns leave `J`
+/// and their fixed acceleration enters the task's drift, `J_F·q̈_F = ẍ − J̇q̇ − J_H·q̈_H`, so the
+/// free joints make up for them — exactly while they can (a redundant arm keeps its tool on
+/// the task), in the remaining directions otherwise (the directions the held joints took are
+/// singular for the solve: attenuated, out of reach). Each fixed joint's output is its fixed
+/// acceleration, all in the drift part (the task part 0).
+#[inline]
+pub fn finish_fixed(
+    params: &LawParams,
+    model: &Model,
+    data: &Data,
+    state: &mut LawState,
+    p: &Prepared,
+    lambda: f64,
+    fixed: &Fixed,
+) -> Result<LawOutput, LawError> {
+    // the σ estimate's warm start stays the whole Jacobian's
+    let warm = state.sigma_vector;
+    let out = finish_inner(params, model, data, state, p, lambda, Some(fixed));
+    state.sigma_vector = warm;
+    out
+}
+
+#[inline]
+fn finish_inner(
+    params: &LawParams,
+    model: &Model,
+    data: &Data,
+    state: &mut LawState,
+    p: &Prepared,
+    lambda: f64,
+    fixed: Option<&Fixed>,
+) -> Result<LawOutput, LawError> {
     if !lambda.is_finite() {
         return Err(LawError::NonFinite);
     }
     let n = model.nq();
     let m = params.task.rows();
-    let (j, _) = data.jacobian_buf();
+    let (j_full, _) = data.jacobian_buf();
+    // With fixed joints, their columns out of the Jacobian the task is solved with.
+    let masked;
+    let j = match fixed {
+        Some(f) => {
+            let mut jm = *j_full;
+            for c in 0..n {
+                if f.joints[c] {
+                    jm.column_mut(c).fill(0.0);
+                }
+            }
+            masked = jm;
+            &masked
+        }
+        None => j_full,
+    };
     let (k1, k2) = (2.0 * params.xi * lambda, lambda * lambda);
     // Beyond `max_error` (an unreachable or lost target) the error is clamped to that length and
     // the feed-forward dropped: the tool is regulated towards the target, with the tool velocity
@@ -462,9 +524,16 @@ pub fn finish(
             z[i] = posture - ns.damping * p.qd[i];
         }
     }
+    if let Some(f) = fixed {
+        for c in 0..n {
+            if f.joints[c] {
+                z[c] = f.qdd[c];
+            }
+        }
+    }
     let z_vec = SVector::<f64, MAX_DOF>::from_column_slice(&z);
     let mut rhs = TaskRhs {
-        drift: -p.jdot_qd - j * z_vec,
+        drift: -p.jdot_qd - j_full * z_vec,
         commanded,
         pull,
         damp,
@@ -504,7 +573,8 @@ pub fn finish(
         let mut wrist = [None; 3];
         for (k, slot) in wrist.iter_mut().enumerate() {
             let i = n - 3 + k;
-            *slot = (ns.weights[i] > 0.0).then_some(i);
+            let free = fixed.is_none_or(|f| !f.joints[i]);
+            *slot = (ns.weights[i] > 0.0 && free).then_some(i);
         }
         wrist_first(
             j,
@@ -530,6 +600,13 @@ pub fn finish(
             qdd_damp[c] = (1.0 - alpha) * qdd_damp[c] + alpha * damp;
             qdd_task[c] = (1.0 - alpha) * qdd_task[c] + alpha * (jty[(c, 3)] + damp);
             qdd[c] = qdd_drift[c] + qdd_task[c];
+        }
+    }
+    if let Some(f) = fixed {
+        for c in 0..n {
+            if f.joints[c] {
+                (qdd[c], qdd_drift[c], qdd_task[c], qdd_damp[c]) = (f.qdd[c], f.qdd[c], 0.0, 0.0);
+            }
         }
     }
     if qdd.iter().any(|v| !v.is_finite()) {

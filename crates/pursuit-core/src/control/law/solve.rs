@@ -308,14 +308,46 @@ fn reach_of<const M: usize>(
     error: &Vector6<f64>,
     params: &LawParams,
 ) -> f64 {
+    let e = error.fixed_rows::<M>(0);
+    let sigma = values.map(|v| v.max(0.0).sqrt());
+    let proj = SVector::<f64, M>::from_fn(|i, _| vectors.column(i).dot(&e));
     (0..M).fold(1.0f64, |r, i| {
+        // The error's component along direction i, taken over the directions whose σ is
+        // (nearly) the same: within a (nearly) degenerate eigenspace — two joints held out of
+        // a 6-D task, a double singularity — the eigenvectors are any basis of it and turn
+        // from tick to tick, so their one-by-one positional shares (and ρ with them) would
+        // jump; the error's projection onto the space does not. Apart, the direction alone.
         let u = vectors.column(i);
-        let ce = u.dot(&error.fixed_rows::<M>(0)).abs();
-        let beta = reach_ratio_of(values[i].max(0.0).sqrt(), ce, params);
-        let share = positional_weight(u.fixed_rows::<3>(0).norm_squared());
+        let mut v = SVector::<f64, M>::zeros();
+        let mut alone = true;
+        for k in (0..M).filter(|k| *k != i) {
+            let tau = CLUSTER_WIDTH * (params.reach_sigma + sigma[i].max(sigma[k]));
+            let x = (sigma[i] - sigma[k]) / tau;
+            if x.abs() < 1.0 {
+                let w = (1.0 - x * x).powi(2);
+                v += vectors.column(k) * (w * proj[k]);
+                alone = false;
+            }
+        }
+        let (ce, p) = if alone {
+            (proj[i].abs(), u.fixed_rows::<3>(0).norm_squared())
+        } else {
+            v += u * proj[i];
+            let ce = v.norm();
+            (ce, v.fixed_rows::<3>(0).norm_squared() / (ce * ce))
+        };
+        let beta = reach_ratio_of(sigma[i], ce, params);
+        if beta >= 1.0 {
+            return r;
+        }
+        let share = positional_weight(p);
         r.min(1.0 - share * (1.0 - beta))
     })
 }
+
+/// Relative width in σ within which [`reach_of`] treats two directions as one eigenspace
+/// (weight `(1 − x²)²`, `x = Δσ / (w·(σ_r + σ))`; 0 beyond).
+const CLUSTER_WIDTH: f64 = 0.02;
 
 /// `βᵢ = min(1, Rᵢ/cᵢ)` of a direction with singular value `σ` and error component `cᵢ ≥ 0`,
 /// `Rᵢ = σ·δ·min(1, σ/σ_r)²` (see [`solve_rows`]).

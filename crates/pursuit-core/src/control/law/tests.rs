@@ -281,3 +281,41 @@ fn a_held_joint_takes_its_reach_away() {
     assert_eq!(back.reach, 1.0);
     assert_eq!(back.qdd, free.qdd);
 }
+
+/// ρ does not depend on which basis the eigen-decomposition picks for a (nearly) degenerate
+/// eigenspace: two joints held out of a 6-D task leave a two-dimensional space of σ ≈ 0,
+/// mixed positional and angular, whose eigenvectors a perturbation of 10⁻⁶ turns at will.
+#[test]
+fn the_reach_does_not_depend_on_the_basis_of_a_degenerate_space() {
+    use super::solve::reach_without;
+    // an orthogonal 6×6 from the QR of a fixed matrix
+    let a = SMatrix::<f64, 6, 6>::from_fn(|r, c| {
+        ((r * 5 + c * 7) % 11) as f64 + 0.3 * f64::from(u8::from(r == c))
+    });
+    let rot = a.qr().q();
+    let mut j = SMatrix::<f64, 6, MAX_DOF>::zeros();
+    for c in 0..4 {
+        j.set_column(c, &(rot.column(c) * 0.8));
+    }
+    let (n1, n2) = (rot.column(4).into_owned(), rot.column(5).into_owned());
+    let error = n1 * 0.3 + n2 * 0.2 + rot.column(0) * 0.01;
+    let params = LawParams::default();
+    let rho: Vec<f64> = [0.0f64, 0.7, 1.3, 2.2]
+        .iter()
+        .map(|t| {
+            let mut jt = j;
+            jt.set_column(4, &((n1 * t.cos() + n2 * t.sin()) * 1e-6));
+            reach_without(
+                &jt,
+                6,
+                &[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                &error,
+                &params,
+            )
+        })
+        .collect();
+    assert!(rho[0] < 1.0, "out of reach: {rho:?}");
+    for r in &rho {
+        assert!((r - rho[0]).abs() < 1e-6, "ρ depends on the basis: {rho:?}");
+    }
+}
