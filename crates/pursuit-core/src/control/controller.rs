@@ -254,7 +254,8 @@ fn ramped(
     (qdd, task, damp)
 }
 
-/// The second half of a tick: the law's `q̈` for `lambda` ([`finish`]), then the joint limits
+/// The second half of a tick: the law's `q̈` for `lambda` ([`finish`]; solved again with the
+/// joints a position limit holds fixed at their bound, [`finish_fixed`]), then the joint limits
 /// on the program ([`enforce`]: the Cartesian demand scaled so that every joint stays
 /// admissible, the direction of the commanded acceleration kept). The one place both the
 /// controller tick and the simulator's continuous mode take it from. Allocation-free.
@@ -367,7 +368,8 @@ pub fn accelerate(
             }
         }
     }
-    // The law's output as `finish` gave it (the ramp and the limits act on `qdd` only).
+    // The law's output as `finish` (or, with held joints, `finish_fixed`) gave it (the ramp and
+    // the limits act on `qdd` only).
     Ok(Accelerated {
         qdd,
         law: out,
