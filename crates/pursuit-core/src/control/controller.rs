@@ -18,7 +18,7 @@ use super::law::{
     Prepared, Task,
 };
 use super::limits::{
-    clamp_each, enforce, enforce_within, joint_bounds, JointLimits, LimitKind, Saturation,
+    clamp_each, enforce, enforce_within, joint_bounds, Bounds, JointLimits, LimitKind, Saturation,
 };
 use crate::kinematics::Data;
 use crate::model::{Model, MAX_DOF};
@@ -254,6 +254,32 @@ fn ramped(
     (qdd, task, damp)
 }
 
+/// Fix each joint not yet in `fixed` whose demand `drift + task` a position bound of `b` cuts,
+/// at that bound's acceleration; whether any was added.
+#[inline]
+fn hold_at_bounds(
+    b: &Bounds,
+    n: usize,
+    drift: &[f64; MAX_DOF],
+    task: &[f64; MAX_DOF],
+    fixed: &mut Fixed,
+) -> bool {
+    let mut more = false;
+    for i in 0..n {
+        if fixed.joints[i] {
+            continue;
+        }
+        let ((lo, klo), (hi, khi)) = b[i];
+        let want = drift[i] + task[i];
+        if want > hi && khi == LimitKind::Position {
+            (fixed.joints[i], fixed.qdd[i], more) = (true, hi, true);
+        } else if want < lo && klo == LimitKind::Position {
+            (fixed.joints[i], fixed.qdd[i], more) = (true, lo, true);
+        }
+    }
+    more
+}
+
 /// The second half of a tick: the law's `q̈` for `lambda` ([`finish`]; solved again with the
 /// joints a position limit holds fixed at their bound, [`finish_fixed`]), then the joint limits
 /// on the program ([`enforce`]: the Cartesian demand scaled so that every joint stays
@@ -313,32 +339,17 @@ pub fn accelerate(
         joints: [false; MAX_DOF],
         qdd: [0.0; MAX_DOF],
     };
-    let mut recorded = false;
+    let (_, mut task, mut damp) = ramped(&out, n, ramp);
+    let mut more = hold_at_bounds(&b, n, &out.qdd_drift, &task, &mut fixed);
+    state.record_held(&fixed.joints[..n]);
     for _ in 0..SNS_PASSES {
-        let (_, task, _) = ramped(&out, n, ramp);
-        let mut more = false;
-        for i in 0..n {
-            let ((lo, klo), (hi, khi)) = b[i];
-            let want = out.qdd_drift[i] + task[i];
-            if fixed.joints[i] {
-                continue;
-            }
-            if want > hi && khi == LimitKind::Position {
-                (fixed.joints[i], fixed.qdd[i], more) = (true, hi, true);
-            } else if want < lo && klo == LimitKind::Position {
-                (fixed.joints[i], fixed.qdd[i], more) = (true, lo, true);
-            }
-        }
-        if !recorded {
-            state.record_held(&fixed.joints[..n]);
-            recorded = true;
-        }
         if !more {
             break;
         }
         out = finish_fixed(law, model, data, state, p, lambda, &fixed)?;
+        (_, task, damp) = ramped(&out, n, ramp);
+        more = hold_at_bounds(&b, n, &out.qdd_drift, &task, &mut fixed);
     }
-    let (_, task, damp) = ramped(&out, n, ramp);
     let drift = &out.qdd_drift;
     let (mut qdd, mut saturation) = enforce_within(&b, n, drift, &task);
     if saturation.is_some() {
