@@ -249,6 +249,9 @@ impl Controller {
 
     /// Give the estimator a camera measurement: its capture time `t` [s] on the caller's
     /// clock (and `arrival`, default `t`), position [m] and optional 3x3 orientation.
+    /// Returns what the estimator did with it: "initialised", "accepted", "held" (failed the
+    /// outlier gate; the next measurement decides between a manoeuvre and an outlier),
+    /// "rejected", "reinitialised", "reacquired", "stale" or "invalid".
     #[pyo3(signature = (t, position, orientation=None, arrival=None))]
     fn measure(
         &mut self,
@@ -282,6 +285,8 @@ impl Controller {
             UpdateOutcome::Rejected => "rejected",
             UpdateOutcome::Reinitialised => "reinitialised",
             UpdateOutcome::Reacquired => "reacquired",
+            UpdateOutcome::Held => "held",
+            UpdateOutcome::Invalid => "invalid",
             _ => "stale",
         })
     }

@@ -10,8 +10,8 @@ use std::process::ExitCode;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use pursuit_sim::eval_estimation::{
-    evaluate, pareto, pareto_csv, pareto_table, table, write_pareto_plot, write_plot, EvalOptions,
-    ParetoGains, CLASSES,
+    evaluate, outlier_table, pareto, pareto_csv, pareto_table, table, write_pareto_plot,
+    write_plot, EvalOptions, ParetoGains, CLASSES,
 };
 
 #[derive(Args)]
@@ -57,7 +57,7 @@ pub fn run(a: EvalEstimationArgs) -> Result<ExitCode> {
         Err(e) => bail!("eval-estimation: {e}"),
     };
     let json = serde_json::to_string_pretty(&report).context("serialising the report")?;
-    let md = table(&report);
+    let md = format!("{}\n{}", table(&report), outlier_table(&report));
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir).with_context(|| format!("--out {}", dir.display()))?;
         for (name, text) in [("eval.json", &json), ("eval.md", &md)] {

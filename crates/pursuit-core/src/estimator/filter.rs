@@ -89,8 +89,9 @@ pub(super) struct PosFilter {
     pub(super) n: u32,
     /// Adaptive process-noise multiplier (Kalman; 1 = the configured `q`).
     pub(super) adapt: f64,
-    /// Innovation of the latest gate failure (zero after an accepted measurement).
-    pub(super) failed_y: Vector3<f64>,
+    /// Innovation of the measurement last fused as a manoeuvre (zero after one that passed
+    /// the gate).
+    pub(super) manoeuvre_y: Vector3<f64>,
 }
 
 /// Orientation part: nominal `R`, rows `[0, ω, ω̇]` of `w`, error covariance.
@@ -113,6 +114,29 @@ impl RotFilter {
     }
 }
 
+/// How [`Estimator::kalman_fuse`] treats a measurement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Fuse {
+    /// Fused if it passes the gate (or continues the manoeuvre fused last).
+    Gated,
+    /// Fused as a manoeuvre: the process noise at its bound, no gate.
+    Manoeuvre,
+    /// Fused with the process noise as it is, no gate (a sample in the noise's tail).
+    Tail,
+}
+
+/// A held gate failure whose `|y|²/S` is within this many gates may be the noise's own tail
+/// (χ²₃ beyond 99.9 % happens once in 1000 samples; a 20σ outlier is ≈ 16 gates out).
+const TAIL_GATES: f64 = 4.0;
+
+/// The filter's state at one time (for a roll-back).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Checkpoint {
+    pub(super) t: f64,
+    pub(super) pos: Option<PosFilter>,
+    pub(super) rot: Option<RotFilter>,
+}
+
 /// Target estimator: filter + outlier gate + target-loss state machine.
 ///
 /// Use: [`Estimator::update`] with each measurement as it arrives (in arrival order), then
@@ -125,6 +149,13 @@ pub struct Estimator {
     pub(super) pos: Option<PosFilter>,
     pub(super) rot: Option<RotFilter>,
     pub(super) consecutive_rejections: u32,
+    /// A Kalman gate failure waiting for the next measurement's verdict, its innovation and
+    /// the innovation's `|y|²/S`.
+    pub(super) held: Option<(Measurement, Vector3<f64>, f64)>,
+    /// The filter before the last two measurements, fused as a manoeuvre that the second
+    /// confirmed only under the forced fusion of the first: restored if the next measurement
+    /// agrees with it and not with them (they were two outliers in a row).
+    pub(super) rollback: Option<Checkpoint>,
     pub(super) counters: Counters,
 }
 
@@ -138,6 +169,8 @@ impl Estimator {
             pos: None,
             rot: None,
             consecutive_rejections: 0,
+            held: None,
+            rollback: None,
             counters: Counters::default(),
         })
     }
@@ -162,6 +195,8 @@ impl Estimator {
         self.pos = None;
         self.rot = None;
         self.consecutive_rejections = 0;
+        self.held = None;
+        self.rollback = None;
     }
 
     pub(super) fn noise(&self) -> (f64, f64) {
@@ -210,50 +245,241 @@ impl Estimator {
             cov: pc,
             n: 0,
             adapt: 1.0,
-            failed_y: Vector3::zeros(),
+            manoeuvre_y: Vector3::zeros(),
         });
         self.rot = m.orientation.map(|r| self.init_rot(m.t_measured, r));
         self.t = m.t_measured;
         self.consecutive_rejections = 0;
+        self.held = None;
+        self.rollback = None;
         self.counters.accepted += 1;
     }
 
     /// Fuse one measurement (call in arrival order). Returns what was done with it.
     ///
     /// Steps: reject non-finite (`Invalid`); initialise if empty; reject if not newer than the
-    /// filter time (`Stale`); re-initialise if older than `timeout + hold` (`Reacquired`);
-    /// predict the filter to `t_measured`; gate position (and orientation, if measured and
-    /// filtered) — a failure of either rejects the measurement, and the `reinit_after`-th
-    /// consecutive failure re-initialises instead; otherwise update.
+    /// filter time or the held measurement (`Stale`); re-initialise if older than
+    /// `timeout + hold` (`Reacquired`); predict the filter to `t_measured`; gate position (and
+    /// orientation, if measured and filtered).
+    ///
+    /// Kalman: a gate failure is *held* (`Held`) and the next measurement decides what it was
+    /// — a manoeuvre or the noise's tail if the next one agrees with the filter that fused it
+    /// (both are then fused, in order), an outlier (counted as rejected) if the next one agrees
+    /// with the filter without it, neither (rejected; the next one is held in its place)
+    /// otherwise; see `update_kalman`. The `reinit_after`-th consecutive failure re-initialises
+    /// the filter instead. α-β-γ: a gate failure is rejected at once.
     pub fn update(&mut self, m: &Measurement) -> UpdateOutcome {
         if !m.is_finite() {
             self.counters.invalid += 1;
             return UpdateOutcome::Invalid;
         }
-        let Some(pos) = self.pos else {
+        if self.pos.is_none() {
             self.initialise(m);
             return UpdateOutcome::Initialised;
-        };
-        let dt = m.t_measured - self.t;
-        if dt <= 0.0 {
+        }
+        let newest = self.held.map_or(self.t, |(h, ..)| h.t_measured);
+        if m.t_measured <= newest {
             self.counters.stale += 1;
             return UpdateOutcome::Stale;
         }
-        let lost_after = self.params.timeout + self.params.hold;
-        if dt > lost_after {
+        if m.t_measured - self.t > self.params.timeout + self.params.hold {
+            if self.held.take().is_some() {
+                self.counters.rejected += 1;
+            }
             self.initialise(m);
             self.counters.reacquired += 1;
             return UpdateOutcome::Reacquired;
         }
-        let (sp, sr) = self.noise();
+        match self.params.filter {
+            FilterParams::Kalman(k) => self.update_kalman(m, &k),
+            FilterParams::Abg(a) => self.update_abg(m, &a),
+        }
+    }
 
-        // Position: predict and innovation.
+    /// The Kalman path of [`Estimator::update`]: the held measurement decided by `m`.
+    ///
+    /// Both explanations of the held measurement `h` are tried on copies (estimators are plain
+    /// data, on the stack): *manoeuvre* — `h` fused with the process noise at its bound, then
+    /// `m`; *outlier* — `m` alone. The one under which `m` passes the gate wins; if both do, the
+    /// one under which `m` is the more likely (the smaller `|y|²/S + 3 ln S`: the forced
+    /// fusion's wider covariance is paid for). A manoeuvre that only the forced fusion
+    /// explains must have taken `h` and `m` away from the filter the same way (innovations
+    /// within 60° of each other); it is fused at once, and rolled back at the next measurement
+    /// if that one agrees with the filter before the pair and not with the pair (two outliers
+    /// in a row that happened to point the same way). Holding the pair for that third
+    /// measurement instead costs every real manoeuvre 40 ms at 25 Hz (measured:
+    /// docs/estimation.md).
+    fn update_kalman(&mut self, m: &Measurement, k: &KalmanParams) -> UpdateOutcome {
+        let Some((h, y_h, d_h)) = self.held.take() else {
+            let rollback = self.rollback.take();
+            return match self.kalman_fuse(m, k, Fuse::Gated) {
+                Ok(_) => UpdateOutcome::Accepted,
+                Err((y, d)) => {
+                    if let Some(cp) = rollback {
+                        let mut before = self.clone();
+                        before.t = cp.t;
+                        before.pos = cp.pos;
+                        before.rot = cp.rot;
+                        if before.kalman_fuse(m, k, Fuse::Gated).is_ok() {
+                            *self = before;
+                            self.counters.accepted = self.counters.accepted.saturating_sub(2);
+                            self.counters.rejected += 2;
+                            return UpdateOutcome::Accepted;
+                        }
+                    }
+                    self.hold(m, y, d)
+                }
+            };
+        };
+        let checkpoint = Checkpoint {
+            t: self.t,
+            pos: self.pos,
+            rot: self.rot,
+        };
+        // Each explanation of `h`: the filter with it, and `m`'s score there.
+        let with = |mode: Fuse| {
+            let mut e = self.clone();
+            match e.kalman_fuse(&h, k, mode) {
+                Ok(_) => e.kalman_fuse(m, k, Fuse::Gated).ok().map(|s| (s, e)),
+                Err(_) => None,
+            }
+        };
+        let manoeuvre = with(Fuse::Manoeuvre);
+        let tail = if d_h <= TAIL_GATES * k.gate_chi2 {
+            with(Fuse::Tail)
+        } else {
+            None
+        };
+        let mut outlier = self.clone();
+        let outlier_score = outlier.kalman_fuse(m, k, Fuse::Gated);
+        match (manoeuvre, tail, outlier_score) {
+            (Some((ms, me)), Some((ts, te)), _) => *self = if ms < ts { me } else { te },
+            (None, Some((_, te)), _) => *self = te,
+            (Some((ms, me)), None, Ok(os)) if ms < os => *self = me,
+            (Some((_, me)), None, Err((y, _))) if y.dot(&y_h) >= 0.5 * y.norm() * y_h.norm() => {
+                *self = me;
+                self.rollback = Some(checkpoint);
+            }
+            (_, None, Ok(_)) => {
+                *self = outlier;
+                self.counters.rejected += 1;
+            }
+            (_, None, Err((y, d))) => {
+                self.counters.rejected += 1;
+                self.consecutive_rejections = self.consecutive_rejections.saturating_add(1);
+                return self.hold(m, y, d);
+            }
+        }
+        UpdateOutcome::Accepted
+    }
+
+    /// Hold a gate failure until the next measurement, or re-initialise from it if it is the
+    /// `reinit_after`-th failure in a row.
+    fn hold(&mut self, m: &Measurement, y: Vector3<f64>, d: f64) -> UpdateOutcome {
+        if self.consecutive_rejections.saturating_add(1) >= self.params.reinit_after {
+            self.initialise(m);
+            self.counters.reinitialised += 1;
+            UpdateOutcome::Reinitialised
+        } else {
+            self.held = Some((*m, y, d));
+            UpdateOutcome::Held
+        }
+    }
+
+    /// Predict to `m` and fuse it as `mode` says; returns the position innovation's
+    /// `|y|²/S + 3 ln S` (twice its negative log-likelihood, up to a constant). On a gate
+    /// failure the state is left as it was and the position innovation and its `|y|²/S` are
+    /// returned.
+    fn kalman_fuse(
+        &mut self,
+        m: &Measurement,
+        k: &KalmanParams,
+        mode: Fuse,
+    ) -> Result<f64, (Vector3<f64>, f64)> {
+        let Some(pos) = self.pos else {
+            self.initialise(m);
+            return Ok(0.0);
+        };
+        let (sp, sr) = self.noise();
+        let dt = m.t_measured - self.t;
         let f = transition(dt);
         let x_pred = f * pos.x;
         let y = m.position - x_pred.row(0).transpose();
+        let rot_pred = self.rot_prediction(m);
+        let adapt_max = k.adapt_max.max(1.0);
+        let ff = f * pos.cov * f.transpose();
+        let mut cov_pred = ff + process_noise(k.q * pos.adapt, dt);
+        let mut s = cov_pred[(0, 0)] + sp * sp;
+        let d = y.norm_squared() / s;
+        let mut pass = d <= k.gate_chi2;
+        let mut adapt = pos.adapt;
+        // A gate failure pointing the same way as the manoeuvre fused last: the manoeuvre
+        // goes on, fused at once.
+        let manoeuvre =
+            !pass && adapt_max > 1.0 && (mode == Fuse::Manoeuvre || y.dot(&pos.manoeuvre_y) > 0.0);
+        if manoeuvre {
+            adapt = adapt_max;
+            cov_pred = ff + process_noise(k.q * adapt, dt);
+            s = cov_pred[(0, 0)] + sp * sp;
+            pass = true;
+        }
+        pass |= mode == Fuse::Tail;
+        let rot_cov = rot_pred.map(|(rf, dtr, ..)| {
+            let fr = transition(dtr);
+            fr * rf.cov * fr.transpose() + process_noise(k.q_rot, dtr)
+        });
+        if let (Some((.., innov)), Some(c)) = (rot_pred, rot_cov) {
+            pass &=
+                mode != Fuse::Gated || innov.norm_squared() / (c[(0, 0)] + sr * sr) <= k.gate_chi2;
+        }
+        if !pass {
+            return Err((y, d));
+        }
+        let gain = cov_pred.column(0) / s;
+        let x = x_pred + gain * y.transpose();
+        let cov = symmetrise(cov_pred - gain * cov_pred.row(0));
+        let eps = y.norm_squared() / (3.0 * s);
+        let score = y.norm_squared() / s + 3.0 * s.ln();
+        let grow = ((0.7 + 0.3 * eps) * 0.9).min(1.5);
+        self.pos = Some(PosFilter {
+            x,
+            cov,
+            n: pos.n.saturating_add(1),
+            adapt: (adapt * grow * grow).clamp(1.0, adapt_max),
+            manoeuvre_y: if manoeuvre { y } else { Vector3::zeros() },
+        });
+        if let (Some((_, _, r_pred, w_pred, wd_pred, innov)), Some(c)) = (rot_pred, rot_cov) {
+            let sr2 = c[(0, 0)] + sr * sr;
+            let g = c.column(0) / sr2;
+            self.rot = Some(RotFilter {
+                r: so3_renormalize(&(so3_exp(&(innov * g[0])) * r_pred)),
+                w: w_pred + innov * g[1],
+                wd: wd_pred + innov * g[2],
+                cov: symmetrise(c - g * c.row(0)),
+                t: m.t_measured,
+                n: 0,
+            });
+        }
+        self.fused(m);
+        Ok(score)
+    }
 
-        // Orientation: predict and innovation (None if not measured or not filtered yet).
-        let rot_pred = match (self.rot, m.orientation) {
+    /// The orientation filter predicted to `m` and the innovation (None if `m` has no
+    /// orientation or the orientation is not filtered yet, or lost).
+    #[allow(clippy::type_complexity)]
+    fn rot_prediction(
+        &self,
+        m: &Measurement,
+    ) -> Option<(
+        RotFilter,
+        f64,
+        Rotation3<f64>,
+        Vector3<f64>,
+        Vector3<f64>,
+        Vector3<f64>,
+    )> {
+        let lost_after = self.params.timeout + self.params.hold;
+        match (self.rot, m.orientation) {
             (Some(rf), Some(rm)) => {
                 let dtr = m.t_measured - rf.t;
                 if dtr > 0.0 && dtr <= lost_after {
@@ -265,101 +491,61 @@ impl Estimator {
                 }
             }
             _ => None,
-        };
+        }
+    }
 
-        match self.params.filter {
-            FilterParams::Kalman(k) => {
-                let adapt_max = k.adapt_max.max(1.0);
-                let ff = f * pos.cov * f.transpose();
-                let mut cov_pred = ff + process_noise(k.q * pos.adapt, dt);
-                let mut s = cov_pred[(0, 0)] + sp * sp;
-                let mut pass = y.norm_squared() / s <= k.gate_chi2;
-                let mut adapt = pos.adapt;
-                // A gate failure pointing the same way as the previous one (rejected, or
-                // itself fused as a manoeuvre): a manoeuvre, fused.
-                let manoeuvre = !pass && adapt_max > 1.0 && y.dot(&pos.failed_y) > 0.0;
-                if manoeuvre {
-                    adapt = adapt_max;
-                    cov_pred = ff + process_noise(k.q * adapt, dt);
-                    s = cov_pred[(0, 0)] + sp * sp;
-                    pass = true;
-                }
-                let rot_cov = rot_pred.map(|(rf, dtr, ..)| {
-                    let fr = transition(dtr);
-                    fr * rf.cov * fr.transpose() + process_noise(k.q_rot, dtr)
-                });
-                if let (Some((.., innov)), Some(c)) = (rot_pred, rot_cov) {
-                    pass &= innov.norm_squared() / (c[(0, 0)] + sr * sr) <= k.gate_chi2;
-                }
-                if !pass {
-                    if let Some(p) = self.pos.as_mut() {
-                        p.failed_y = y;
-                    }
-                    return self.reject(m);
-                }
-                let gain = cov_pred.column(0) / s;
-                let x = x_pred + gain * y.transpose();
-                let cov = symmetrise(cov_pred - gain * cov_pred.row(0));
-                let eps = y.norm_squared() / (3.0 * s);
-                let grow = ((0.7 + 0.3 * eps) * 0.9).min(1.5);
-                self.pos = Some(PosFilter {
-                    x,
-                    cov,
-                    n: pos.n.saturating_add(1),
-                    adapt: (adapt * grow * grow).clamp(1.0, adapt_max),
-                    failed_y: if manoeuvre { y } else { Vector3::zeros() },
-                });
-                if let (Some((_, _, r_pred, w_pred, wd_pred, innov)), Some(c)) = (rot_pred, rot_cov)
-                {
-                    let sr2 = c[(0, 0)] + sr * sr;
-                    let g = c.column(0) / sr2;
-                    self.rot = Some(RotFilter {
-                        r: so3_renormalize(&(so3_exp(&(innov * g[0])) * r_pred)),
-                        w: w_pred + innov * g[1],
-                        wd: wd_pred + innov * g[2],
-                        cov: symmetrise(c - g * c.row(0)),
-                        t: m.t_measured,
-                        n: 0,
-                    });
-                }
-            }
-            FilterParams::Abg(a) => {
-                let gap_factor = (dt / a.period).max(1.0);
-                let pos_gains = abg_gains(&a.gains, pos.n.saturating_add(1));
-                let mut pass = true;
-                if pos_gains.1 {
-                    pass &= y.norm() <= a.gate_sigmas * sp * gap_factor;
-                }
-                if let Some((rf, .., innov)) = rot_pred {
-                    if abg_gains(&a.gains, rf.n.saturating_add(1)).1 {
-                        pass &= innov.norm() <= a.gate_sigmas * sr * gap_factor;
-                    }
-                }
-                if !pass {
-                    return self.reject(m);
-                }
-                let k = abg_vector(&pos_gains.0, a.period);
-                let x = x_pred + k * y.transpose();
-                self.pos = Some(PosFilter {
-                    x,
-                    cov: pos.cov,
-                    n: pos.n.saturating_add(1),
-                    ..pos
-                });
-                if let Some((rf, _, r_pred, w_pred, wd_pred, innov)) = rot_pred {
-                    let g = abg_vector(&abg_gains(&a.gains, rf.n.saturating_add(1)).0, a.period);
-                    self.rot = Some(RotFilter {
-                        r: so3_renormalize(&(so3_exp(&(innov * g[0])) * r_pred)),
-                        w: w_pred + innov * g[1],
-                        wd: wd_pred + innov * g[2],
-                        cov: rf.cov,
-                        t: m.t_measured,
-                        n: rf.n.saturating_add(1),
-                    });
-                }
+    /// The α-β-γ path of [`Estimator::update`].
+    fn update_abg(&mut self, m: &Measurement, a: &AbgParams) -> UpdateOutcome {
+        let Some(pos) = self.pos else {
+            self.initialise(m);
+            return UpdateOutcome::Initialised;
+        };
+        let (sp, sr) = self.noise();
+        let dt = m.t_measured - self.t;
+        let x_pred = transition(dt) * pos.x;
+        let y = m.position - x_pred.row(0).transpose();
+        let rot_pred = self.rot_prediction(m);
+        let gap_factor = (dt / a.period).max(1.0);
+        let pos_gains = abg_gains(&a.gains, pos.n.saturating_add(1));
+        let mut pass = true;
+        if pos_gains.1 {
+            pass &= y.norm() <= a.gate_sigmas * sp * gap_factor;
+        }
+        if let Some((rf, .., innov)) = rot_pred {
+            if abg_gains(&a.gains, rf.n.saturating_add(1)).1 {
+                pass &= innov.norm() <= a.gate_sigmas * sr * gap_factor;
             }
         }
-        // An orientation measured for the first time (or after its own loss) initialises it.
+        if !pass {
+            return self.reject(m);
+        }
+        let k = abg_vector(&pos_gains.0, a.period);
+        let x = x_pred + k * y.transpose();
+        self.pos = Some(PosFilter {
+            x,
+            cov: pos.cov,
+            n: pos.n.saturating_add(1),
+            ..pos
+        });
+        if let Some((rf, _, r_pred, w_pred, wd_pred, innov)) = rot_pred {
+            let g = abg_vector(&abg_gains(&a.gains, rf.n.saturating_add(1)).0, a.period);
+            self.rot = Some(RotFilter {
+                r: so3_renormalize(&(so3_exp(&(innov * g[0])) * r_pred)),
+                w: w_pred + innov * g[1],
+                wd: wd_pred + innov * g[2],
+                cov: rf.cov,
+                t: m.t_measured,
+                n: rf.n.saturating_add(1),
+            });
+        }
+        self.fused(m);
+        UpdateOutcome::Accepted
+    }
+
+    /// Book-keeping after a fused measurement: an orientation measured for the first time (or
+    /// after its own loss) initialises it; the filter time moves to `m`.
+    fn fused(&mut self, m: &Measurement) {
+        let lost_after = self.params.timeout + self.params.hold;
         if let Some(rm) = m.orientation {
             let fresh = match self.rot {
                 None => true,
@@ -372,7 +558,6 @@ impl Estimator {
         self.t = m.t_measured;
         self.consecutive_rejections = 0;
         self.counters.accepted += 1;
-        UpdateOutcome::Accepted
     }
 
     pub(super) fn reject(&mut self, m: &Measurement) -> UpdateOutcome {

@@ -104,6 +104,10 @@ pub enum UpdateOutcome {
     Accepted,
     /// Failed the outlier gate; discarded and counted.
     Rejected,
+    /// Kalman: failed the outlier gate and held; the next measurement decides whether it was
+    /// a manoeuvre (then it is fused just before that one, and counted as accepted) or an
+    /// outlier (then counted as rejected).
+    Held,
     /// The `reinit_after`-th consecutive gate failure: the target is taken to have really
     /// jumped and the filter was re-initialised from this measurement.
     Reinitialised,
@@ -270,8 +274,8 @@ pub struct KalmanParams {
     /// follows the normalised innovations (`m ← m·min(0.9·(0.7 + 0.3ε), 1.5)²`, ε = |y|²/(3S),
     /// within
     /// [1, `adapt_max`]): near 1 while the model fits, growing during a manoeuvre. A gate failure
-    /// whose innovation points the same way as the previous failure's is a manoeuvre, not an
-    /// outlier: it is fused with the multiplier at its bound.
+    /// is held until the next measurement; if that one confirms it as a manoeuvre, it is fused
+    /// with the multiplier at its bound (see [`Estimator::update`]).
     pub adapt_max: f64,
 }
 

@@ -163,38 +163,46 @@ fn outliers_rejected_counted_and_jump_reinitialises() {
         for _ in 0..60 {
             assert!(next(&mut est, Vector3::zeros()).is_used());
         }
-        // Isolated 5 cm outliers.
+        let kalman = matches!(params.filter, FilterParams::Kalman(_));
+        // Isolated 5 cm outliers: Kalman holds each until the next measurement, which agrees
+        // with the filter without it (rejected then); α-β-γ rejects at once.
         for _ in 0..3 {
-            assert_eq!(
-                next(&mut est, Vector3::new(0.05, 0.0, 0.0)),
-                UpdateOutcome::Rejected
-            );
-            assert_eq!(next(&mut est, Vector3::zeros()), UpdateOutcome::Accepted);
+            let o = next(&mut est, Vector3::new(0.05, 0.0, 0.0));
+            if kalman {
+                assert_eq!(o, UpdateOutcome::Held);
+                assert_eq!(next(&mut est, Vector3::zeros()), UpdateOutcome::Accepted);
+            } else {
+                assert_eq!(o, UpdateOutcome::Rejected);
+                assert_eq!(next(&mut est, Vector3::zeros()), UpdateOutcome::Accepted);
+            }
         }
         assert_eq!(est.counters().rejected, 3);
         let jump = Vector3::new(0.0, 0.1, 0.0);
-        if matches!(params.filter, FilterParams::Kalman(_)) {
-            // Kalman: a real jump of 10 cm is rejected once; the second failure in the same
-            // direction is a manoeuvre, fused with the process noise at its bound.
-            assert_eq!(next(&mut est, jump), UpdateOutcome::Rejected);
+        if kalman {
+            // Kalman: a real jump of 10 cm is held once; the second measurement at the jumped
+            // place confirms it as a manoeuvre and both are fused: nothing rejected.
+            assert_eq!(next(&mut est, jump), UpdateOutcome::Held);
             assert_eq!(next(&mut est, jump), UpdateOutcome::Accepted);
-            assert_eq!(est.counters().rejected, 4);
-            // The filter rings after the step: a few opposite-direction failures (measured: 2)
-            // while it settles, no re-initialisation, then every measurement is used.
+            // The filter rings after the step; the measurements that fail the gate while it
+            // settles are held and then fused (they agree with the next ones): none is
+            // rejected, no re-initialisation, every measurement ends up used.
             for i in 0..300 {
                 let o = next(&mut est, jump);
                 assert!(i < 30 || o.is_used(), "{i}: {o:?}");
             }
-            assert!(est.counters().rejected <= 6, "{:?}", est.counters());
+            assert_eq!(est.counters().rejected, 3, "{:?}", est.counters());
             assert_eq!(est.counters().reinitialised, 0);
+            // 60 + 2·3 + 2 + 300 measurements, the three outliers not used.
+            assert_eq!(est.counters().accepted, 60 + 3 + 2 + 300);
             let rejected = est.counters().rejected;
-            // Failures that do not point the same way (±x, 10 cm) are outliers: rejected
-            // four times, then the filter is re-initialised.
+            // Failures that do not point the same way (±x, 10 cm) are outliers: each is held,
+            // the next disagrees with it and with the filter (rejected, held in its place),
+            // and the fifth in a row re-initialises the filter.
             for i in 0..4 {
                 let s = if i % 2 == 0 { 1.0 } else { -1.0 };
                 assert_eq!(
                     next(&mut est, jump + Vector3::new(0.1 * s, 0.0, 0.0)),
-                    UpdateOutcome::Rejected
+                    UpdateOutcome::Held
                 );
             }
             assert_eq!(
@@ -224,6 +232,86 @@ fn outliers_rejected_counted_and_jump_reinitialises() {
         let e = est.estimate(t);
         assert!((e.target.position - paper_law(t).0 - jump).norm() < 5e-4);
     }
+}
+
+/// Kalman defaults fed the paper's law at 30 Hz (noise-free, so that each offset below is the
+/// whole innovation), `offsets[i]` added to sample `warm-up + i`; the outcomes of those samples
+/// and the estimator after them and 30 clean samples more.
+fn kalman_with_offsets(offsets: &[Vector3<f64>]) -> (Vec<UpdateOutcome>, Estimator, f64) {
+    let mut est = Estimator::new(EstimatorParams::default()).unwrap();
+    let mut outcomes = Vec::new();
+    let mut t = 0.0;
+    for k in 0..(90 + offsets.len() + 30) {
+        t = k as f64 / 30.0;
+        let off = k
+            .checked_sub(90)
+            .and_then(|i| offsets.get(i))
+            .copied()
+            .unwrap_or_else(Vector3::zeros);
+        let o = est.update(&Measurement::position_at(t, paper_law(t).0 + off));
+        if (90..90 + offsets.len()).contains(&k) {
+            outcomes.push(o);
+        }
+    }
+    let err = (est.estimate(t).target.position - paper_law(t).0).norm();
+    (outcomes, est, err)
+}
+
+#[test]
+fn kalman_tells_outliers_from_manoeuvres_and_noise_by_the_next_measurement() {
+    let z = Vector3::zeros();
+    let x = Vector3::new(0.02, 0.0, 0.0);
+    // Two 20 mm outliers in a row, 45° apart (they look like a manoeuvre's start): fused as
+    // one when the second arrives, rolled back when the third agrees with the filter before
+    // them. Both counted as rejected, none used.
+    let second = Vector3::new(0.02, 0.02, 0.0).normalize() * 0.02;
+    let (o, est, err) = kalman_with_offsets(&[x, second, z]);
+    assert_eq!(
+        o,
+        [
+            UpdateOutcome::Held,
+            UpdateOutcome::Accepted,
+            UpdateOutcome::Accepted
+        ]
+    );
+    assert_eq!(est.counters().rejected, 2, "{:?}", est.counters());
+    assert_eq!(est.counters().accepted, 90 + 1 + 30);
+    assert!(err < 1e-3, "{err}");
+    // Two in a row pointing apart: the second is held in the first's place, the third
+    // rejects it too.
+    let (o, est, err) = kalman_with_offsets(&[x, -x, z]);
+    assert_eq!(
+        o,
+        [
+            UpdateOutcome::Held,
+            UpdateOutcome::Held,
+            UpdateOutcome::Accepted
+        ]
+    );
+    assert_eq!(est.counters().rejected, 2);
+    assert!(err < 1e-3, "{err}");
+    // A sample in the noise's tail (5 mm where the filter, tuned for 1 mm, expects ~1 mm: past
+    // the gate, within four gates) that the next sample does not contradict: fused, not
+    // rejected.
+    let (o, est, _) = kalman_with_offsets(&[Vector3::new(0.005, 0.0, 0.0), z]);
+    assert_eq!(o, [UpdateOutcome::Held, UpdateOutcome::Accepted]);
+    assert_eq!(est.counters().rejected, 0);
+    assert_eq!(est.counters().accepted, 90 + 2 + 30);
+    // A target that leaves its path at 0.6 m/s (20 mm per sample) for 10 samples and comes
+    // back: manoeuvres (the samples that fail the gate are held, then fused), none rejected.
+    let trip: Vec<Vector3<f64>> = (1..=10)
+        .chain((0..10).rev())
+        .map(|i| x * i as f64)
+        .collect();
+    let (o, est, err) = kalman_with_offsets(&trip);
+    assert_eq!(o[0], UpdateOutcome::Held);
+    assert!(
+        o.iter().all(|o| o.is_used() || *o == UpdateOutcome::Held),
+        "{o:?}"
+    );
+    assert_eq!(est.counters().rejected, 0, "{:?}", est.counters());
+    assert_eq!(est.counters().accepted, 90 + 20 + 30);
+    assert!(err < 2e-3, "{err}");
 }
 
 #[test]

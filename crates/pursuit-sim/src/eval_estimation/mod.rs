@@ -22,7 +22,7 @@ mod tests;
 
 pub use classes::{class_csv, class_law, MotionClass, CLASSES};
 pub use pareto::{pareto, pareto_verdict, ParetoClass, ParetoGains, ParetoPoint, ParetoVerdict};
-pub use report::{pareto_csv, pareto_table, table, write_pareto_plot, write_plot};
+pub use report::{outlier_table, pareto_csv, pareto_table, table, write_pareto_plot, write_plot};
 pub use run::evaluate;
 
 /// Options of one evaluation.
@@ -44,6 +44,27 @@ pub struct EvalOptions {
     pub pursuit: PursuitConfig,
     /// The pursuit law closed on its program ([`PursuitFeedback::Program`](pursuit_core::control::tracking::PursuitFeedback::Program)): a second row.
     pub pursuit_program: PursuitConfig,
+    /// The outliers of the second camera stream (the default pursuit law and the default
+    /// estimator are run on it too).
+    pub outliers: OutlierOptions,
+}
+
+/// Outliers injected into the camera stream (`[measurement] outlier_probability`,
+/// `outlier_pos`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct OutlierOptions {
+    /// Probability per sample.
+    pub probability: f64,
+    /// Position error of an outlier `[m]`.
+    pub size_m: f64,
+}
+
+impl OutlierOptions {
+    /// Issue 14's case: 2 % of the samples 20σ (20 mm at the evaluation's 1 mm) off.
+    pub const DEFAULT: OutlierOptions = OutlierOptions {
+        probability: 0.02,
+        size_m: 0.02,
+    };
 }
 
 /// One configuration of the pursuit law in the evaluation.
@@ -94,6 +115,7 @@ impl Default for EvalOptions {
             accel_limits: Some(kr30_3_transport_accel()),
             pursuit: PursuitConfig::DEFAULT,
             pursuit_program: PursuitConfig::PROGRAM,
+            outliers: OutlierOptions::DEFAULT,
         }
     }
 }
@@ -164,6 +186,12 @@ pub struct ClassResult {
     pub reference_q: f64,
     /// Pursuit tool RMS over the reference's own error.
     pub pursuit_over_reference: f64,
+    /// The default pursuit law on the camera with outliers ([`EvalOptions::outliers`]).
+    pub pursuit_outliers: RunFigures,
+    /// The default estimator's own RMS error on the camera with outliers `[mm]`.
+    pub estimator_outliers_mm: f64,
+    /// Outliers the camera injected in that stream (over the whole run).
+    pub outliers_injected: u64,
 }
 
 /// The evaluation's report.
@@ -179,6 +207,8 @@ pub struct EvalReport {
     pub pursuit: PursuitConfig,
     /// The pursuit law closed on its program.
     pub pursuit_program: PursuitConfig,
+    /// The outliers of the second camera stream.
+    pub outliers: OutlierOptions,
     /// Per class.
     pub classes: Vec<ClassResult>,
 }

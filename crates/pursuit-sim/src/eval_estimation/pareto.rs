@@ -80,7 +80,7 @@ pub fn pareto(
         .collect();
     let runs: Vec<RunFigures> = jobs
         .par_iter()
-        .map(|(c, spec)| run_law(laws[*c].sample(0.0).position, spec, o, &laws[*c]))
+        .map(|(c, spec)| run_law(laws[*c].sample(0.0).position, spec, o, &laws[*c], false))
         .collect::<Result<_, _>>()?;
     Ok(classes
         .iter()

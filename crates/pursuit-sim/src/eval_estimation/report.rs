@@ -94,6 +94,33 @@ pub fn table(r: &EvalReport) -> String {
     s
 }
 
+/// The outlier case as a Markdown table: per class, the measurements the camera made outliers,
+/// the gate's rejections on the clean and on that stream, and the default estimator's and the
+/// default pursuit law's RMS on both `[mm]`.
+pub fn outlier_table(r: &EvalReport) -> String {
+    let mut s = format!(
+        "Outliers: {:.0} % of the samples moved by {:.0} mm in a random direction.\n\n| class | outliers injected | rejected, clean | rejected, outliers | estimator RMS clean → outliers | pursuit RMS clean → outliers | ratio |\n| --- | --- | --- | --- | --- | --- | --- |\n",
+        r.outliers.probability * 100.0,
+        r.outliers.size_m * 1e3
+    );
+    for c in &r.classes {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {:.2} → {:.2} | {:.2} → {:.2} | {:.3} |",
+            c.class,
+            c.outliers_injected,
+            c.pursuit.rejected,
+            c.pursuit_outliers.rejected,
+            c.estimator_mm,
+            c.estimator_outliers_mm,
+            c.pursuit.tool_mm,
+            c.pursuit_outliers.tool_mm,
+            c.pursuit_outliers.tool_mm / c.pursuit.tool_mm
+        );
+    }
+    s
+}
+
 /// One bar series: name, colour, value of a class.
 type Series = (
     &'static str,

@@ -47,8 +47,21 @@ fn lambda_line(l: &Lambda) -> String {
     }
 }
 
-fn scenario_text(p0: Vector3<f64>, controller_extra: &str, o: &EvalOptions) -> String {
+fn scenario_text(
+    p0: Vector3<f64>,
+    controller_extra: &str,
+    o: &EvalOptions,
+    outliers: bool,
+) -> String {
     let (seed, duration) = (o.seed, o.duration);
+    let outlier_lines = if outliers {
+        format!(
+            "outlier_probability = {:?}\noutlier_pos = {:?}\n",
+            o.outliers.probability, o.outliers.size_m
+        )
+    } else {
+        String::new()
+    };
     let limits = match &o.accel_limits {
         Some(a) => format!(
             "[limits]\naccel = [{}]\n",
@@ -71,7 +84,7 @@ latency = 0.06
 noise_pos = 0.001
 orientation = false
 seed = {seed}
-[estimator]
+{outlier_lines}[estimator]
 kind = "kalman"
 [initial]
 offset = [0.0, 0.0, 0.8]
@@ -111,14 +124,16 @@ fn load(text: &str, law: &TargetLaw) -> Result<Scenario, String> {
     Ok(sc)
 }
 
-/// One run of `law` on `law_target`'s class.
+/// One run of `law` on `target`'s class (`outliers`: the camera with
+/// [`EvalOptions::outliers`]).
 pub(super) fn run_law(
     p0: Vector3<f64>,
     spec: &LawSpec,
     o: &EvalOptions,
     target: &TargetLaw,
+    outliers: bool,
 ) -> Result<RunFigures, String> {
-    let sc = load(&scenario_text(p0, &law_lines(spec), o), target)?;
+    let sc = load(&scenario_text(p0, &law_lines(spec), o, outliers), target)?;
     let s = run(&sc, &mut Discard).map_err(|e| e.to_string())?;
     let tool = if s.diverged {
         f64::INFINITY
@@ -140,8 +155,12 @@ pub(super) fn run_law(
 }
 
 /// The RMS error [m] from 2 s of an estimator fed the scenario's measurement stream, at the
-/// controller ticks (what the law sees).
-fn estimator_rms(sc: &Scenario, params: EstimatorParams, law: &TargetLaw) -> Result<f64, String> {
+/// controller ticks (what the law sees), and the outliers the stream injected.
+fn estimator_rms(
+    sc: &Scenario,
+    params: EstimatorParams,
+    law: &TargetLaw,
+) -> Result<(f64, u64), String> {
     let mp = sc
         .measured
         .as_ref()
@@ -163,11 +182,12 @@ fn estimator_rms(sc: &Scenario, params: EstimatorParams, law: &TargetLaw) -> Res
             n += 1;
         }
     }
-    Ok(if n == 0 {
+    let rms = if n == 0 {
         f64::NAN
     } else {
         (sum / n as f64).sqrt()
-    })
+    };
+    Ok((rms, stream.stats().outliers))
 }
 
 fn eval_class(class: MotionClass, o: &EvalOptions) -> Result<ClassResult, String> {
@@ -186,17 +206,23 @@ fn eval_class(class: MotionClass, o: &EvalOptions) -> Result<ClassResult, String
         LawSpec::Pursuit(o.pursuit_program),
     ];
     laws.extend(gains.iter().map(|&k| LawSpec::ServoFf(k)));
-    let runs: Vec<RunFigures> = laws
+    // The default pursuit law again, on the camera with outliers: the last run.
+    let mut jobs: Vec<(LawSpec, bool)> = laws.iter().map(|&l| (l, false)).collect();
+    jobs.push((LawSpec::Pursuit(o.pursuit), true));
+    let mut runs: Vec<RunFigures> = jobs
         .par_iter()
-        .map(|spec| run_law(p0, spec, o, &law))
+        .map(|(spec, out)| run_law(p0, spec, o, &law, *out))
         .collect::<Result<_, _>>()?;
-    let sc = load(&scenario_text(p0, &law_lines(&laws[0]), o), &law)?;
+    let pursuit_outliers = runs.pop().ok_or("no runs")?;
+    let sc = load(&scenario_text(p0, &law_lines(&laws[0]), o, false), &law)?;
     let default = sc
         .measured
         .as_ref()
         .map(|m| m.tracking.estimator)
         .ok_or("no estimator")?;
-    let estimator = estimator_rms(&sc, default, &law)?;
+    let (estimator, _) = estimator_rms(&sc, default, &law)?;
+    let sc_out = load(&scenario_text(p0, &law_lines(&laws[0]), o, true), &law)?;
+    let (estimator_outliers, injected) = estimator_rms(&sc_out, default, &law)?;
     let refs: Vec<f64> = o
         .q_grid
         .par_iter()
@@ -212,7 +238,7 @@ fn eval_class(class: MotionClass, o: &EvalOptions) -> Result<ClassResult, String
                 }
             });
             p.reinit_after = u32::MAX;
-            estimator_rms(&sc, p, &law)
+            estimator_rms(&sc, p, &law).map(|(r, _)| r)
         })
         .collect::<Result<_, _>>()?;
     let (ri, reference) =
@@ -242,6 +268,9 @@ fn eval_class(class: MotionClass, o: &EvalOptions) -> Result<ClassResult, String
         reference_mm: reference * 1e3,
         reference_q: o.q_grid.get(ri).copied().unwrap_or(f64::NAN),
         pursuit_over_reference: runs[0].tool_mm / (reference * 1e3),
+        pursuit_outliers,
+        estimator_outliers_mm: estimator_outliers * 1e3,
+        outliers_injected: injected,
     })
 }
 
@@ -270,6 +299,7 @@ pub fn evaluate(classes: &[MotionClass], o: &EvalOptions) -> Result<EvalReport, 
         accel_limits_rad_s2: o.accel_limits.clone(),
         pursuit: o.pursuit,
         pursuit_program: o.pursuit_program,
+        outliers: o.outliers,
         classes,
     })
 }

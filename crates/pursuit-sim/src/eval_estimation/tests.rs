@@ -141,6 +141,35 @@ fn same_seed_same_report_and_a_short_run_is_sane() {
     assert!(table(&a).lines().count() == CLASSES.len() + 2);
 }
 
+/// Issue 14's gate criteria, on every class (seed 1, the evaluation's 8 s): no measurement of
+/// a clean stream rejected; with 2 % of the samples 20σ off, the outliers rejected (all but at
+/// most one: an outlier in a manoeuvre, where the gate is wide, may pass) and the default
+/// pursuit law's tool RMS within 10 % of the clean run's.
+#[test]
+fn clean_streams_lose_nothing_and_outliers_are_rejected() {
+    let o = EvalOptions {
+        q_grid: vec![1e-3],
+        servo_gains: vec![8.0],
+        ..EvalOptions::default()
+    };
+    let r = evaluate(&CLASSES, &o).unwrap();
+    for c in &r.classes {
+        assert_eq!(c.pursuit.rejected, 0, "{}", c.class);
+        assert_eq!(c.baseline.rejected, 0, "{}", c.class);
+        assert!(c.outliers_injected >= 3, "{}", c.class);
+        assert!(
+            c.pursuit_outliers.rejected + 1 >= c.outliers_injected,
+            "{}: {} of {} rejected",
+            c.class,
+            c.pursuit_outliers.rejected,
+            c.outliers_injected
+        );
+        let ratio = c.pursuit_outliers.tool_mm / c.pursuit.tool_mm;
+        assert!(ratio <= 1.1, "{}: {ratio}", c.class);
+    }
+    assert!(outlier_table(&r).contains("| smooth |"));
+}
+
 /// A tiny sweep: one class, two gains per law; well-formed points, CSV, plot and verdict.
 #[test]
 fn pareto_sweep_is_well_formed_and_deterministic() {

@@ -53,7 +53,11 @@ pub enum JitterModel {
 /// sample period reorders arrivals (the estimator then rejects the stale ones).
 /// Noise: position `+ noise_pos·N(0, I₃)`, orientation `exp(noise_rot·N(0, I₃))·R_true`
 /// (a random rotation vector in base axes). Dropouts: each sample is lost with probability
-/// `drop_probability`, and every sample taken inside a burst is lost.
+/// `drop_probability`, and every sample taken inside a burst is lost. Outliers (gross errors: a
+/// wrong detection, a reflection): each sample is, with probability `outlier_probability`,
+/// moved by `outlier_pos` in a uniformly random direction and turned by `outlier_rot` about a
+/// uniformly random axis, on top of its noise (drawn from a random stream of its own, so that
+/// outliers do not change the other samples).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MeasurementParams {
@@ -93,6 +97,22 @@ pub struct MeasurementParams {
     /// Time of the first sample `[s]` (default 0).
     #[serde(default)]
     pub start: f64,
+    /// Probability that a sample is an outlier, independently of the others (default 0).
+    #[serde(default)]
+    pub outlier_probability: f64,
+    /// An outlier's position error `[m]` (default 0.02: 20σ of the default noise).
+    #[serde(default = "default_outlier_pos")]
+    pub outlier_pos: f64,
+    /// An outlier's orientation error `[rad]` (default 0.1).
+    #[serde(default = "default_outlier_rot")]
+    pub outlier_rot: f64,
+}
+
+fn default_outlier_pos() -> f64 {
+    0.02
+}
+fn default_outlier_rot() -> f64 {
+    0.1
 }
 
 fn default_rate() -> f64 {
@@ -126,6 +146,9 @@ impl Default for MeasurementParams {
             dropouts: Vec::new(),
             drop_probability: 0.0,
             start: 0.0,
+            outlier_probability: 0.0,
+            outlier_pos: default_outlier_pos(),
+            outlier_rot: default_outlier_rot(),
         }
     }
 }
@@ -150,9 +173,14 @@ pub enum MeasurementError {
         /// Its value.
         value: f64,
     },
-    /// `drop_probability` outside `[0, 1]`.
-    #[error("drop_probability = {0} must be in [0, 1]")]
-    Probability(f64),
+    /// A probability outside `[0, 1]`.
+    #[error("{name} = {value} must be in [0, 1]")]
+    Probability {
+        /// Parameter name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// A time that must be finite is not.
     #[error("{name} = {value} must be finite")]
     NotFinite {
@@ -179,8 +207,8 @@ impl MeasurementError {
         match self {
             MeasurementError::NotPositive { name, .. }
             | MeasurementError::Negative { name, .. }
-            | MeasurementError::NotFinite { name, .. } => name.split('.').next().unwrap_or(name),
-            MeasurementError::Probability(_) => "drop_probability",
+            | MeasurementError::NotFinite { name, .. }
+            | MeasurementError::Probability { name, .. } => name.split('.').next().unwrap_or(name),
             MeasurementError::TooManyInFlight(_) => "latency",
             MeasurementError::BadDirection => "direction",
             MeasurementError::PartPose => "trigger_time",
@@ -222,9 +250,16 @@ impl MeasurementParams {
         non_negative("noise_pos", self.noise_pos)?;
         non_negative("noise_rot", self.noise_rot)?;
         finite("start", self.start)?;
-        if !(0.0..=1.0).contains(&self.drop_probability) {
-            return Err(MeasurementError::Probability(self.drop_probability));
+        for (name, value) in [
+            ("drop_probability", self.drop_probability),
+            ("outlier_probability", self.outlier_probability),
+        ] {
+            if !(0.0..=1.0).contains(&value) {
+                return Err(MeasurementError::Probability { name, value });
+            }
         }
+        non_negative("outlier_pos", self.outlier_pos)?;
+        non_negative("outlier_rot", self.outlier_rot)?;
         for b in &self.dropouts {
             finite("dropouts.start", b.start)?;
             non_negative("dropouts.duration", b.duration)?;
@@ -260,6 +295,8 @@ pub struct StreamStats {
     pub delivered: u64,
     /// Samples that arrived before an earlier-taken one (only without `keep_order`).
     pub reordered: u64,
+    /// Samples made outliers (`outlier_probability`; not counting dropped ones).
+    pub outliers: u64,
 }
 
 /// Fixed-capacity set of measurements in flight.
@@ -314,11 +351,20 @@ impl InFlight {
     }
 }
 
+/// The outliers' random stream: the same seed, ChaCha stream 1 (the noise's is stream 0).
+fn outlier_rng(seed: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(1);
+    r
+}
+
 /// A camera-like measurement stream over a true target motion.
 #[derive(Debug, Clone)]
 pub struct MeasurementStream {
     params: MeasurementParams,
     rng: ChaCha8Rng,
+    /// The outliers' own random stream (so that they do not change the other draws).
+    outlier_rng: ChaCha8Rng,
     next_k: u64,
     last_arrival: f64,
     last_delivered_t: f64,
@@ -332,6 +378,7 @@ impl MeasurementStream {
         params.validate()?;
         let mut s = MeasurementStream {
             rng: ChaCha8Rng::seed_from_u64(params.seed),
+            outlier_rng: outlier_rng(params.seed),
             params,
             next_k: 0,
             last_arrival: 0.0,
@@ -347,6 +394,7 @@ impl MeasurementStream {
     /// counters zeroed (allocation-free).
     pub fn rewind(&mut self) {
         self.rng = ChaCha8Rng::seed_from_u64(self.params.seed);
+        self.outlier_rng = outlier_rng(self.params.seed);
         self.next_k = 0;
         self.last_arrival = f64::NEG_INFINITY;
         self.last_delivered_t = f64::NEG_INFINITY;
@@ -378,8 +426,9 @@ impl MeasurementStream {
     }
 
     /// Take the next sample of `truth`: random draws always in the same order (drop, delay,
-    /// 3 position, 3 orientation normals), so the noise of a sample does not depend on
-    /// whether others were dropped.
+    /// 3 position, 3 orientation normals; on the outliers' stream: outlier, 3 + 3 normals for
+    /// the directions), so the noise of a sample does not depend on whether others were
+    /// dropped or outliers.
     fn take<F: Fn(f64) -> TargetState + ?Sized>(&mut self, truth: &F) {
         let p = &self.params;
         let t = p.start + self.next_k as f64 / p.rate;
@@ -405,11 +454,30 @@ impl MeasurementStream {
         for i in 0..3 {
             nr[i] = self.rng.sample(StandardNormal);
         }
+        let u_out: f64 = self.outlier_rng.random();
+        let mut dp = Vector3::zeros();
+        let mut dr = Vector3::zeros();
+        for i in 0..3 {
+            dp[i] = self.outlier_rng.sample(StandardNormal);
+        }
+        for i in 0..3 {
+            dr[i] = self.outlier_rng.sample(StandardNormal);
+        }
         let dropped = u_drop < p.drop_probability || self.in_burst(t);
         if dropped {
             self.stats.dropped += 1;
             return;
         }
+        let outlier = u_out < p.outlier_probability;
+        let (out_pos, out_rot) = if outlier {
+            self.stats.outliers += 1;
+            (
+                dp.try_normalize(0.0).unwrap_or(Vector3::x()) * p.outlier_pos,
+                dr.try_normalize(0.0).unwrap_or(Vector3::x()) * p.outlier_rot,
+            )
+        } else {
+            (Vector3::zeros(), Vector3::zeros())
+        };
         let s = truth(t);
         let mut arrival = t + delay;
         if p.keep_order {
@@ -419,10 +487,15 @@ impl MeasurementStream {
         let m = Measurement {
             t_measured: t,
             t_arrival: arrival,
-            position: s.position + np * p.noise_pos,
-            orientation: p
-                .orientation
-                .then(|| so3_exp(&(nr * p.noise_rot)) * s.orientation),
+            position: s.position + np * p.noise_pos + out_pos,
+            orientation: p.orientation.then(|| {
+                let r = so3_exp(&(nr * p.noise_rot)) * s.orientation;
+                if outlier {
+                    so3_exp(&out_rot) * r
+                } else {
+                    r
+                }
+            }),
         };
         if !self.in_flight.push(m) {
             // Cannot happen with validated parameters; counted as a drop, never a panic.

@@ -369,3 +369,56 @@ fn conveyor_source_and_belt_tracker() {
     // Camera noise (0.5 mm σ) dominates.
     assert!(worst < 3e-3, "{worst}");
 }
+
+#[test]
+fn outliers_are_the_given_size_and_leave_the_other_samples_alone() {
+    let clean = MeasurementParams {
+        noise_rot: 0.005,
+        drop_probability: 0.05,
+        ..MeasurementParams::default()
+    };
+    let dirty = MeasurementParams {
+        outlier_probability: 0.1,
+        outlier_pos: 0.02,
+        outlier_rot: 0.1,
+        ..clean.clone()
+    };
+    let a = collect(clean, 0.004, 20.0);
+    let b = collect(dirty.clone(), 0.004, 20.0);
+    assert_eq!(a.len(), b.len());
+    let mut outliers = 0;
+    for ((ta, ma), (tb, mb)) in a.iter().zip(&b) {
+        assert_eq!(
+            (ta, ma.t_measured, ma.t_arrival),
+            (tb, mb.t_measured, mb.t_arrival)
+        );
+        let dp = (mb.position - ma.position).norm();
+        if dp == 0.0 {
+            assert_eq!(ma, mb);
+        } else {
+            outliers += 1;
+            assert!((dp - 0.02).abs() < 1e-12, "{dp}");
+            let (ra, rb) = (ma.orientation.unwrap(), mb.orientation.unwrap());
+            assert!(((rb * ra.inverse()).angle() - 0.1).abs() < 1e-9);
+        }
+    }
+    // 570 delivered samples at 10 %: 57 expected.
+    assert!((35..=80).contains(&outliers), "{outliers}");
+    let mut s = MeasurementStream::new(dirty.clone()).unwrap();
+    while s.poll(20.0, &paper_truth).is_some() {}
+    assert_eq!(s.stats().outliers, outliers);
+    for bad in [-0.1, 1.5, f64::NAN] {
+        let e = MeasurementStream::new(MeasurementParams {
+            outlier_probability: bad,
+            ..dirty.clone()
+        })
+        .unwrap_err();
+        assert_eq!(e.key(), "outlier_probability");
+    }
+    let e = MeasurementStream::new(MeasurementParams {
+        outlier_pos: -1.0,
+        ..dirty
+    })
+    .unwrap_err();
+    assert_eq!(e.key(), "outlier_pos");
+}
