@@ -103,6 +103,10 @@ pub(super) struct RotFilter {
     pub(super) cov: Matrix3<f64>,
     pub(super) t: f64,
     pub(super) n: u32,
+    /// Adaptive process-noise multiplier (Kalman), as the position's.
+    pub(super) adapt: f64,
+    /// Innovation of the orientation last fused as a manoeuvre (zero after one that passed).
+    pub(super) manoeuvre_y: Vector3<f64>,
 }
 
 impl RotFilter {
@@ -123,6 +127,96 @@ enum Fuse {
     Manoeuvre,
     /// Fused with the process noise as it is, no gate (a sample in the noise's tail).
     Tail,
+}
+
+/// The innovations of a measurement that failed the gate: position `y` and its `|y|²/S`,
+/// orientation `r` and its `|r|²/S` (zero if not measured).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Failure {
+    pub(super) y: Vector3<f64>,
+    pub(super) d: f64,
+    pub(super) r: Vector3<f64>,
+    pub(super) dr: f64,
+}
+
+impl Failure {
+    /// `self` and `other` left the filter the same way: each part that failed the gate in
+    /// either has innovations within 60° of each other (two outliers point at random).
+    fn same_way(&self, other: &Failure, gate: f64) -> bool {
+        let close = |a: &Vector3<f64>, b: &Vector3<f64>| a.dot(b) >= 0.5 * a.norm() * b.norm();
+        (self.d.max(other.d) <= gate || close(&self.y, &other.y))
+            && (self.dr.max(other.dr) <= gate || close(&self.r, &other.r))
+    }
+}
+
+/// One three-axis channel (position or orientation) of a Kalman update: the predicted
+/// covariance, the innovation's variance and distance, whether it is fused as a manoeuvre.
+#[derive(Debug, Clone, Copy)]
+struct Channel {
+    cov_pred: Matrix3<f64>,
+    s: f64,
+    d: f64,
+    adapt: f64,
+    eps: f64,
+    manoeuvre: bool,
+    pass: bool,
+}
+
+impl Channel {
+    /// Predict `cov` by `dt` with the density `q·adapt` and gate the innovation `y` (noise
+    /// `sigma`). A failure is fused as a manoeuvre (the multiplier at `adapt_max`) when `mode`
+    /// forces one or when it points the same way as the manoeuvre fused last
+    /// (`manoeuvre_y`); `Fuse::Tail` fuses it as it is.
+    #[allow(clippy::too_many_arguments)]
+    fn gate(
+        cov: &Matrix3<f64>,
+        dt: f64,
+        y: Vector3<f64>,
+        q: f64,
+        sigma: f64,
+        adapt: f64,
+        manoeuvre_y: &Vector3<f64>,
+        mode: Fuse,
+        k: &KalmanParams,
+    ) -> Channel {
+        let adapt_max = k.adapt_max.max(1.0);
+        let f = transition(dt);
+        let ff = f * cov * f.transpose();
+        let mut cov_pred = ff + process_noise(q * adapt, dt);
+        let mut s = cov_pred[(0, 0)] + sigma * sigma;
+        let d = y.norm_squared() / s;
+        let mut pass = d <= k.gate_chi2;
+        let mut adapt = adapt;
+        let manoeuvre =
+            !pass && adapt_max > 1.0 && (mode == Fuse::Manoeuvre || y.dot(manoeuvre_y) > 0.0);
+        if manoeuvre {
+            adapt = adapt_max;
+            cov_pred = ff + process_noise(q * adapt, dt);
+            s = cov_pred[(0, 0)] + sigma * sigma;
+            pass = true;
+        }
+        Channel {
+            cov_pred,
+            s,
+            d,
+            adapt,
+            eps: y.norm_squared() / (3.0 * s),
+            manoeuvre,
+            pass: pass || mode == Fuse::Tail,
+        }
+    }
+
+    /// The multiplier after the update: `m·min(0.9·(0.7 + 0.3ε), 1.5)²` within
+    /// `[1, adapt_max]`.
+    fn adapted(&self, adapt_max: f64) -> f64 {
+        let grow = ((0.7 + 0.3 * self.eps) * 0.9).min(1.5);
+        (self.adapt * grow * grow).clamp(1.0, adapt_max)
+    }
+
+    /// `|y|²/S + 3 ln S` with the covariance fused with.
+    fn score(&self) -> f64 {
+        3.0 * self.eps + 3.0 * self.s.ln()
+    }
 }
 
 /// A held gate failure whose `|y|²/S` is within this many gates may be the noise's own tail
@@ -149,9 +243,8 @@ pub struct Estimator {
     pub(super) pos: Option<PosFilter>,
     pub(super) rot: Option<RotFilter>,
     pub(super) consecutive_rejections: u32,
-    /// A Kalman gate failure waiting for the next measurement's verdict, its innovation and
-    /// the innovation's `|y|²/S`.
-    pub(super) held: Option<(Measurement, Vector3<f64>, f64)>,
+    /// A Kalman gate failure waiting for the next measurement's verdict, and its innovations.
+    pub(super) held: Option<(Measurement, Failure)>,
     /// The filter before the last two measurements, fused as a manoeuvre that the second
     /// confirmed only under the forced fusion of the first: restored if the next measurement
     /// agrees with it and not with them (they were two outliers in a row).
@@ -231,6 +324,8 @@ impl Estimator {
             cov: self.init_cov().1,
             t,
             n: 0,
+            adapt: 1.0,
+            manoeuvre_y: Vector3::zeros(),
         }
     }
 
@@ -310,11 +405,11 @@ impl Estimator {
     /// measurement instead costs every real manoeuvre 40 ms at 25 Hz (measured:
     /// docs/estimation.md).
     fn update_kalman(&mut self, m: &Measurement, k: &KalmanParams) -> UpdateOutcome {
-        let Some((h, y_h, d_h)) = self.held.take() else {
+        let Some((h, f_h)) = self.held.take() else {
             let rollback = self.rollback.take();
             return match self.kalman_fuse(m, k, Fuse::Gated) {
                 Ok(_) => UpdateOutcome::Accepted,
-                Err((y, d)) => {
+                Err(fail) => {
                     if let Some(cp) = rollback {
                         let mut before = self.clone();
                         before.t = cp.t;
@@ -327,7 +422,7 @@ impl Estimator {
                             return UpdateOutcome::Accepted;
                         }
                     }
-                    self.hold(m, y, d)
+                    self.hold(m, fail)
                 }
             };
         };
@@ -345,7 +440,7 @@ impl Estimator {
             }
         };
         let manoeuvre = with(Fuse::Manoeuvre);
-        let tail = if d_h <= TAIL_GATES * k.gate_chi2 {
+        let tail = if f_h.d.max(f_h.dr) <= TAIL_GATES * k.gate_chi2 {
             with(Fuse::Tail)
         } else {
             None
@@ -356,7 +451,7 @@ impl Estimator {
             (Some((ms, me)), Some((ts, te)), _) => *self = if ms < ts { me } else { te },
             (None, Some((_, te)), _) => *self = te,
             (Some((ms, me)), None, Ok(os)) if ms < os => *self = me,
-            (Some((_, me)), None, Err((y, _))) if y.dot(&y_h) >= 0.5 * y.norm() * y_h.norm() => {
+            (Some((_, me)), None, Err(fail)) if fail.same_way(&f_h, k.gate_chi2) => {
                 *self = me;
                 self.rollback = Some(checkpoint);
             }
@@ -364,10 +459,10 @@ impl Estimator {
                 *self = outlier;
                 self.counters.rejected += 1;
             }
-            (_, None, Err((y, d))) => {
+            (_, None, Err(fail)) => {
                 self.counters.rejected += 1;
                 self.consecutive_rejections = self.consecutive_rejections.saturating_add(1);
-                return self.hold(m, y, d);
+                return self.hold(m, fail);
             }
         }
         UpdateOutcome::Accepted
@@ -375,90 +470,92 @@ impl Estimator {
 
     /// Hold a gate failure until the next measurement, or re-initialise from it if it is the
     /// `reinit_after`-th failure in a row.
-    fn hold(&mut self, m: &Measurement, y: Vector3<f64>, d: f64) -> UpdateOutcome {
+    fn hold(&mut self, m: &Measurement, fail: Failure) -> UpdateOutcome {
         if self.consecutive_rejections.saturating_add(1) >= self.params.reinit_after {
             self.initialise(m);
             self.counters.reinitialised += 1;
             UpdateOutcome::Reinitialised
         } else {
-            self.held = Some((*m, y, d));
+            self.held = Some((*m, fail));
             UpdateOutcome::Held
         }
     }
 
-    /// Predict to `m` and fuse it as `mode` says; returns the position innovation's
-    /// `|y|²/S + 3 ln S` (twice its negative log-likelihood, up to a constant). On a gate
-    /// failure the state is left as it was and the position innovation and its `|y|²/S` are
-    /// returned.
+    /// Predict to `m` and fuse it as `mode` says; returns `|y|²/S + 3 ln S` summed over
+    /// position and (if measured) orientation (twice the negative log-likelihood, up to a
+    /// constant). On a gate failure the state is left as it was and the innovations returned.
     fn kalman_fuse(
         &mut self,
         m: &Measurement,
         k: &KalmanParams,
         mode: Fuse,
-    ) -> Result<f64, (Vector3<f64>, f64)> {
+    ) -> Result<f64, Failure> {
         let Some(pos) = self.pos else {
             self.initialise(m);
             return Ok(0.0);
         };
         let (sp, sr) = self.noise();
+        let adapt_max = k.adapt_max.max(1.0);
         let dt = m.t_measured - self.t;
         let f = transition(dt);
         let x_pred = f * pos.x;
         let y = m.position - x_pred.row(0).transpose();
+        let pc = Channel::gate(
+            &pos.cov,
+            dt,
+            y,
+            k.q,
+            sp,
+            pos.adapt,
+            &pos.manoeuvre_y,
+            mode,
+            k,
+        );
         let rot_pred = self.rot_prediction(m);
-        let adapt_max = k.adapt_max.max(1.0);
-        let ff = f * pos.cov * f.transpose();
-        let mut cov_pred = ff + process_noise(k.q * pos.adapt, dt);
-        let mut s = cov_pred[(0, 0)] + sp * sp;
-        let d = y.norm_squared() / s;
-        let mut pass = d <= k.gate_chi2;
-        let mut adapt = pos.adapt;
-        // A gate failure pointing the same way as the manoeuvre fused last: the manoeuvre
-        // goes on, fused at once.
-        let manoeuvre =
-            !pass && adapt_max > 1.0 && (mode == Fuse::Manoeuvre || y.dot(&pos.manoeuvre_y) > 0.0);
-        if manoeuvre {
-            adapt = adapt_max;
-            cov_pred = ff + process_noise(k.q * adapt, dt);
-            s = cov_pred[(0, 0)] + sp * sp;
-            pass = true;
-        }
-        pass |= mode == Fuse::Tail;
-        let rot_cov = rot_pred.map(|(rf, dtr, ..)| {
-            let fr = transition(dtr);
-            fr * rf.cov * fr.transpose() + process_noise(k.q_rot, dtr)
+        let rc = rot_pred.map(|(rf, dtr, .., innov)| {
+            Channel::gate(
+                &rf.cov,
+                dtr,
+                innov,
+                k.q_rot,
+                sr,
+                rf.adapt,
+                &rf.manoeuvre_y,
+                mode,
+                k,
+            )
         });
-        if let (Some((.., innov)), Some(c)) = (rot_pred, rot_cov) {
-            pass &=
-                mode != Fuse::Gated || innov.norm_squared() / (c[(0, 0)] + sr * sr) <= k.gate_chi2;
+        let failure = Failure {
+            y,
+            d: pc.d,
+            r: rot_pred.map_or_else(Vector3::zeros, |p| p.5),
+            dr: rc.map_or(0.0, |c| c.d),
+        };
+        if !pc.pass || rc.is_some_and(|c| !c.pass) {
+            return Err(failure);
         }
-        if !pass {
-            return Err((y, d));
-        }
-        let gain = cov_pred.column(0) / s;
-        let x = x_pred + gain * y.transpose();
-        let cov = symmetrise(cov_pred - gain * cov_pred.row(0));
-        let eps = y.norm_squared() / (3.0 * s);
-        let score = y.norm_squared() / s + 3.0 * s.ln();
-        let grow = ((0.7 + 0.3 * eps) * 0.9).min(1.5);
+        let gain = pc.cov_pred.column(0) / pc.s;
         self.pos = Some(PosFilter {
-            x,
-            cov,
+            x: x_pred + gain * y.transpose(),
+            cov: symmetrise(pc.cov_pred - gain * pc.cov_pred.row(0)),
             n: pos.n.saturating_add(1),
-            adapt: (adapt * grow * grow).clamp(1.0, adapt_max),
-            manoeuvre_y: if manoeuvre { y } else { Vector3::zeros() },
+            adapt: pc.adapted(adapt_max),
+            manoeuvre_y: if pc.manoeuvre { y } else { Vector3::zeros() },
         });
-        if let (Some((_, _, r_pred, w_pred, wd_pred, innov)), Some(c)) = (rot_pred, rot_cov) {
-            let sr2 = c[(0, 0)] + sr * sr;
-            let g = c.column(0) / sr2;
+        let mut score = pc.score();
+        if let (Some((_, _, r_pred, w_pred, wd_pred, innov)), Some(c)) = (rot_pred, rc) {
+            let g = c.cov_pred.column(0) / c.s;
             self.rot = Some(RotFilter {
                 r: so3_renormalize(&(so3_exp(&(innov * g[0])) * r_pred)),
                 w: w_pred + innov * g[1],
                 wd: wd_pred + innov * g[2],
-                cov: symmetrise(c - g * c.row(0)),
+                cov: symmetrise(c.cov_pred - g * c.cov_pred.row(0)),
                 t: m.t_measured,
                 n: 0,
+                adapt: c.adapted(adapt_max),
+                manoeuvre_y: if c.manoeuvre { innov } else { Vector3::zeros() },
             });
+            score += c.score();
         }
         self.fused(m);
         Ok(score)
@@ -536,6 +633,7 @@ impl Estimator {
                 cov: rf.cov,
                 t: m.t_measured,
                 n: rf.n.saturating_add(1),
+                ..rf
             });
         }
         self.fused(m);

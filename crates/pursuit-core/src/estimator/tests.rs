@@ -460,3 +460,105 @@ fn belt_tracker_follows_the_part() {
     })
     .is_err());
 }
+
+/// A part that starts to turn: still at first, then the rate about z ramps (C¹, 0.2 s) to
+/// `w1` at 2 s; camera 25 Hz, 60 ms late, 1 mm / 5 mrad noise (a fixed xorshift stream).
+/// Returns the RMS orientation error at the ticks from 1.5 s [rad], the final rate error
+/// [rad/s] and the counters.
+fn start_turning(w1: f64) -> (f64, f64, Counters) {
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut gauss = move || {
+        let mut u = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (a, b) = (u().max(1e-300), u());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    };
+    let angle = |t: f64| -> f64 {
+        let (t0, d) = (2.0, 0.2);
+        if t < t0 {
+            0.0
+        } else if t < t0 + d {
+            let u = (t - t0) / d;
+            w1 * d * (u.powi(3) - 0.5 * u.powi(4))
+        } else {
+            w1 * (0.5 * d + t - t0 - d)
+        }
+    };
+    let mut est = Estimator::new(EstimatorParams::default()).unwrap();
+    let (mut sum, mut n) = (0.0, 0);
+    let mut rate_err = 0.0;
+    for k in 0..=150 {
+        let t = k as f64 / 25.0;
+        let nr = Vector3::new(gauss(), gauss(), gauss());
+        let np = Vector3::new(gauss(), gauss(), gauss());
+        let m = Measurement {
+            t_measured: t,
+            t_arrival: t + 0.06,
+            position: Vector3::new(1.0, 0.0, 0.5) + np * 0.001,
+            orientation: Some(so3_exp(&(nr * 0.005)) * so3_exp(&(Vector3::z() * angle(t)))),
+        };
+        est.update(&m);
+        if t > 1.5 {
+            let e = est.estimate(t + 0.06);
+            let truth = so3_exp(&(Vector3::z() * angle(t + 0.06)));
+            sum += so3_log(&(e.target.orientation * truth.inverse())).norm_squared();
+            n += 1;
+            rate_err = (e.target.angular_velocity - Vector3::z() * w1).norm();
+        }
+    }
+    ((sum / n as f64).sqrt(), rate_err, est.counters())
+}
+
+#[test]
+fn a_part_that_starts_to_turn_is_followed_without_rejections() {
+    // Before the orientation had its own manoeuvre handling and adaptive noise, each of these
+    // lost four measurements and re-initialised the filter (rates and position velocity
+    // zeroed): 20, 32, 56, 87 mrad RMS.
+    // Measured: 6, 12, 22, 26, 49 mrad; the final rate within 0.06-0.08 rad/s (the rate
+    // estimate's own noise: 0.075 rad/s for the part that never turns).
+    for (w1, bound) in [
+        (0.0, 0.01),
+        (0.5, 0.015),
+        (1.0, 0.03),
+        (2.0, 0.035),
+        (4.0, 0.06),
+    ] {
+        let (rms, rate_err, c) = start_turning(w1);
+        assert_eq!((c.rejected, c.reinitialised), (0, 0), "{w1}: {c:?}");
+        assert!(rms < bound, "{w1}: {rms}");
+        assert!(rate_err < 0.15, "{w1}: {rate_err}");
+    }
+    // Orientation outliers (0.1 rad, about alternating axes; the position clean) on a part
+    // turning at 1 rad/s: each held, then rejected; the turn is followed through them.
+    let mut est = Estimator::new(EstimatorParams::default()).unwrap();
+    let turn = |t: f64| so3_exp(&(Vector3::z() * t));
+    for k in 0..=300 {
+        let t = k as f64 / 25.0;
+        let bad = k % 20 == 10;
+        let axis = if k % 40 == 10 {
+            Vector3::x()
+        } else {
+            -Vector3::y()
+        };
+        let r = if bad {
+            so3_exp(&(axis * 0.1)) * turn(t)
+        } else {
+            turn(t)
+        };
+        let m = Measurement {
+            t_measured: t,
+            t_arrival: t,
+            position: Vector3::new(1.0, 0.0, 0.5),
+            orientation: Some(r),
+        };
+        let o = est.update(&m);
+        assert_eq!(o == UpdateOutcome::Held, bad && k > 0, "{k}: {o:?}");
+    }
+    assert_eq!(est.counters().rejected, 15, "{:?}", est.counters());
+    let e = est.estimate(12.0);
+    assert!(so3_log(&(e.target.orientation * turn(12.0).inverse())).norm() < 1e-3);
+}
