@@ -523,3 +523,31 @@ fn adapt_max_key_sets_the_adaptation_bound() {
     assert_ne!(a, f, "the key must reach the filter");
     assert!(a < 0.01 && f < 0.01, "{a} {f}");
 }
+
+/// Issue 14: the default estimator from 10 Hz to 1 kHz camera rates, with jitter (uniform
+/// 10 ms) and 5 % random dropouts, 50 ms latency, 1 mm noise: the pursuit law tracks the
+/// paper's target, no measurement of these clean streams is rejected, the target is never
+/// lost, and the error falls as the rate rises.
+#[test]
+fn camera_rates_from_10_hz_to_1_khz_with_jitter_and_dropouts() {
+    let mut rms = Vec::new();
+    for rate in [10.0, 30.0, 100.0, 1000.0] {
+        let meas = format!(
+            "[measurement]\nrate = {rate:?}\nlatency = 0.05\njitter = 0.01\ndrop_probability = 0.05\nnoise_pos = 0.001\nseed = 3\n"
+        );
+        let (s, _) = simulate(&paper_measured("", &meas, 8.0));
+        let r = s.rms_error_after_settle_m.unwrap();
+        eprintln!(
+            "{rate} Hz: tool rms {:.3} mm, used {}, rejected {}",
+            r * 1e3,
+            s.measurements_used,
+            s.rejected_measurements
+        );
+        assert_eq!(s.rejected_measurements, 0, "{rate} Hz");
+        assert!(!s.target_lost, "{rate} Hz");
+        rms.push(r);
+    }
+    assert!(rms[0] < 4e-3, "{rms:?}");
+    assert!(rms.windows(2).all(|w| w[1] < w[0]), "{rms:?}");
+    assert!(rms[3] < 1e-3, "{rms:?}");
+}
