@@ -376,6 +376,11 @@ fn measured_scenario_errors_name_file_line_and_key() {
         ("fbknown.toml", "[controller]\nperiod = 0.004\nfeedback = \"program\"\n", "fbknown.toml:7: [controller] feedback: only used with [measurement]"),
         ("fbval.toml", "[measurement]\n[controller]\nperiod = 0.004\nfeedback = \"actual\"\n", "fbval.toml:8: [controller] feedback: unknown variant `actual`"),
         ("amax.toml", "[measurement]\n[estimator]\nadapt_max = 0.5\n[controller]\nperiod = 0.004\n", "amax.toml:7: [estimator] adapt_max:"),
+        ("models0.toml", "[measurement]\n[estimator]\nmodels = []\n[controller]\nperiod = 0.004\n", "models0.toml:7: [estimator] models: 1 to 4 jerk densities, got 0"),
+        ("models5.toml", "[measurement]\n[estimator]\nmodels = [1e-3, 1e-2, 1e-1, 1.0, 10.0]\n[controller]\nperiod = 0.004\n", "models5.toml:7: [estimator] models: 1 to 4 jerk densities, got 5"),
+        ("modelsneg.toml", "[measurement]\n[estimator]\nmodels = [1e-3, -1.0]\n[controller]\nperiod = 0.004\n", "modelsneg.toml:7: [estimator] models:"),
+        ("swrate.toml", "[measurement]\n[estimator]\nswitch_rate = -1.0\n[controller]\nperiod = 0.004\n", "swrate.toml:7: [estimator] switch_rate:"),
+        ("modelsabg.toml", "[measurement]\n[estimator]\nkind = \"abg\"\nmodels = [1e-3]\n[controller]\nperiod = 0.004\n", "modelsabg.toml:8: [estimator] models: key models does not apply"),
         ("amaxabg.toml", "[measurement]\n[estimator]\nkind = \"abg\"\nadapt_max = 10.0\n[controller]\nperiod = 0.004\n", "amaxabg.toml:8: [estimator] adapt_max: key adapt_max does not apply"),
         // The part's pose is the [target] law's at the trigger: a law not finite there
         // (0/0 at t = 0.2 s) is refused at load, not run as a divergence.
@@ -504,12 +509,14 @@ fn eval_estimation_cli_writes_the_pareto_files() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// `[estimator] adapt_max` reaches the filter: 1 turns the process-noise adaptation off (a
-/// plain constant-acceleration filter), which changes the run; both track the paper's target.
+/// `[estimator] adapt_max` reaches the single-model filter (`models = [q]`): 1 turns the
+/// process-noise adaptation off (a plain constant-acceleration filter), which changes the run;
+/// both track the paper's target. `models` and `switch_rate` reach the filter too.
 #[test]
 fn adapt_max_key_sets_the_adaptation_bound() {
-    let (adaptive, _) = simulate(&paper_measured("", CAMERA, 4.0));
-    let fixed_text = format!("{CAMERA}[estimator]\nadapt_max = 1.0\n");
+    let single = format!("{CAMERA}[estimator]\nmodels = [1e-3]\n");
+    let (adaptive, _) = simulate(&paper_measured("", &single, 4.0));
+    let fixed_text = format!("{CAMERA}[estimator]\nmodels = [1e-3]\nadapt_max = 1.0\n");
     let (fixed, _) = simulate(&paper_measured("", &fixed_text, 4.0));
     let (a, f) = (
         adaptive.rms_error_after_settle_m.unwrap(),
@@ -522,6 +529,13 @@ fn adapt_max_key_sets_the_adaptation_bound() {
     );
     assert_ne!(a, f, "the key must reach the filter");
     assert!(a < 0.01 && f < 0.01, "{a} {f}");
+    let (imm, _) = simulate(&paper_measured("", CAMERA, 4.0));
+    let slow = format!("{CAMERA}[estimator]\nswitch_rate = 0.01\n");
+    let (imm_slow, _) = simulate(&paper_measured("", &slow, 4.0));
+    let i = imm.rms_error_after_settle_m.unwrap();
+    assert_ne!(i, a);
+    assert_ne!(i, imm_slow.rms_error_after_settle_m.unwrap());
+    assert!(i < 0.01, "{i}");
 }
 
 /// Issue 14: the default estimator from 10 Hz to 1 kHz camera rates, with jitter (uniform

@@ -92,6 +92,18 @@ pub(super) struct PosFilter {
     /// Innovation of the measurement last fused as a manoeuvre (zero after one that passed
     /// the gate).
     pub(super) manoeuvre_y: Vector3<f64>,
+    /// Interacting multiple models ([`KalmanParams::models`] > 1): each model's state and
+    /// covariance (rows `p, v, a`, columns x, y, z; one covariance for the three axes) and
+    /// probability; `x` and `cov` above are then their mixture.
+    pub(super) modes: [ImmMode; MAX_MODELS],
+    pub(super) mu: [f64; MAX_MODELS],
+}
+
+/// One model of the interacting multiple models.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct ImmMode {
+    pub(super) x: Matrix3<f64>,
+    pub(super) cov: Matrix3<f64>,
 }
 
 /// Orientation part: nominal `R`, rows `[0, ω, ω̇]` of `w`, error covariance.
@@ -127,6 +139,9 @@ enum Fuse {
     Manoeuvre,
     /// Fused with the process noise as it is, no gate (a sample in the noise's tail).
     Tail,
+    /// Gated, the measurement after a forced manoeuvre: with interacting models, by the model
+    /// that expects it most (the mixture's weights lag the manoeuvre by a measurement).
+    Confirm,
 }
 
 /// The innovations of a measurement that failed the gate: position `y` and its `|y|²/S`,
@@ -218,6 +233,25 @@ impl Channel {
         3.0 * self.eps + 3.0 * self.s.ln()
     }
 }
+
+/// The orientation filter predicted to a measurement: the filter, `dt`, `R⁻`, `ω⁻`, `ω̇⁻`,
+/// the innovation.
+pub(super) type RotPrediction = (
+    RotFilter,
+    f64,
+    Rotation3<f64>,
+    Vector3<f64>,
+    Vector3<f64>,
+    Vector3<f64>,
+);
+
+/// The prediction and its gated channel, when both exist.
+fn rc_and_pred(p: Option<RotPrediction>, c: Option<Channel>) -> Option<(RotPrediction, Channel)> {
+    p.zip(c)
+}
+
+/// Most models of the interacting multiple models.
+pub const MAX_MODELS: usize = 4;
 
 /// A held gate failure whose `|y|²/S` is within this many gates may be the noise's own tail
 /// (χ²₃ beyond 99.9 % happens once in 1000 samples; a 20σ outlier is ≈ 16 gates out).
@@ -335,12 +369,20 @@ impl Estimator {
         let (pc, _) = self.init_cov();
         let mut x = Matrix3::zeros();
         x.set_row(0, &m.position.transpose());
+        let n_models = match &self.params.filter {
+            FilterParams::Kalman(k) => k.n_models.clamp(1, MAX_MODELS),
+            FilterParams::Abg(_) => 1,
+        };
+        let mut mu = [0.0; MAX_MODELS];
+        mu[..n_models].fill(1.0 / n_models as f64);
         self.pos = Some(PosFilter {
             x,
             cov: pc,
             n: 0,
             adapt: 1.0,
             manoeuvre_y: Vector3::zeros(),
+            modes: [ImmMode { x, cov: pc }; MAX_MODELS],
+            mu,
         });
         self.rot = m.orientation.map(|r| self.init_rot(m.t_measured, r));
         self.t = m.t_measured;
@@ -435,7 +477,18 @@ impl Estimator {
         let with = |mode: Fuse| {
             let mut e = self.clone();
             match e.kalman_fuse(&h, k, mode) {
-                Ok(_) => e.kalman_fuse(m, k, Fuse::Gated).ok().map(|s| (s, e)),
+                Ok(_) => e
+                    .kalman_fuse(
+                        m,
+                        k,
+                        if mode == Fuse::Manoeuvre {
+                            Fuse::Confirm
+                        } else {
+                            Fuse::Gated
+                        },
+                    )
+                    .ok()
+                    .map(|s| (s, e)),
                 Err(_) => None,
             }
         };
@@ -500,6 +553,9 @@ impl Estimator {
         let f = transition(dt);
         let x_pred = f * pos.x;
         let y = m.position - x_pred.row(0).transpose();
+        if k.n_models > 1 {
+            return self.imm_fuse(m, k, mode, &pos, dt);
+        }
         let pc = Channel::gate(
             &pos.cov,
             dt,
@@ -541,9 +597,167 @@ impl Estimator {
             n: pos.n.saturating_add(1),
             adapt: pc.adapted(adapt_max),
             manoeuvre_y: if pc.manoeuvre { y } else { Vector3::zeros() },
+            ..pos
         });
-        let mut score = pc.score();
-        if let (Some((_, _, r_pred, w_pred, wd_pred, innov)), Some(c)) = (rot_pred, rc) {
+        let score = pc.score();
+        self.fuse_rot(m, k, mode, rc_and_pred(rot_pred, rc), score)
+    }
+
+    /// The IMM position update of [`Estimator::kalman_fuse`] (one cycle: mixing, per-model
+    /// prediction and update, model probabilities from the innovations' likelihoods).
+    ///
+    /// Gate: the measurement passes if it passes under the model that expects it most (the
+    /// smallest `|y|²/S`); a forced fusion (`Manoeuvre`, `Tail`) skips the gate — the models'
+    /// likelihoods then move the weight to the one that explains it. Score: `−2 ln` of the
+    /// mixture's likelihood (up to a constant).
+    fn imm_fuse(
+        &mut self,
+        m: &Measurement,
+        k: &KalmanParams,
+        mode: Fuse,
+        pos: &PosFilter,
+        dt: f64,
+    ) -> Result<f64, Failure> {
+        let n = k.n_models.clamp(1, MAX_MODELS);
+        let (sp, sr) = self.noise();
+        let f = transition(dt);
+        // Markov switching over dt: stay with probability exp(−rate·dt), else move to any
+        // other model alike.
+        let stay = (-k.switch_rate * dt).exp();
+        let pij = |i: usize, j: usize| {
+            if i == j {
+                stay
+            } else {
+                (1.0 - stay) / (n - 1) as f64
+            }
+        };
+        let mu_in = pos.mu;
+        let mut c = [0.0; MAX_MODELS];
+        for (j, cj) in c.iter_mut().enumerate().take(n) {
+            *cj = (0..n)
+                .map(|i| pij(i, j) * mu_in[i])
+                .sum::<f64>()
+                .max(1e-300);
+        }
+        let mut modes = pos.modes;
+        let mut log_l = [0.0; MAX_MODELS];
+        let mut ys = [Vector3::zeros(); MAX_MODELS];
+        let mut ss = [0.0; MAX_MODELS];
+        let mut y_mix = Vector3::zeros();
+        for j in 0..n {
+            // Mixing: the prior of model j.
+            let mut x0 = Matrix3::zeros();
+            for i in 0..n {
+                x0 += pos.modes[i].x * (pij(i, j) * mu_in[i] / c[j]);
+            }
+            let mut p0 = Matrix3::zeros();
+            for i in 0..n {
+                let dx = pos.modes[i].x - x0;
+                p0 +=
+                    (pos.modes[i].cov + dx * dx.transpose() / 3.0) * (pij(i, j) * mu_in[i] / c[j]);
+            }
+            let xp = f * x0;
+            let pp = f * p0 * f.transpose() + process_noise(k.models[j], dt);
+            let y = m.position - xp.row(0).transpose();
+            let s = pp[(0, 0)] + sp * sp;
+            let d = y.norm_squared() / s;
+            y_mix += y * c[j];
+            ys[j] = y;
+            ss[j] = s;
+            log_l[j] = -0.5 * (d + 3.0 * s.ln());
+            let g = pp.column(0) / s;
+            modes[j] = ImmMode {
+                x: xp + g * y.transpose(),
+                cov: symmetrise(pp - g * pp.row(0)),
+            };
+        }
+        // The gate on the mixture's predicted innovation: its covariance is the models'
+        // weighted by their predicted probabilities, spread included (a still target's
+        // outlier meets the still model's narrow gate; a manoeuvre that has moved the weight
+        // to the agile models meets theirs).
+        let mut s_mix = 0.0;
+        for j in 0..n {
+            s_mix += c[j] * (ss[j] + (ys[j] - y_mix).norm_squared() / 3.0);
+        }
+        let d_mix = y_mix.norm_squared() / s_mix;
+
+        let rot_pred = self.rot_prediction(m);
+        let rc = rot_pred.map(|(rf, dtr, .., innov)| {
+            Channel::gate(
+                &rf.cov,
+                dtr,
+                innov,
+                k.q_rot,
+                sr,
+                rf.adapt,
+                &rf.manoeuvre_y,
+                mode,
+                k,
+            )
+        });
+        let d_gate = if mode == Fuse::Confirm {
+            (0..n).fold(f64::INFINITY, |d, j| d.min(ys[j].norm_squared() / ss[j]))
+        } else {
+            d_mix
+        };
+        let pass = d_gate <= k.gate_chi2 || !matches!(mode, Fuse::Gated | Fuse::Confirm);
+        if !pass || rc.is_some_and(|c| !c.pass) {
+            return Err(Failure {
+                y: y_mix,
+                d: d_mix,
+                r: rot_pred.map_or_else(Vector3::zeros, |p| p.5),
+                dr: rc.map_or(0.0, |c| c.d),
+            });
+        }
+        // Model probabilities ∝ c_j·L_j (log-sum-exp).
+        let top = log_l[..n].iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let mut w = [0.0; MAX_MODELS];
+        let mut total = 0.0;
+        for j in 0..n {
+            w[j] = c[j] * (log_l[j] - top).exp();
+            total += w[j];
+        }
+        let mut mu = [0.0; MAX_MODELS];
+        if total > 0.0 && total.is_finite() {
+            for j in 0..n {
+                mu[j] = w[j] / total;
+            }
+        } else {
+            mu[..n].copy_from_slice(&c[..n]);
+        }
+        let mut x = Matrix3::zeros();
+        for j in 0..n {
+            x += modes[j].x * mu[j];
+        }
+        let mut cov = Matrix3::zeros();
+        for j in 0..n {
+            let dx = modes[j].x - x;
+            cov += (modes[j].cov + dx * dx.transpose() / 3.0) * mu[j];
+        }
+        self.pos = Some(PosFilter {
+            x,
+            cov: symmetrise(cov),
+            n: pos.n.saturating_add(1),
+            modes,
+            mu,
+            ..*pos
+        });
+        let score = -2.0 * (top + total.max(1e-300).ln());
+        self.fuse_rot(m, k, mode, rc_and_pred(rot_pred, rc), score)
+    }
+
+    /// The orientation part of a fusion whose position part is done (`score` its score), and
+    /// the book-keeping.
+    fn fuse_rot(
+        &mut self,
+        m: &Measurement,
+        k: &KalmanParams,
+        _mode: Fuse,
+        rot: Option<(RotPrediction, Channel)>,
+        mut score: f64,
+    ) -> Result<f64, Failure> {
+        let adapt_max = k.adapt_max.max(1.0);
+        if let Some(((_, _, r_pred, w_pred, wd_pred, innov), c)) = rot {
             let g = c.cov_pred.column(0) / c.s;
             self.rot = Some(RotFilter {
                 r: so3_renormalize(&(so3_exp(&(innov * g[0])) * r_pred)),
@@ -563,18 +777,7 @@ impl Estimator {
 
     /// The orientation filter predicted to `m` and the innovation (None if `m` has no
     /// orientation or the orientation is not filtered yet, or lost).
-    #[allow(clippy::type_complexity)]
-    fn rot_prediction(
-        &self,
-        m: &Measurement,
-    ) -> Option<(
-        RotFilter,
-        f64,
-        Rotation3<f64>,
-        Vector3<f64>,
-        Vector3<f64>,
-        Vector3<f64>,
-    )> {
+    fn rot_prediction(&self, m: &Measurement) -> Option<RotPrediction> {
         let lost_after = self.params.timeout + self.params.hold;
         match (self.rot, m.orientation) {
             (Some(rf), Some(rm)) => {

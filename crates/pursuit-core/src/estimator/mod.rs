@@ -277,6 +277,17 @@ pub struct KalmanParams {
     /// is held until the next measurement; if that one confirms it as a manoeuvre, it is fused
     /// with the multiplier at its bound (see [`Estimator::update`]).
     pub adapt_max: f64,
+    /// Jerk spectral densities `[m²/s⁵]` of the interacting multiple models (the first
+    /// `n_models`; default 1e-3, 3e-2, 1, 30: a smooth target (the single model's `q`), one
+    /// that turns, one that stops and starts, one that is thrown). With `n_models` = 1 the filter is one constant-acceleration
+    /// model with the density `q` and the adaptation above; with more, the position is the
+    /// models' mixture (IMM, Blom & Bar-Shalom) and `q`, `adapt_max` do not apply to it.
+    pub models: [f64; MAX_MODELS],
+    /// How many of `models` are used (1..=4; default 4).
+    pub n_models: usize,
+    /// Rate of switching between the models `[1/s]` (default 0.125: a model is kept 8 s on
+    /// average; per measurement the probability of staying is `exp(−rate·dt)`).
+    pub switch_rate: f64,
 }
 
 impl Default for KalmanParams {
@@ -292,6 +303,9 @@ impl Default for KalmanParams {
             init_ang_acc_std: 5.0,
             gate_chi2: 16.27,
             adapt_max: 1e3,
+            models: [1e-3, 3e-2, 1.0, 30.0],
+            n_models: 4,
+            switch_rate: 0.125,
         }
     }
 }
@@ -308,7 +322,17 @@ impl KalmanParams {
         positive("init_ang_vel_std", self.init_ang_vel_std)?;
         positive("init_ang_acc_std", self.init_ang_acc_std)?;
         positive("gate_chi2", self.gate_chi2)?;
-        positive("adapt_max", self.adapt_max)
+        positive("adapt_max", self.adapt_max)?;
+        if !(1..=MAX_MODELS).contains(&self.n_models) {
+            return Err(EstimatorError::NotPositive {
+                name: "models",
+                value: self.n_models as f64,
+            });
+        }
+        for &q in &self.models[..self.n_models] {
+            positive("models", q)?;
+        }
+        non_negative("switch_rate", self.switch_rate)
     }
 }
 
@@ -504,11 +528,36 @@ pub enum EstimatorKind {
     Abg,
 }
 
+/// The jerk densities of the interacting multiple models, as a scenario gives them: an array of
+/// one to [`MAX_MODELS`] values `[m²/s⁵]` (one value: a single model with that `q`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelList {
+    /// The densities (the first `n`).
+    pub q: [f64; MAX_MODELS],
+    /// How many.
+    pub n: usize,
+}
+
+impl<'de> Deserialize<'de> for ModelList {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = Vec::<f64>::deserialize(d)?;
+        if v.is_empty() || v.len() > MAX_MODELS {
+            return Err(serde::de::Error::custom(format!(
+                "1 to {MAX_MODELS} jerk densities, got {}",
+                v.len()
+            )));
+        }
+        let mut q = [0.0; MAX_MODELS];
+        q[..v.len()].copy_from_slice(&v);
+        Ok(ModelList { q, n: v.len() })
+    }
+}
+
 /// The `[estimator]` table of a scenario: `kind = "kalman" | "abg"` plus tuning keys, each
 /// optional (missing = the default of [`EstimatorParams`]).
 ///
 /// Keys: common `noise_pos`, `noise_rot`, `timeout`, `hold`, `reinit_after`; Kalman `q`,
-/// `q_rot`, `gate_chi2`, `adapt_max`; α-β-γ `bandwidth` \[rad/s\] or `alpha`, `beta`, `gamma`, `period`
+/// `q_rot`, `gate_chi2`, `adapt_max`, `models`, `switch_rate`; α-β-γ `bandwidth` \[rad/s\] or `alpha`, `beta`, `gamma`, `period`
 /// \[s\], `gate_sigmas`. A key of the other kind is an error.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -528,6 +577,10 @@ pub struct EstimatorConfig {
     pub gate_chi2: Option<f64>,
     /// See [`KalmanParams::adapt_max`].
     pub adapt_max: Option<f64>,
+    /// See [`KalmanParams::models`] (one value: a single model with that `q`).
+    pub models: Option<ModelList>,
+    /// See [`KalmanParams::switch_rate`].
+    pub switch_rate: Option<f64>,
     /// See [`AbgGains::from_bandwidth`].
     pub bandwidth: Option<f64>,
     /// See [`AbgGains::alpha`].
@@ -571,12 +624,18 @@ impl EstimatorConfig {
                 }
                 let k = KalmanParams::default();
                 FilterParams::Kalman(KalmanParams {
-                    q: self.q.unwrap_or(k.q),
+                    q: self
+                        .q
+                        .or(self.models.filter(|m| m.n == 1).map(|m| m.q[0]))
+                        .unwrap_or(k.q),
                     noise_pos: self.noise_pos.unwrap_or(k.noise_pos),
                     q_rot: self.q_rot.unwrap_or(k.q_rot),
                     noise_rot: self.noise_rot.unwrap_or(k.noise_rot),
                     gate_chi2: self.gate_chi2.unwrap_or(k.gate_chi2),
                     adapt_max: self.adapt_max.unwrap_or(k.adapt_max),
+                    models: self.models.map_or(k.models, |m| m.q),
+                    n_models: self.models.map_or(k.n_models, |m| m.n),
+                    switch_rate: self.switch_rate.unwrap_or(k.switch_rate),
                     ..k
                 })
             }
@@ -586,6 +645,8 @@ impl EstimatorConfig {
                     ("q_rot", self.q_rot),
                     ("gate_chi2", self.gate_chi2),
                     ("adapt_max", self.adapt_max),
+                    ("models", self.models.map(|m| m.q[0])),
+                    ("switch_rate", self.switch_rate),
                 ] {
                     if v.is_some() {
                         return Err(EstimatorError::KeyForOtherKind { key, kind: "abg" });

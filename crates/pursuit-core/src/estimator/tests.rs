@@ -150,9 +150,18 @@ fn orientation_tracks_constant_rate_rotation() {
     }
 }
 
+/// The Kalman defaults with one model (`q` = 1e-3 and its adaptation) instead of the IMM.
+fn single_model() -> EstimatorParams {
+    let mut p = EstimatorParams::default();
+    if let FilterParams::Kalman(k) = &mut p.filter {
+        k.n_models = 1;
+    }
+    p
+}
+
 #[test]
 fn outliers_rejected_counted_and_jump_reinitialises() {
-    for params in [EstimatorParams::default(), EstimatorParams::abg_default()] {
+    for params in [single_model(), EstimatorParams::abg_default()] {
         let mut est = Estimator::new(params).unwrap();
         let mut k = 0;
         let mut next = |est: &mut Estimator, offset: Vector3<f64>| {
@@ -237,8 +246,11 @@ fn outliers_rejected_counted_and_jump_reinitialises() {
 /// Kalman defaults fed the paper's law at 30 Hz (noise-free, so that each offset below is the
 /// whole innovation), `offsets[i]` added to sample `warm-up + i`; the outcomes of those samples
 /// and the estimator after them and 30 clean samples more.
-fn kalman_with_offsets(offsets: &[Vector3<f64>]) -> (Vec<UpdateOutcome>, Estimator, f64) {
-    let mut est = Estimator::new(EstimatorParams::default()).unwrap();
+fn kalman_with_offsets(
+    params: EstimatorParams,
+    offsets: &[Vector3<f64>],
+) -> (Vec<UpdateOutcome>, Estimator, f64) {
+    let mut est = Estimator::new(params).unwrap();
     let mut outcomes = Vec::new();
     let mut t = 0.0;
     for k in 0..(90 + offsets.len() + 30) {
@@ -259,13 +271,14 @@ fn kalman_with_offsets(offsets: &[Vector3<f64>]) -> (Vec<UpdateOutcome>, Estimat
 
 #[test]
 fn kalman_tells_outliers_from_manoeuvres_and_noise_by_the_next_measurement() {
+    // The single model (its outcomes are exact); the IMM below.
     let z = Vector3::zeros();
     let x = Vector3::new(0.02, 0.0, 0.0);
     // Two 20 mm outliers in a row, 45° apart (they look like a manoeuvre's start): fused as
     // one when the second arrives, rolled back when the third agrees with the filter before
     // them. Both counted as rejected, none used.
     let second = Vector3::new(0.02, 0.02, 0.0).normalize() * 0.02;
-    let (o, est, err) = kalman_with_offsets(&[x, second, z]);
+    let (o, est, err) = kalman_with_offsets(single_model(), &[x, second, z]);
     assert_eq!(
         o,
         [
@@ -279,7 +292,7 @@ fn kalman_tells_outliers_from_manoeuvres_and_noise_by_the_next_measurement() {
     assert!(err < 1e-3, "{err}");
     // Two in a row pointing apart: the second is held in the first's place, the third
     // rejects it too.
-    let (o, est, err) = kalman_with_offsets(&[x, -x, z]);
+    let (o, est, err) = kalman_with_offsets(single_model(), &[x, -x, z]);
     assert_eq!(
         o,
         [
@@ -293,7 +306,7 @@ fn kalman_tells_outliers_from_manoeuvres_and_noise_by_the_next_measurement() {
     // A sample in the noise's tail (5 mm where the filter, tuned for 1 mm, expects ~1 mm: past
     // the gate, within four gates) that the next sample does not contradict: fused, not
     // rejected.
-    let (o, est, _) = kalman_with_offsets(&[Vector3::new(0.005, 0.0, 0.0), z]);
+    let (o, est, _) = kalman_with_offsets(single_model(), &[Vector3::new(0.005, 0.0, 0.0), z]);
     assert_eq!(o, [UpdateOutcome::Held, UpdateOutcome::Accepted]);
     assert_eq!(est.counters().rejected, 0);
     assert_eq!(est.counters().accepted, 90 + 2 + 30);
@@ -303,7 +316,7 @@ fn kalman_tells_outliers_from_manoeuvres_and_noise_by_the_next_measurement() {
         .chain((0..10).rev())
         .map(|i| x * i as f64)
         .collect();
-    let (o, est, err) = kalman_with_offsets(&trip);
+    let (o, est, err) = kalman_with_offsets(single_model(), &trip);
     assert_eq!(o[0], UpdateOutcome::Held);
     assert!(
         o.iter().all(|o| o.is_used() || *o == UpdateOutcome::Held),
@@ -312,6 +325,53 @@ fn kalman_tells_outliers_from_manoeuvres_and_noise_by_the_next_measurement() {
     assert_eq!(est.counters().rejected, 0, "{:?}", est.counters());
     assert_eq!(est.counters().accepted, 90 + 20 + 30);
     assert!(err < 2e-3, "{err}");
+}
+
+/// The same cases with the default interacting multiple models: the counts and the
+/// estimate (the outcomes differ: the IMM's mixture gate may hold a measurement the single
+/// model fuses, and the reverse).
+#[test]
+fn imm_tells_outliers_from_manoeuvres_and_noise() {
+    let p = EstimatorParams::default();
+    let z = Vector3::zeros();
+    let x = Vector3::new(0.02, 0.0, 0.0);
+    let second = Vector3::new(0.02, 0.02, 0.0).normalize() * 0.02;
+    for pair in [[x, second, z], [x, -x, z]] {
+        let (_, est, err) = kalman_with_offsets(p, &pair);
+        assert_eq!(est.counters().rejected, 2, "{:?}", est.counters());
+        assert_eq!(est.counters().accepted, 90 + 1 + 30);
+        assert!(err < 1e-3, "{err}");
+    }
+    let (o, est, _) = kalman_with_offsets(p, &[Vector3::new(0.005, 0.0, 0.0), z]);
+    assert_eq!(o, [UpdateOutcome::Held, UpdateOutcome::Accepted]);
+    assert_eq!(est.counters().rejected, 0);
+    let trip: Vec<Vector3<f64>> = (1..=10)
+        .chain((0..10).rev())
+        .map(|i| x * i as f64)
+        .collect();
+    // The trip's velocity steps (0 → 0.6 → −0.6 m/s within one sample) are beyond what the
+    // IMM's mixing lets its agile model follow at once: the first sample of the departure and
+    // one at the reversal are rejected (measured: 2; the single model, whose forced manoeuvre
+    // keeps its raised noise, loses none).
+    let (o, est, err) = kalman_with_offsets(p, &trip);
+    assert!(est.counters().rejected <= 2, "{:?} {o:?}", est.counters());
+    assert_eq!(est.counters().reinitialised, 0);
+    assert!(err < 2e-3, "{err}");
+    // A 10 cm teleport (no motion model explains it): re-initialised at the new place after
+    // the failures in a row, then tracked.
+    let mut jump = vec![z; 0];
+    jump.extend(std::iter::repeat_n(Vector3::new(0.0, 0.1, 0.0), 60));
+    let mut est = Estimator::new(p).unwrap();
+    let mut t = 0.0;
+    for k in 0..(90 + jump.len()) {
+        t = k as f64 / 30.0;
+        let off = k.checked_sub(90).map_or(z, |i| jump[i]);
+        est.update(&Measurement::position_at(t, paper_law(t).0 + off));
+    }
+    let err = (est.estimate(t).target.position - paper_law(t).0 - jump[0]).norm();
+    assert!(err < 1e-3, "{err} {:?}", est.counters());
+    assert!(est.counters().reinitialised <= 1, "{:?}", est.counters());
+    assert!(est.counters().rejected <= 4, "{:?}", est.counters());
 }
 
 #[test]

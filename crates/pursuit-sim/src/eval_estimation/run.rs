@@ -232,6 +232,7 @@ fn eval_class(class: MotionClass, o: &EvalOptions) -> Result<ClassResult, String
                 q,
                 gate_chi2: f64::MAX,
                 adapt_max: 1.0,
+                n_models: 1,
                 ..match default.filter {
                     FilterParams::Kalman(k) => k,
                     _ => KalmanParams::default(),

@@ -305,6 +305,7 @@ fn dropout_burst_extrapolates_and_reacquires() {
     }
     println!("worst position error around a 0.5 s dropout: {worst:.6} m");
     assert!(saw_extrapolating);
+    eprintln!("dropout max error {worst:.5} m");
     assert!(worst < 1e-2, "{worst}");
     assert_eq!(est.counters().rejected, 0);
 }
