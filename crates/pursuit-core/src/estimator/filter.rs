@@ -632,6 +632,7 @@ impl Estimator {
             }
         };
         let mu_in = pos.mu;
+        // c_j: the predicted probability of model j.
         let mut c = [0.0; MAX_MODELS];
         for (j, cj) in c.iter_mut().enumerate().take(n) {
             *cj = (0..n)
@@ -680,7 +681,6 @@ impl Estimator {
             s_mix += c[j] * (ss[j] + (ys[j] - y_mix).norm_squared() / 3.0);
         }
         let d_mix = y_mix.norm_squared() / s_mix;
-
         let rot_pred = self.rot_prediction(m);
         let rc = rot_pred.map(|(rf, dtr, .., innov)| {
             Channel::gate(
