@@ -529,8 +529,14 @@ fn campaign_run(seed: u64, f: &mut Figures) {
 }
 
 fn campaign(runs: u64, seed: u64) -> Figures {
+    campaign_from(0, runs, seed)
+}
+
+/// Runs `from .. from + runs` of the campaign with `seed` (split a long campaign over
+/// processes: the union is the same runs).
+fn campaign_from(from: u64, runs: u64, seed: u64) -> Figures {
     let mut f = Figures::default();
-    for k in 0..runs {
+    for k in from..from + runs {
         campaign_run(seed.wrapping_mul(1_000_003).wrapping_add(k), &mut f);
     }
     f
@@ -597,8 +603,9 @@ fn property_campaign() {
     assert_clean(&f);
 }
 
-/// The long campaign (10⁵ runs by default, `CAMPAIGN_RUNS` to change; docs/control-robustness.md
-/// records its figures):
+/// The long campaign (10⁵ runs by default, `CAMPAIGN_RUNS` to change, `CAMPAIGN_FROM` to start
+/// at another run so that processes can share it; docs/control-robustness.md records its
+/// figures):
 /// `cargo test --release --test it campaign::long_property_campaign -- --ignored --nocapture`.
 #[test]
 #[ignore]
@@ -607,7 +614,11 @@ fn long_property_campaign() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(100_000);
-    let f = campaign(runs, 1012);
+    let from = std::env::var("CAMPAIGN_FROM")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    let f = campaign_from(from, runs, 1012);
     assert_clean(&f);
 }
 
