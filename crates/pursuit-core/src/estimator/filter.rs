@@ -435,11 +435,13 @@ impl Estimator {
 
     /// The Kalman path of [`Estimator::update`]: the held measurement decided by `m`.
     ///
-    /// Both explanations of the held measurement `h` are tried on copies (estimators are plain
-    /// data, on the stack): *manoeuvre* — `h` fused with the process noise at its bound, then
-    /// `m`; *outlier* — `m` alone. The one under which `m` passes the gate wins; if both do, the
-    /// one under which `m` is the more likely (the smaller `|y|²/S + 3 ln S`: the forced
-    /// fusion's wider covariance is paid for). A manoeuvre that only the forced fusion
+    /// The explanations of the held measurement `h` are tried on copies (estimators are plain
+    /// data, on the stack): *manoeuvre* — `h` fused with the process noise at its bound (IMM:
+    /// without the gate), then `m`; *noise tail* (only within [`TAIL_GATES`] gates) — `h` fused
+    /// as it is, then `m`; *outlier* — `m` alone. Among those under which `m` passes the gate,
+    /// the one under which `m` is the more likely wins (the smaller `|y|²/S + 3 ln S`: the
+    /// forced fusion's wider covariance is paid for), the noise tail before the outlier. A
+    /// manoeuvre that only the forced fusion
     /// explains must have taken `h` and `m` away from the filter the same way (innovations
     /// within 60° of each other); it is fused at once, and rolled back at the next measurement
     /// if that one agrees with the filter before the pair and not with the pair (two outliers
