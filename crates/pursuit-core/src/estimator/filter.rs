@@ -549,7 +549,7 @@ impl Estimator {
             self.initialise(m);
             return Ok(0.0);
         };
-        let (sp, sr) = self.noise();
+        let sp = self.noise().0;
         let adapt_max = k.adapt_max.max(1.0);
         let dt = m.t_measured - self.t;
         let f = transition(dt);
@@ -569,20 +569,7 @@ impl Estimator {
             mode,
             k,
         );
-        let rot_pred = self.rot_prediction(m);
-        let rc = rot_pred.map(|(rf, dtr, .., innov)| {
-            Channel::gate(
-                &rf.cov,
-                dtr,
-                innov,
-                k.q_rot,
-                sr,
-                rf.adapt,
-                &rf.manoeuvre_y,
-                mode,
-                k,
-            )
-        });
+        let (rot_pred, rc) = self.rot_gate(m, k, mode);
         let failure = Failure {
             y,
             d: pc.d,
@@ -621,7 +608,7 @@ impl Estimator {
         dt: f64,
     ) -> Result<f64, Failure> {
         let n = k.n_models.clamp(1, MAX_MODELS);
-        let (sp, sr) = self.noise();
+        let sp = self.noise().0;
         let f = transition(dt);
         // Markov switching over dt: stay with probability exp(−rate·dt), else move to any
         // other model alike.
@@ -683,20 +670,7 @@ impl Estimator {
             s_mix += c[j] * (ss[j] + (ys[j] - y_mix).norm_squared() / 3.0);
         }
         let d_mix = y_mix.norm_squared() / s_mix;
-        let rot_pred = self.rot_prediction(m);
-        let rc = rot_pred.map(|(rf, dtr, .., innov)| {
-            Channel::gate(
-                &rf.cov,
-                dtr,
-                innov,
-                k.q_rot,
-                sr,
-                rf.adapt,
-                &rf.manoeuvre_y,
-                mode,
-                k,
-            )
-        });
+        let (rot_pred, rc) = self.rot_gate(m, k, mode);
         let d_gate = if mode == Fuse::Confirm {
             (0..n).fold(f64::INFINITY, |d, j| d.min(ys[j].norm_squared() / ss[j]))
         } else {
@@ -775,6 +749,32 @@ impl Estimator {
         }
         self.fused(m);
         Ok(score)
+    }
+
+    /// The orientation's prediction to `m` and its gated channel (None if `m` has no
+    /// orientation or none is filtered).
+    fn rot_gate(
+        &self,
+        m: &Measurement,
+        k: &KalmanParams,
+        mode: Fuse,
+    ) -> (Option<RotPrediction>, Option<Channel>) {
+        let sr = self.noise().1;
+        let rot_pred = self.rot_prediction(m);
+        let rc = rot_pred.map(|(rf, dtr, .., innov)| {
+            Channel::gate(
+                &rf.cov,
+                dtr,
+                innov,
+                k.q_rot,
+                sr,
+                rf.adapt,
+                &rf.manoeuvre_y,
+                mode,
+                k,
+            )
+        });
+        (rot_pred, rc)
     }
 
     /// The orientation filter predicted to `m` and the innovation (None if `m` has no
