@@ -379,6 +379,7 @@ fn measured_scenario_errors_name_file_line_and_key() {
         ("models0.toml", "[measurement]\n[estimator]\nmodels = []\n[controller]\nperiod = 0.004\n", "models0.toml:7: [estimator] models: 1 to 4 jerk densities, got 0"),
         ("models5.toml", "[measurement]\n[estimator]\nmodels = [1e-3, 1e-2, 1e-1, 1.0, 10.0]\n[controller]\nperiod = 0.004\n", "models5.toml:7: [estimator] models: 1 to 4 jerk densities, got 5"),
         ("modelsneg.toml", "[measurement]\n[estimator]\nmodels = [1e-3, -1.0]\n[controller]\nperiod = 0.004\n", "modelsneg.toml:7: [estimator] models:"),
+        ("modelsbig.toml", "[measurement]\n[estimator]\nmodels = [1e-3, 1e308]\n[controller]\nperiod = 0.004\n", "modelsbig.toml:7: [estimator] models: 1e308 is outside (0, 1e6]"),
         ("swrate.toml", "[measurement]\n[estimator]\nswitch_rate = -1.0\n[controller]\nperiod = 0.004\n", "swrate.toml:7: [estimator] switch_rate:"),
         ("modelsabg.toml", "[measurement]\n[estimator]\nkind = \"abg\"\nmodels = [1e-3]\n[controller]\nperiod = 0.004\n", "modelsabg.toml:8: [estimator] models: key models does not apply"),
         ("amaxabg.toml", "[measurement]\n[estimator]\nkind = \"abg\"\nadapt_max = 10.0\n[controller]\nperiod = 0.004\n", "amaxabg.toml:8: [estimator] adapt_max: key adapt_max does not apply"),

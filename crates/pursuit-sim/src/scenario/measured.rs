@@ -89,6 +89,7 @@ const MEASURED_RANGES: &[(&str, &str, f64, f64, bool)] = &[
     ("measurement.dropouts", "start", 0.0, MAX_DURATION, false),
     ("measurement.dropouts", "duration", 0.0, MAX_DURATION, true),
     ("estimator", "q", 0.0, 1e6, true),
+    ("estimator", "models", 0.0, 1e6, true),
     ("estimator", "q_rot", 0.0, 1e6, true),
     ("estimator", "noise_pos", 0.0, 1.0, false),
     ("estimator", "noise_rot", 0.0, std::f64::consts::PI, false),
@@ -147,12 +148,18 @@ fn check_ranges(cx: &Ctx, upper_only: bool) -> Result<(), ScenarioError> {
             None => vec![],
         };
         for (path, t) in tables {
-            let Some(v) = t.get(key).and_then(number) else {
-                continue;
+            // A number, or each number of an array of them (`[estimator] models`).
+            let values: Vec<f64> = match t.get(key) {
+                Some(toml::Value::Array(a)) => a.iter().filter_map(number).collect(),
+                Some(v) => number(v).into_iter().collect(),
+                None => continue,
             };
-            let above = if open_lo { v > lo } else { v >= lo };
-            let ok = v.is_finite() && (upper_only || above) && v <= hi;
-            if !ok {
+            for v in values {
+                let above = if open_lo { v > lo } else { v >= lo };
+                let ok = v.is_finite() && (upper_only || above) && v <= hi;
+                if ok {
+                    continue;
+                }
                 let full = format!("{path}.{key}");
                 return Err(cx.at(
                     &full,
