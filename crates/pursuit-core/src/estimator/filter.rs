@@ -155,6 +155,22 @@ pub(super) struct Failure {
 }
 
 impl Failure {
+    /// The failure of a measurement: position innovation `y` and its `|y|²/S`, and the
+    /// orientation's, if predicted and gated.
+    fn of(
+        y: Vector3<f64>,
+        d: f64,
+        rot_pred: Option<RotPrediction>,
+        rc: Option<Channel>,
+    ) -> Failure {
+        Failure {
+            y,
+            d,
+            r: rot_pred.map_or_else(Vector3::zeros, |p| p.5),
+            dr: rc.map_or(0.0, |c| c.d),
+        }
+    }
+
     /// `self` and `other` left the filter the same way: each part that failed the gate in
     /// either has innovations within 60° of each other (two outliers point at random).
     fn same_way(&self, other: &Failure, gate: f64) -> bool {
@@ -244,11 +260,6 @@ pub(super) type RotPrediction = (
     Vector3<f64>,
     Vector3<f64>,
 );
-
-/// The prediction and its gated channel, when both exist.
-fn rc_and_pred(p: Option<RotPrediction>, c: Option<Channel>) -> Option<(RotPrediction, Channel)> {
-    p.zip(c)
-}
 
 /// Most models of the interacting multiple models.
 pub const MAX_MODELS: usize = 4;
@@ -549,15 +560,13 @@ impl Estimator {
             self.initialise(m);
             return Ok(0.0);
         };
-        let sp = self.noise().0;
-        let adapt_max = k.adapt_max.max(1.0);
         let dt = m.t_measured - self.t;
-        let f = transition(dt);
-        let x_pred = f * pos.x;
-        let y = m.position - x_pred.row(0).transpose();
         if k.n_models > 1 {
             return self.imm_fuse(m, k, mode, &pos, dt);
         }
+        let sp = self.noise().0;
+        let x_pred = transition(dt) * pos.x;
+        let y = m.position - x_pred.row(0).transpose();
         let pc = Channel::gate(
             &pos.cov,
             dt,
@@ -570,34 +579,27 @@ impl Estimator {
             k,
         );
         let (rot_pred, rc) = self.rot_gate(m, k, mode);
-        let failure = Failure {
-            y,
-            d: pc.d,
-            r: rot_pred.map_or_else(Vector3::zeros, |p| p.5),
-            dr: rc.map_or(0.0, |c| c.d),
-        };
         if !pc.pass || rc.is_some_and(|c| !c.pass) {
-            return Err(failure);
+            return Err(Failure::of(y, pc.d, rot_pred, rc));
         }
         let gain = pc.cov_pred.column(0) / pc.s;
         self.pos = Some(PosFilter {
             x: x_pred + gain * y.transpose(),
             cov: symmetrise(pc.cov_pred - gain * pc.cov_pred.row(0)),
             n: pos.n.saturating_add(1),
-            adapt: pc.adapted(adapt_max),
+            adapt: pc.adapted(k.adapt_max.max(1.0)),
             manoeuvre_y: if pc.manoeuvre { y } else { Vector3::zeros() },
             ..pos
         });
-        let score = pc.score();
-        self.fuse_rot(m, k, mode, rc_and_pred(rot_pred, rc), score)
+        self.fuse_rot(m, k, rot_pred.zip(rc), pc.score())
     }
 
     /// The IMM position update of [`Estimator::kalman_fuse`] (one cycle: mixing, per-model
     /// prediction and update, model probabilities from the innovations' likelihoods).
     ///
-    /// Gate: the measurement passes if it passes under the model that expects it most (the
-    /// smallest `|y|²/S`); a forced fusion (`Manoeuvre`, `Tail`) skips the gate — the models'
-    /// likelihoods then move the weight to the one that explains it. Score: `−2 ln` of the
+    /// Gate: the mixture's predicted innovation (`Confirm`: the model that expects the
+    /// measurement most, the smallest `|y|²/S`); a forced fusion (`Manoeuvre`, `Tail`) skips the
+    /// gate — the models' likelihoods then move the weight to the one that explains it. Score: `−2 ln` of the
     /// mixture's likelihood (up to a constant).
     fn imm_fuse(
         &mut self,
@@ -620,12 +622,11 @@ impl Estimator {
                 (1.0 - stay) / (n - 1) as f64
             }
         };
-        let mu_in = pos.mu;
         // c_j: the predicted probability of model j.
         let mut c = [0.0; MAX_MODELS];
         for (j, cj) in c.iter_mut().enumerate().take(n) {
             *cj = (0..n)
-                .map(|i| pij(i, j) * mu_in[i])
+                .map(|i| pij(i, j) * pos.mu[i])
                 .sum::<f64>()
                 .max(1e-300);
         }
@@ -638,13 +639,13 @@ impl Estimator {
             // Mixing: the prior of model j.
             let mut x0 = Matrix3::zeros();
             for i in 0..n {
-                x0 += pos.modes[i].x * (pij(i, j) * mu_in[i] / c[j]);
+                x0 += pos.modes[i].x * (pij(i, j) * pos.mu[i] / c[j]);
             }
             let mut p0 = Matrix3::zeros();
             for i in 0..n {
                 let dx = pos.modes[i].x - x0;
                 p0 +=
-                    (pos.modes[i].cov + dx * dx.transpose() / 3.0) * (pij(i, j) * mu_in[i] / c[j]);
+                    (pos.modes[i].cov + dx * dx.transpose() / 3.0) * (pij(i, j) * pos.mu[i] / c[j]);
             }
             let xp = f * x0;
             let pp = f * p0 * f.transpose() + process_noise(k.models[j], dt);
@@ -678,12 +679,7 @@ impl Estimator {
         };
         let pass = d_gate <= k.gate_chi2 || !matches!(mode, Fuse::Gated | Fuse::Confirm);
         if !pass || rc.is_some_and(|c| !c.pass) {
-            return Err(Failure {
-                y: y_mix,
-                d: d_mix,
-                r: rot_pred.map_or_else(Vector3::zeros, |p| p.5),
-                dr: rc.map_or(0.0, |c| c.d),
-            });
+            return Err(Failure::of(y_mix, d_mix, rot_pred, rc));
         }
         // Model probabilities ∝ c_j·L_j (log-sum-exp).
         let top = log_l[..n].iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -719,7 +715,7 @@ impl Estimator {
             ..*pos
         });
         let score = -2.0 * (top + total.max(1e-300).ln());
-        self.fuse_rot(m, k, mode, rc_and_pred(rot_pred, rc), score)
+        self.fuse_rot(m, k, rot_pred.zip(rc), score)
     }
 
     /// The orientation part of a fusion whose position part is done (`score` its score), and
@@ -728,7 +724,6 @@ impl Estimator {
         &mut self,
         m: &Measurement,
         k: &KalmanParams,
-        _mode: Fuse,
         rot: Option<(RotPrediction, Channel)>,
         mut score: f64,
     ) -> Result<f64, Failure> {

@@ -351,6 +351,14 @@ impl InFlight {
     }
 }
 
+/// Three standard normal draws, x first.
+fn normal3(rng: &mut ChaCha8Rng) -> Vector3<f64> {
+    let x = rng.sample(StandardNormal);
+    let y = rng.sample(StandardNormal);
+    let z = rng.sample(StandardNormal);
+    Vector3::new(x, y, z)
+}
+
 /// The outliers' random stream: the same seed, ChaCha stream 1 (the noise's is stream 0).
 fn outlier_rng(seed: u64) -> ChaCha8Rng {
     let mut r = ChaCha8Rng::seed_from_u64(seed);
@@ -446,23 +454,11 @@ impl MeasurementStream {
                 (p.latency + p.jitter * n).max(0.0)
             }
         };
-        let mut np = Vector3::zeros();
-        let mut nr = Vector3::zeros();
-        for i in 0..3 {
-            np[i] = self.rng.sample(StandardNormal);
-        }
-        for i in 0..3 {
-            nr[i] = self.rng.sample(StandardNormal);
-        }
+        let np = normal3(&mut self.rng);
+        let nr = normal3(&mut self.rng);
         let u_out: f64 = self.outlier_rng.random();
-        let mut dp = Vector3::zeros();
-        let mut dr = Vector3::zeros();
-        for i in 0..3 {
-            dp[i] = self.outlier_rng.sample(StandardNormal);
-        }
-        for i in 0..3 {
-            dr[i] = self.outlier_rng.sample(StandardNormal);
-        }
+        let dp = normal3(&mut self.outlier_rng);
+        let dr = normal3(&mut self.outlier_rng);
         let dropped = u_drop < p.drop_probability || self.in_burst(t);
         if dropped {
             self.stats.dropped += 1;
