@@ -1,5 +1,5 @@
 //! `pursuit eval-estimation [--json] [--out DIR] [--seed N] [--duration S] [--no-limits]
-//! [--pareto]`: the default estimator and the laws on the project's motion classes against a
+//! [--pareto] [--dc-model T ZETA]`: the default estimator and the laws on the project's motion classes against a
 //! per-class tuned constant-acceleration Kalman filter, under the KR 30-3's acceleration
 //! limits; `--pareto` adds the sweep of tool RMS against RMS joint acceleration per class
 //! (docs/estimation.md).
@@ -38,6 +38,10 @@ pub struct EvalEstimationArgs {
     /// Simulated time per run [s] (RMS from 2 s).
     #[arg(long, default_value_t = 8.0)]
     duration: f64,
+    /// The drive model the drive-compensated runs invert, `T ZETA` (default: the plant's own,
+    /// 0.018 0.55): the cost of a mis-identified drive.
+    #[arg(long, num_args = 2, value_names = ["T", "ZETA"])]
+    dc_model: Option<Vec<f64>>,
 }
 
 pub fn run(a: EvalEstimationArgs) -> Result<ExitCode> {
@@ -51,6 +55,16 @@ pub fn run(a: EvalEstimationArgs) -> Result<ExitCode> {
     };
     if a.no_limits {
         opts.accel_limits = None;
+    }
+    if let Some(m) = &a.dc_model {
+        let (t, zeta) = (m[0], m[1]);
+        if !(t.is_finite() && (0.004..=10.0).contains(&t)) {
+            bail!("--dc-model: T must be in [0.004, 10] s (10 integration steps), got {t}");
+        }
+        if !(zeta.is_finite() && zeta > 0.0 && zeta <= 10.0) {
+            bail!("--dc-model: ZETA must be in (0, 10], got {zeta}");
+        }
+        opts.compensation_model = Some((t, zeta));
     }
     let report = match evaluate(&CLASSES, &opts) {
         Ok(r) => r,

@@ -442,6 +442,7 @@ fn campaign_run(seed: u64, f: &mut Figures) {
         q0: q0.clone(),
         controller: params,
         drive,
+        drive_compensation: None,
         mode,
         duration,
         step: 0.002,

@@ -316,6 +316,97 @@ fn program_feedback_is_stable_beyond_the_drives_lambda_crit() {
     assert_eq!(rms(&default12).to_bits(), rms(&plain12).to_bits());
 }
 
+/// `[drive] compensate`: the command through the inverse servo model makes the actual joints
+/// follow the program (the drives' lag and overshoot are gone: the actual joint acceleration
+/// equals the program's), so the known-law pursuit tracks closer than with the drives'
+/// lag; a mis-identified model (T +25 %, ζ −20 %) keeps most of the gain; limits hold.
+#[test]
+fn drive_compensation_makes_the_drives_follow_the_program() {
+    let with = |dc: &str| {
+        paper_measured("", "", 6.0).replace("zeta = 0.55\n", &format!("zeta = 0.55\n{dc}"))
+    };
+    let (plain, _) = simulate(&with(""));
+    let (exact, _) = simulate(&with("compensate = true\n"));
+    let (off, _) = simulate(&with("compensate = { T = 0.0225, zeta = 0.44 }\n"));
+    let (same, _) = simulate(&with("compensate = false\n"));
+    let rms = |s: &Summary| s.rms_error_after_settle_m.unwrap();
+    let accel = |s: &Summary| {
+        (
+            s.program_accel_rms_max_rad_s2.unwrap(),
+            s.actual_accel_rms_max_rad_s2.unwrap(),
+        )
+    };
+    eprintln!(
+        "tool RMS: no compensation {:.3} µm, exact model {:.3} µm, T +25 % / zeta -20 % {:.3} µm; \
+         program / actual accel RMS: {:?} and {:?}",
+        rms(&plain) * 1e6,
+        rms(&exact) * 1e6,
+        rms(&off) * 1e6,
+        accel(&plain),
+        accel(&exact)
+    );
+    assert!(
+        rms(&exact) < 0.25 * rms(&plain),
+        "{} vs {}",
+        rms(&exact),
+        rms(&plain)
+    );
+    assert!(
+        rms(&off) < 0.6 * rms(&plain),
+        "{} vs {}",
+        rms(&off),
+        rms(&plain)
+    );
+    let (p, a) = accel(&exact);
+    assert!((p - a).abs() <= 1e-3 * p, "program {p} vs actual {a}");
+    for s in [&plain, &exact, &off] {
+        assert_eq!((s.limit_violations, s.actual_limit_violations), (0, 0));
+    }
+    // `false` is the default, bit for bit.
+    assert_eq!(rms(&same).to_bits(), rms(&plain).to_bits());
+}
+
+/// On the camera, with the law closed on its program: compensated drives need no lead and
+/// track closer than the lead-compensated drives.
+#[test]
+fn drive_compensation_with_program_feedback_on_the_camera() {
+    let lam = "lambda = { mode = \"fixed\", value = 12.0 }";
+    let text = |dc: &str| {
+        paper_measured("feedback = \"program\"", CAMERA, 8.0)
+            .replace(lam, "lambda = { mode = \"fixed\", value = 40.0 }\nxi = 2.0")
+            .replace("xi = 0.8\n", "")
+            .replace("zeta = 0.55\n", &format!("zeta = 0.55\n{dc}"))
+    };
+    let (lead, _) = simulate(&text(""));
+    let (dc, _) = simulate(&text("compensate = true\n"));
+    let rms = |s: &Summary| s.rms_error_after_settle_m.unwrap();
+    eprintln!(
+        "program feedback, λ = 40, ξ = 2: lead 2ζT {:.3} mm, drive compensation {:.3} mm",
+        rms(&lead) * 1e3,
+        rms(&dc) * 1e3
+    );
+    assert!(rms(&dc) < rms(&lead), "{} vs {}", rms(&dc), rms(&lead));
+    assert_eq!((dc.limit_violations, dc.actual_limit_violations), (0, 0));
+}
+
+/// `[controller] feed_forward`: "weighted" is the default (bit for bit), "full" feeds the
+/// estimate's acceleration as it is; both track the camera target.
+#[test]
+fn feed_forward_weighted_is_the_default_and_full_differs() {
+    let (default, _) = simulate(&paper_measured("", CAMERA, 6.0));
+    let (weighted, _) = simulate(&paper_measured("feed_forward = \"weighted\"", CAMERA, 6.0));
+    let (full, _) = simulate(&paper_measured("feed_forward = \"full\"", CAMERA, 6.0));
+    let rms = |s: &Summary| s.rms_error_after_settle_m.unwrap();
+    eprintln!(
+        "feed-forward weighted {:.3} mm, full {:.3} mm",
+        rms(&weighted) * 1e3,
+        rms(&full) * 1e3
+    );
+    assert_eq!(rms(&default).to_bits(), rms(&weighted).to_bits());
+    assert_ne!(rms(&full).to_bits(), rms(&weighted).to_bits());
+    assert!(rms(&weighted) < 3e-3 && rms(&full) < 3e-3);
+}
+
 #[test]
 fn measured_tick_allocates_nothing() {
     use pursuit_core::control::controller::PursuitController;
@@ -375,6 +466,17 @@ fn measured_scenario_errors_name_file_line_and_key() {
         ("fblaw.toml", "[measurement]\n[controller]\nperiod = 0.004\nlaw = \"servo-ff\"\nfeedback = \"program\"\n", "fblaw.toml:9: [controller] feedback: only used with law = \"pursuit\""),
         ("fbknown.toml", "[controller]\nperiod = 0.004\nfeedback = \"program\"\n", "fbknown.toml:7: [controller] feedback: only used with [measurement]"),
         ("fbval.toml", "[measurement]\n[controller]\nperiod = 0.004\nfeedback = \"actual\"\n", "fbval.toml:8: [controller] feedback: unknown variant `actual`"),
+        ("fflaw.toml", "[measurement]\n[controller]\nperiod = 0.004\nlaw = \"servo-ff\"\nfeed_forward = \"full\"\n", "fflaw.toml:9: [controller] feed_forward: only used with law = \"pursuit\""),
+        ("ffknown.toml", "[controller]\nperiod = 0.004\nfeed_forward = \"full\"\n", "ffknown.toml:7: [controller] feed_forward: only used with [measurement]"),
+        ("ffval.toml", "[measurement]\n[controller]\nperiod = 0.004\nfeed_forward = \"half\"\n", "ffval.toml:8: [controller] feed_forward: unknown variant `half`"),
+        ("dccont.toml", "[drive]\nmodel = \"servo2\"\nT = 0.018\nzeta = 0.55\ncompensate = true\n", "dccont.toml:9: [drive] compensate: needs a discrete controller"),
+        ("dcideal.toml", "[controller]\nperiod = 0.004\n[drive]\ncompensate = true\n", "dcideal.toml:8: [drive] compensate = true: the drives are ideal"),
+        ("dct.toml", "[controller]\nperiod = 0.004\n[drive]\nmodel = \"servo2\"\nT = 0.018\nzeta = 0.55\ncompensate = { T = -1.0, zeta = 0.5 }\n", "dct.toml:11: [drive] compensate.T: -1 s is outside"),
+        ("dczeta.toml", "[controller]\nperiod = 0.004\n[drive]\nmodel = \"servo2\"\nT = 0.018\nzeta = 0.55\ncompensate = { T = 0.02 }\n", "dczeta.toml:11: [drive] compensate.zeta: required in the compensation's drive model"),
+        ("dclen.toml", "[controller]\nperiod = 0.004\n[drive]\nmodel = \"servo2\"\nT = 0.018\nzeta = 0.55\ncompensate = { T = [0.02, 0.02], zeta = 0.5 }\n", "dclen.toml:11: [drive] compensate.T: expected 1 or 3 values, got 2"),
+        ("dcunk.toml", "[controller]\nperiod = 0.004\n[drive]\nmodel = \"servo2\"\nT = 0.018\nzeta = 0.55\ncompensate = { T = 0.02, zeta = 0.5, delay = 1 }\n", "dcunk.toml:11: [drive] compensate: unknown field `delay`, expected `T` or `zeta`"),
+        ("dcstr.toml", "[controller]\nperiod = 0.004\n[drive]\nmodel = \"servo2\"\nT = 0.018\nzeta = 0.55\ncompensate = \"yes\"\n", "dcstr.toml:11: [drive] compensate: expected true, false or a drive model"),
+        ("drivet.toml", "[controller]\nperiod = 0.004\n[drive]\nmodel = \"servo2\"\nT = [0.018, \"a\", 1]\nzeta = 0.55\n", "drivet.toml:9: [drive] T: expected numbers, not a TOML string"),
         ("amax.toml", "[measurement]\n[estimator]\nadapt_max = 0.5\n[controller]\nperiod = 0.004\n", "amax.toml:7: [estimator] adapt_max:"),
         ("models0.toml", "[measurement]\n[estimator]\nmodels = []\n[controller]\nperiod = 0.004\n", "models0.toml:7: [estimator] models: 1 to 4 jerk densities, got 0"),
         ("models5.toml", "[measurement]\n[estimator]\nmodels = [1e-3, 1e-2, 1e-1, 1.0, 10.0]\n[controller]\nperiod = 0.004\n", "models5.toml:7: [estimator] models: 1 to 4 jerk densities, got 5"),

@@ -248,6 +248,7 @@ fn short_run(
             ramp: 0.0,
         },
         drive: DriveParams::servo2_uniform(0.018, 0.55).unwrap(),
+        drive_compensation: None,
         mode: Mode::Discrete {
             period: 0.004,
             delay: 1,

@@ -57,6 +57,43 @@ impl ProgramSegment {
         u
     }
 
+    /// The setpoint that makes the drives `model` follow this program: the program passed
+    /// through the model's inverse (drive compensation, `[drive] compensate`). For the
+    /// second-order servo `T²ÿ + 2ζTẏ + y = u`, `u = q + 2ζT·q̇ + T²·q̈`: with the
+    /// acceleration held the compensated setpoint is again a parabola, from
+    /// `q + 2ζT·q̇ + T²·q̈` and `q̇ + 2ζT·q̈` with the same `q̈`, and the drive (started on the
+    /// program) follows the program exactly — its lag and overshoot are gone, only the
+    /// mismatch between `model` and the real drives is left. With the position held, the
+    /// same shift of the end point, with `qdd` the period's program acceleration (the
+    /// staircase's own lag of half a period is not compensated). Ideal drives: unchanged.
+    /// Only an acceleration-level law has the `q̈` this needs (a velocity servo's program
+    /// velocity steps every tick).
+    pub fn compensated(&self, model: &DriveParams, qdd: &[f64; MAX_DOF], n: usize) -> Self {
+        let DriveParams::Servo2(s) = model else {
+            return *self;
+        };
+        let n = n.min(MAX_DOF);
+        let shift = |q: &[f64; MAX_DOF], qd: &[f64; MAX_DOF]| {
+            let (mut qc, mut qdc) = (*q, *qd);
+            for i in 0..n {
+                let (t, z) = (s[i].t, s[i].zeta);
+                qc[i] = q[i] + 2.0 * z * t * qd[i] + t * t * qdd[i];
+                qdc[i] = qd[i] + 2.0 * z * t * qdd[i];
+            }
+            (qc, qdc)
+        };
+        match self {
+            ProgramSegment::Acceleration { q, qd, qdd: a } => {
+                let (q, qd) = shift(q, qd);
+                ProgramSegment::Acceleration { q, qd, qdd: *a }
+            }
+            ProgramSegment::Position { q, qd } => {
+                let (q, qd) = shift(q, qd);
+                ProgramSegment::Position { q, qd }
+            }
+        }
+    }
+
     /// The program's position and velocity at the end of a period `[rad, rad/s]`.
     pub fn end(&self, period: f64, n: usize) -> ([f64; MAX_DOF], [f64; MAX_DOF]) {
         match self {
@@ -217,6 +254,62 @@ impl<T: Copy, const CAP: usize> DelayLine<T, CAP> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::drive::Servo2;
+
+    /// The compensated setpoint makes the servo follow a program of held accelerations
+    /// exactly (to rounding: the drive's solution is the program's parabola, which RK4
+    /// integrates exactly); without it the drive trails by ≈ 2ζT·q̇.
+    #[test]
+    fn compensated_setpoint_makes_the_servo_follow_the_program() {
+        let drive = DriveParams::servo2_per_joint(&[
+            Servo2 {
+                t: 0.018,
+                zeta: 0.55,
+            },
+            Servo2 { t: 0.03, zeta: 0.9 },
+        ])
+        .unwrap();
+        let (period, n) = (0.004, 2);
+        for compensate in [true, false] {
+            let mut plant = DrivePlant::new(drive, n, &[0.1, -0.2], &[0.0, 0.0], 0.0002);
+            let (mut q, mut qd) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+            (q[0], q[1]) = (0.1, -0.2);
+            let mut worst: f64 = 0.0;
+            for k in 0..500 {
+                let mut qdd = [0.0; MAX_DOF];
+                qdd[0] = 6.0 * (0.37 * k as f64).sin();
+                qdd[1] = -4.0 * (0.11 * k as f64).cos();
+                let seg = ProgramSegment::Acceleration { q, qd, qdd };
+                let seg = if compensate {
+                    seg.compensated(&drive, &qdd, n)
+                } else {
+                    seg
+                };
+                plant.advance(&seg, period).unwrap();
+                (q, qd) = ProgramSegment::Acceleration { q, qd, qdd }.end(period, n);
+                let (y, yd) = plant.measure();
+                for i in 0..n {
+                    worst = worst
+                        .max((y[i] - q[i]).abs())
+                        .max(0.01 * (yd[i] - qd[i]).abs());
+                }
+            }
+            if compensate {
+                assert!(worst < 1e-9, "compensated: {worst}");
+            } else {
+                assert!(worst > 1e-3, "uncompensated: {worst}");
+            }
+        }
+        // Ideal drives: the segment unchanged.
+        let seg = ProgramSegment::Position {
+            q: [1.0; MAX_DOF],
+            qd: [2.0; MAX_DOF],
+        };
+        assert_eq!(
+            seg.compensated(&DriveParams::Ideal, &[3.0; MAX_DOF], 6),
+            seg
+        );
+    }
 
     #[test]
     fn rk4_is_exact_for_a_cubic_in_time() {

@@ -270,8 +270,8 @@ impl Live {
                 tick: k,
                 t,
                 n: tick.n,
-                q: tick.out.q_program,
-                qd: tick.out.qd_program,
+                q: tick.command.0,
+                qd: tick.command.1,
                 phase: tick.phase,
             };
             if let Err(TrySendError::Full(_)) = out_tx.try_send(msg) {

@@ -28,7 +28,7 @@ use pursuit_core::control::drive::DriveParams;
 use pursuit_core::control::lambda::LambdaPolicy;
 use pursuit_core::control::law::{LawParams, Task};
 use pursuit_core::control::tracking::{
-    Phase, PursuitFeedback, StopReason, Tracker, TrackingLaw, TrackingParams,
+    FeedForward, Phase, PursuitFeedback, StopReason, Tracker, TrackingLaw, TrackingParams,
     DEFAULT_REACQUIRE_BLEND, DEFAULT_STOP_DECEL,
 };
 use pursuit_core::estimator::{Counters, EstimatorParams, Measurement};
@@ -74,6 +74,9 @@ pub struct LiveConfig {
     pub tracking: TrackingParams,
     /// Drives of the simulated robot.
     pub drive: DriveParams,
+    /// `[drive] compensate`: the drive model whose inverse shapes the command (the simulated
+    /// drives' input and the command sent); `None`: the program as it is.
+    pub compensation: Option<DriveParams>,
     /// What the simulated drives receive between ticks.
     pub hold: Hold,
     /// Ticks between the simulated robot's joint measurement and its use.
@@ -130,6 +133,7 @@ impl LiveConfig {
             stop_decel: TrackingParams::stop_decel_for(&model, DEFAULT_STOP_DECEL),
             reacquire_blend: DEFAULT_REACQUIRE_BLEND,
             feedback: PursuitFeedback::Measured,
+            feed_forward: FeedForward::Weighted,
         };
         let n = model.nq();
         let q0 = model.neutral_configuration();
@@ -138,6 +142,7 @@ impl LiveConfig {
             controller,
             tracking,
             drive: DriveParams::Ideal,
+            compensation: None,
             hold: Hold::Acceleration,
             delay: 0,
             step: 0.0004,
@@ -167,6 +172,7 @@ impl LiveConfig {
             c.tracking = m.tracking;
         }
         c.drive = s.drive;
+        c.compensation = s.drive_compensation;
         if let Mode::Discrete {
             period,
             delay,
@@ -401,6 +407,9 @@ pub struct LiveTick {
     pub n: usize,
     /// The controller's output (program, status).
     pub out: TickOutput,
+    /// The joint command at the end of the tick `[rad, rad/s]`: the program, or with
+    /// [`LiveConfig::compensation`] the program through the inverse drive model.
+    pub command: ([f64; MAX_DOF], [f64; MAX_DOF]),
     /// The supervisor's phase after the tick.
     pub phase: Phase,
     /// The estimated target position used by the tick `[m]`.
@@ -489,17 +498,22 @@ impl<'c> LiveCore<'c> {
             self.stop_requested = false;
             self.request_stop();
         }
+        let compensate = |seg: ProgramSegment| match &cfg.compensation {
+            Some(model) => seg.compensated(model, &tick.out.qdd, n),
+            None => seg,
+        };
+        let end = compensate(ProgramSegment::Position {
+            q: tick.out.q_program,
+            qd: tick.out.qd_program,
+        });
         if cfg.robot_sim {
             let segment = match cfg.hold {
-                Hold::Acceleration => ProgramSegment::Acceleration {
+                Hold::Acceleration => compensate(ProgramSegment::Acceleration {
                     q: before.q,
                     qd: before.qd,
                     qdd: tick.out.qdd,
-                },
-                Hold::Position => ProgramSegment::Position {
-                    q: tick.out.q_program,
-                    qd: tick.out.qd_program,
-                },
+                }),
+                Hold::Position => end,
             };
             // The drive model only fails on non-finite values, which the tick has refused.
             let _ = self.robot.advance(&segment, h);
@@ -518,6 +532,7 @@ impl<'c> LiveCore<'c> {
             t,
             n,
             out: tick.out,
+            command: end.end(h, n),
             phase: tick.phase,
             estimate: tick.estimate.target.position,
             measured_q: mq,

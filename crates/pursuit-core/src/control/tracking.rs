@@ -87,6 +87,51 @@ pub struct TrackingParams {
     pub reacquire_blend: f64,
     /// What the pursuit law closes its loop on (the servo laws: always the measured state).
     pub feedback: PursuitFeedback,
+    /// How the pursuit law feeds the estimated acceleration forward.
+    pub feed_forward: FeedForward,
+}
+
+/// How the pursuit law feeds the estimate's acceleration forward (`[controller] feed_forward`).
+///
+/// The law's `r̈_d` is the estimate's acceleration, the noisiest thing the estimator gives (its
+/// standard deviation on a 25 Hz / 1 mm camera is 0.1–1 m/s², as large as the accelerations
+/// of a hand-held part). [`FeedForward::Weighted`] scales each axis by its signal-to-noise
+/// weight `â²/(â² + σ_a²)` (a Wiener shrinkage: 1 where the estimated acceleration stands well
+/// above its uncertainty, → 0 where it is noise), with `σ_a²` the estimator's acceleration
+/// variance predicted to the tick ([`Estimate::acceleration_var`], the mixture's with
+/// interacting models); the angular acceleration alike. Estimators without a covariance
+/// (α-β-γ, belt) are fed forward at full weight.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FeedForward {
+    /// The estimate's acceleration as it is.
+    Full,
+    /// Per axis, weighted by `â²/(â² + σ_a²)` (default).
+    #[default]
+    Weighted,
+}
+
+impl FeedForward {
+    /// The law's target from the estimate `est` (its acceleration weighted as configured).
+    pub fn target(&self, est: &Estimate, mut target: TargetState) -> TargetState {
+        if *self == FeedForward::Weighted {
+            let weigh = |a: &mut Vector3<f64>, var: Option<f64>| {
+                let Some(v) = var.filter(|v| *v > 0.0) else {
+                    return;
+                };
+                for x in a.iter_mut() {
+                    let a2 = *x * *x;
+                    let w = a2 / (a2 + v);
+                    *x = if w.is_finite() { *x * w } else { 0.0 };
+                }
+            };
+            weigh(&mut target.acceleration, est.acceleration_var);
+            weigh(
+                &mut target.angular_acceleration,
+                est.angular_acceleration_var,
+            );
+        }
+        target
+    }
 }
 
 /// What the pursuit law closes its loop on (`[controller] feedback`).
@@ -481,9 +526,11 @@ impl<'m> Tracker<'m> {
                 Some(b) => b.estimate(t + lead),
                 None => st.estimator.estimate(t + lead),
             };
-            self.law_target(st, &ahead, t, t + lead)
+            let target = self.law_target(st, &ahead, t, t + lead);
+            self.params.feed_forward.target(&ahead, target)
         } else {
-            self.law_target(st, &est, t, t)
+            let target = self.law_target(st, &est, t, t);
+            self.params.feed_forward.target(&est, target)
         };
         let out = match st.phase {
             Phase::Tracking => match self.params.law {
@@ -684,6 +731,43 @@ mod tests {
             assert!(((c - a) / (2.0 * h) - sd).abs() < 1e-6);
             assert!(((d - b) / (2.0 * h) - sdd).abs() < 1e-5);
         }
+    }
+
+    /// The weight `â²/(â² + σ²)` per axis: ≈ 1 well above the noise, ½ at one σ, → 0 below;
+    /// no covariance or `Full`: unchanged; never non-finite.
+    #[test]
+    fn weighted_feed_forward_shrinks_the_acceleration_by_its_snr() {
+        let mut t = TargetState::at_rest(Vector3::zeros());
+        t.acceleration = Vector3::new(10.0, 1.0, 0.01);
+        t.angular_acceleration = Vector3::new(0.0, 2.0, -2.0);
+        let mut est = Estimate {
+            target: t,
+            status: TrackStatus::Tracking,
+            age: 0.0,
+            has_orientation: true,
+            acceleration_var: Some(1.0),
+            angular_acceleration_var: Some(4.0),
+        };
+        let w = FeedForward::Weighted.target(&est, t);
+        assert!((w.acceleration[0] - 10.0 * 100.0 / 101.0).abs() < 1e-12);
+        assert!((w.acceleration[1] - 0.5).abs() < 1e-12);
+        assert!(w.acceleration[2].abs() < 1e-6);
+        assert_eq!(w.angular_acceleration[0], 0.0);
+        assert!((w.angular_acceleration[1] - 1.0).abs() < 1e-12);
+        assert!((w.angular_acceleration[2] + 1.0).abs() < 1e-12);
+        assert_eq!((w.position, w.velocity), (t.position, t.velocity));
+        assert_eq!(FeedForward::Full.target(&est, t), t);
+        est.acceleration_var = None;
+        est.angular_acceleration_var = Some(0.0);
+        assert_eq!(FeedForward::Weighted.target(&est, t), t);
+        est.acceleration_var = Some(f64::INFINITY);
+        t.acceleration = Vector3::new(f64::MAX, 0.0, 0.0);
+        let w = FeedForward::Weighted.target(&est, t);
+        assert!(
+            w.acceleration.iter().all(|a| a.is_finite()),
+            "{:?}",
+            w.acceleration
+        );
     }
 
     #[test]

@@ -180,6 +180,8 @@ impl BeltTracker {
             status,
             age,
             has_orientation: trig.orientation.is_some(),
+            acceleration_var: None,
+            angular_acceleration_var: None,
         }
     }
 }

@@ -902,17 +902,37 @@ impl Estimator {
             target.angular_velocity = w;
             target.angular_acceleration = wd;
         }
+        let (mut acceleration_var, mut angular_acceleration_var) = (None, None);
+        if let FilterParams::Kalman(k) = &self.params.filter {
+            // Var(a) grows by q·dt over a prediction of dt (white jerk): the mixture's
+            // density with interacting models, the adapted one with a single model.
+            let q = if k.n_models > 1 {
+                let n = k.n_models.min(MAX_MODELS);
+                (0..n).map(|j| pos.mu[j] * k.models[j]).sum::<f64>()
+            } else {
+                k.q * pos.adapt
+            };
+            let dt = (t_eval - self.t).max(0.0);
+            acceleration_var = Some(pos.cov[(2, 2)].max(0.0) + q * dt);
+            angular_acceleration_var = self
+                .rot
+                .map(|rf| rf.cov[(2, 2)].max(0.0) + k.q_rot * rf.adapt * (t_eval - rf.t).max(0.0));
+        }
         if status == TrackStatus::Lost {
             target.velocity = Vector3::zeros();
             target.acceleration = Vector3::zeros();
             target.angular_velocity = Vector3::zeros();
             target.angular_acceleration = Vector3::zeros();
+            acceleration_var = None;
+            angular_acceleration_var = None;
         }
         Estimate {
             target,
             status,
             age,
             has_orientation: self.rot.is_some(),
+            acceleration_var,
+            angular_acceleration_var,
         }
     }
 

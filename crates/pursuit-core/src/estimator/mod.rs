@@ -163,6 +163,13 @@ pub struct Estimate {
     /// True if an orientation has been measured (otherwise the orientation is the identity
     /// and the angular rates are zero).
     pub has_orientation: bool,
+    /// Variance of each axis's estimated acceleration at `t_now` `[m²/s⁴]` (the Kalman
+    /// covariance predicted to `t_now`; with interacting models, the mixture's, spread
+    /// included); `None` where the estimator keeps no covariance (α-β-γ, belt) or when lost.
+    pub acceleration_var: Option<f64>,
+    /// Variance of each axis's estimated angular acceleration at `t_now` `[rad²/s⁴]`, as
+    /// `acceleration_var`.
+    pub angular_acceleration_var: Option<f64>,
 }
 
 impl Estimate {
@@ -173,6 +180,8 @@ impl Estimate {
             status: TrackStatus::NotInitialised,
             age: 0.0,
             has_orientation: false,
+            acceleration_var: None,
+            angular_acceleration_var: None,
         }
     }
 }

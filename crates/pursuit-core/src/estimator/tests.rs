@@ -159,6 +159,43 @@ fn single_model() -> EstimatorParams {
     p
 }
 
+/// The acceleration variance the estimate carries: the filter's, growing by `q·dt` while it
+/// is predicted (single model: `q`·adapt; IMM: the mixture's density), for the orientation too;
+/// none for α-β-γ, before initialisation or once lost.
+#[test]
+fn estimate_carries_the_acceleration_variance() {
+    for params in [EstimatorParams::default(), single_model()] {
+        let mut est = Estimator::new(params).unwrap();
+        assert_eq!(est.estimate(0.0).acceleration_var, None);
+        for k in 0..60 {
+            let t = k as f64 / 30.0;
+            let (p, _, _) = paper_law(t);
+            let mut m = Measurement::position_at(t, p);
+            m.orientation = Some(Rotation3::from_axis_angle(&Vector3::z_axis(), 0.1 * t));
+            est.update(&m);
+        }
+        let t0 = 59.0 / 30.0;
+        let (v0, w0) = (
+            est.estimate(t0).acceleration_var.unwrap(),
+            est.estimate(t0).angular_acceleration_var.unwrap(),
+        );
+        let v1 = est.estimate(t0 + 0.1).acceleration_var.unwrap();
+        assert!(v0 > 0.0 && v0 < 9.0, "{v0}: below the initial 3² m²/s⁴");
+        assert!(w0 > 0.0 && w0 < 25.0, "{w0}");
+        assert!(v1 > v0, "{v1} vs {v0}");
+        // Lost: no rates, no variance.
+        let lost = est.estimate(t0 + 100.0);
+        assert_eq!(lost.status, TrackStatus::Lost);
+        assert_eq!(
+            (lost.acceleration_var, lost.angular_acceleration_var),
+            (None, None)
+        );
+    }
+    let mut abg = Estimator::new(EstimatorParams::abg_default()).unwrap();
+    abg.update(&Measurement::position_at(0.0, Vector3::zeros()));
+    assert_eq!(abg.estimate(0.0).acceleration_var, None);
+}
+
 #[test]
 fn outliers_rejected_counted_and_jump_reinitialises() {
     for params in [single_model(), EstimatorParams::abg_default()] {

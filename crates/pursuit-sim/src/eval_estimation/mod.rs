@@ -44,6 +44,11 @@ pub struct EvalOptions {
     pub pursuit: PursuitConfig,
     /// The pursuit law closed on its program ([`PursuitFeedback::Program`](pursuit_core::control::tracking::PursuitFeedback::Program)): a second row.
     pub pursuit_program: PursuitConfig,
+    /// The pursuit law with drive compensation (`[drive] compensate = true`): a third row.
+    pub pursuit_compensated: PursuitConfig,
+    /// The drive model `(T [s], ζ)` the compensated runs invert (`None`: the plant's own,
+    /// T = 0.018 s, ζ = 0.55; another value measures the cost of a mis-identified drive).
+    pub compensation_model: Option<(f64, f64)>,
     /// The outliers of the second camera stream (the default pursuit law and the default
     /// estimator are run on it too).
     pub outliers: OutlierOptions,
@@ -76,6 +81,8 @@ pub struct PursuitConfig {
     pub xi: f64,
     /// `[controller] feedback = "program"` (else `"measured"`).
     pub program: bool,
+    /// `[drive] compensate = true`: the command through the inverse drive model.
+    pub compensate: bool,
 }
 
 impl PursuitConfig {
@@ -84,6 +91,7 @@ impl PursuitConfig {
         lambda: Lambda::Fixed(8.0),
         xi: 0.8,
         program: false,
+        compensate: false,
     };
     /// Closed on its program, λ = 40, ξ = 2 (the best single setting, by the geometric mean
     /// of the tool RMS over the classes, of λ ∈ 8…56 × ξ ∈ {1, 1.4, 2}; docs/estimation.md).
@@ -91,6 +99,16 @@ impl PursuitConfig {
         lambda: Lambda::Fixed(40.0),
         xi: 2.0,
         program: true,
+        compensate: false,
+    };
+    /// [`Self::PROGRAM`] with drive compensation (`[drive] compensate = true`): the setting
+    /// with the lowest geometric mean of the tool RMS over the classes of the Pareto sweep's
+    /// pursuit-program-dc points except λ = 56, whose RMS acceleration is 1.5× (docs/estimation.md).
+    pub const COMPENSATED: PursuitConfig = PursuitConfig {
+        lambda: Lambda::Fixed(40.0),
+        xi: 2.0,
+        program: true,
+        compensate: true,
     };
 }
 
@@ -115,6 +133,8 @@ impl Default for EvalOptions {
             accel_limits: Some(kr30_3_transport_accel()),
             pursuit: PursuitConfig::DEFAULT,
             pursuit_program: PursuitConfig::PROGRAM,
+            pursuit_compensated: PursuitConfig::COMPENSATED,
+            compensation_model: None,
             outliers: OutlierOptions::DEFAULT,
         }
     }
@@ -134,7 +154,8 @@ pub enum Lambda {
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum LawSpec {
     Pursuit(PursuitConfig),
-    ServoFf(f64),
+    /// K, and `[drive] compensate`.
+    ServoFf(f64, bool),
     Baseline,
 }
 
@@ -170,12 +191,18 @@ pub struct ClassResult {
     pub pursuit: RunFigures,
     /// The pursuit law closed on its program ([`EvalOptions::pursuit_program`]).
     pub pursuit_program: RunFigures,
+    /// The pursuit law with drive compensation ([`EvalOptions::pursuit_compensated`]).
+    pub pursuit_compensated: RunFigures,
     /// servo-ff at its default K.
     pub servo_ff: RunFigures,
     /// servo-ff at its best K of the sweep.
     pub servo_ff_best: RunFigures,
     /// That K `[1/s]`.
     pub servo_ff_best_k: f64,
+    /// servo-ff with drive compensation at its best K of the same sweep.
+    pub servo_ff_dc_best: RunFigures,
+    /// That K `[1/s]`.
+    pub servo_ff_dc_best_k: f64,
     /// The MoveIt-shaped baseline.
     pub baseline: RunFigures,
     /// The default estimator's own RMS error at the controller ticks (from 2 s).
@@ -207,6 +234,10 @@ pub struct EvalReport {
     pub pursuit: PursuitConfig,
     /// The pursuit law closed on its program.
     pub pursuit_program: PursuitConfig,
+    /// The pursuit law with drive compensation.
+    pub pursuit_compensated: PursuitConfig,
+    /// The drive model `[T, ζ]` the compensated runs inverted (`null`: the plant's own).
+    pub compensation_model: Option<(f64, f64)>,
     /// The outliers of the second camera stream.
     pub outliers: OutlierOptions,
     /// Per class.

@@ -10,7 +10,8 @@ use super::{class_law, EvalOptions, Lambda, LawSpec, MotionClass, PursuitConfig,
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]
 pub struct ParetoPoint {
     /// `"pursuit"` (measured feedback, [`EvalOptions::pursuit`]'s ξ), `"pursuit-program"`
-    /// (program feedback, [`EvalOptions::pursuit_program`]'s ξ) or `"servo-ff"`.
+    /// (program feedback, [`EvalOptions::pursuit_program`]'s ξ) or `"servo-ff"`; with the
+    /// suffix `-dc` the same with drive compensation (`[drive] compensate = true`).
     pub law: &'static str,
     /// λ (pursuit; `null` for the adaptive λ) or K (servo-ff) `[1/s]`.
     pub gain: Option<f64>,
@@ -24,7 +25,8 @@ pub struct ParetoClass {
     /// Class name.
     pub class: String,
     /// Pursuit over λ (fixed λ in the order given, then the adaptive λ), pursuit closed on its
-    /// program over λ, then servo-ff over K.
+    /// program over λ, then servo-ff over K; then, with [`ParetoGains::compensated`], the three
+    /// again with drive compensation.
     pub points: Vec<ParetoPoint>,
 }
 
@@ -37,6 +39,8 @@ pub struct ParetoGains {
     pub program_lambdas: Vec<f64>,
     /// servo-ff K `[1/s]`.
     pub servo_gains: Vec<f64>,
+    /// Sweep every law a second time with drive compensation (`[drive] compensate = true`).
+    pub compensated: bool,
 }
 
 impl Default for ParetoGains {
@@ -44,7 +48,8 @@ impl Default for ParetoGains {
         ParetoGains {
             lambdas: vec![4.0, 6.0, 8.0, 12.0, 16.0, 20.0, 28.0, 40.0],
             program_lambdas: vec![8.0, 12.0, 16.0, 20.0, 28.0, 40.0, 56.0],
-            servo_gains: vec![4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0, 48.0, 64.0],
+            servo_gains: vec![2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0, 48.0, 64.0],
+            compensated: true,
         }
     }
 }
@@ -58,19 +63,33 @@ pub fn pareto(
     g: &ParetoGains,
 ) -> Result<Vec<ParetoClass>, String> {
     check_duration(o)?;
-    let with = |base: PursuitConfig, lambda| LawSpec::Pursuit(PursuitConfig { lambda, ..base });
-    let mut specs: Vec<LawSpec> = g
-        .lambdas
-        .iter()
-        .map(|&l| with(o.pursuit, Lambda::Fixed(l)))
-        .collect();
-    specs.push(with(o.pursuit, Lambda::Adaptive));
-    specs.extend(
-        g.program_lambdas
-            .iter()
-            .map(|&l| with(o.pursuit_program, Lambda::Fixed(l))),
-    );
-    specs.extend(g.servo_gains.iter().map(|&k| LawSpec::ServoFf(k)));
+    let mut specs: Vec<LawSpec> = Vec::new();
+    let sweeps: &[bool] = if g.compensated {
+        &[false, true]
+    } else {
+        &[false]
+    };
+    for &compensate in sweeps {
+        let with = |base: PursuitConfig, lambda| {
+            LawSpec::Pursuit(PursuitConfig {
+                lambda,
+                compensate,
+                ..base
+            })
+        };
+        specs.extend(g.lambdas.iter().map(|&l| with(o.pursuit, Lambda::Fixed(l))));
+        specs.push(with(o.pursuit, Lambda::Adaptive));
+        specs.extend(
+            g.program_lambdas
+                .iter()
+                .map(|&l| with(o.pursuit_program, Lambda::Fixed(l))),
+        );
+        specs.extend(
+            g.servo_gains
+                .iter()
+                .map(|&k| LawSpec::ServoFf(k, compensate)),
+        );
+    }
     let laws = classes
         .iter()
         .map(|&c| class_law(c, o.seed, o.duration))
@@ -92,16 +111,22 @@ pub fn pareto(
                 .zip(&runs[c * specs.len()..(c + 1) * specs.len()])
                 .map(|(spec, f)| ParetoPoint {
                     law: match spec {
-                        LawSpec::ServoFf(_) => "servo-ff",
-                        LawSpec::Pursuit(p) if p.program => "pursuit-program",
-                        _ => "pursuit",
+                        LawSpec::ServoFf(_, false) => "servo-ff",
+                        LawSpec::ServoFf(_, true) => "servo-ff-dc",
+                        LawSpec::Pursuit(p) => match (p.program, p.compensate) {
+                            (false, false) => "pursuit",
+                            (true, false) => "pursuit-program",
+                            (false, true) => "pursuit-dc",
+                            (true, true) => "pursuit-program-dc",
+                        },
+                        LawSpec::Baseline => "servo-baseline",
                     },
                     gain: match spec {
                         LawSpec::Pursuit(PursuitConfig {
                             lambda: Lambda::Fixed(l),
                             ..
                         }) => Some(*l),
-                        LawSpec::ServoFf(k) => Some(*k),
+                        LawSpec::ServoFf(k, _) => Some(*k),
                         _ => None,
                     },
                     figures: *f,
@@ -157,7 +182,7 @@ pub fn pareto_verdict(c: &ParetoClass) -> Option<ParetoVerdict> {
     let mut servo: Vec<(f64, f64)> = c
         .points
         .iter()
-        .filter(|p| p.law == "servo-ff")
+        .filter(|p| p.law.starts_with("servo-ff"))
         .map(|p| (p.figures.actual_accel_rms, p.figures.tool_mm))
         .filter(|(x, y)| x.is_finite() && y.is_finite() && *x > 0.0 && *y > 0.0)
         .collect();
@@ -169,7 +194,7 @@ pub fn pareto_verdict(c: &ParetoClass) -> Option<ParetoVerdict> {
         }
     }
     let mut best: Option<ParetoVerdict> = None;
-    for p in c.points.iter().filter(|p| p.law != "servo-ff") {
+    for p in c.points.iter().filter(|p| p.law.starts_with("pursuit")) {
         let (x, y) = (p.figures.actual_accel_rms, p.figures.tool_mm);
         if !(x.is_finite() && y.is_finite() && x > 0.0) {
             continue;

@@ -68,25 +68,33 @@ pub fn pareto_csv(p: &[ParetoClass]) -> String {
 /// actual joint acceleration of the worst joint `[rad/s²]`.
 pub fn table(r: &EvalReport) -> String {
     let mut s = String::from(
-        "| class | pursuit | pursuit, program feedback | servo-ff default K | servo-ff best (K) | baseline | estimator | reference (q) | best pursuit / servo-ff best | rejected / used |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
+        "| class | pursuit | pursuit, program feedback | pursuit, program + drive compensation | servo-ff default K | servo-ff best (K) | servo-ff + drive compensation, best (K) | baseline | estimator | reference (q) | best pursuit / best servo-ff | rejected / used |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n",
     );
     let cell = |f: &RunFigures| format!("{:.2} @ {:.2}", f.tool_mm, f.actual_accel_rms);
     for c in &r.classes {
-        let best = c.pursuit.tool_mm.min(c.pursuit_program.tool_mm);
+        let best = c
+            .pursuit
+            .tool_mm
+            .min(c.pursuit_program.tool_mm)
+            .min(c.pursuit_compensated.tool_mm);
+        let servo = c.servo_ff_best.tool_mm.min(c.servo_ff_dc_best.tool_mm);
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} ({}) | {} | {:.2} | {:.2} ({:.0e}) | {:.2}x | {} / {} |",
+            "| {} | {} | {} | {} | {} | {} ({}) | {} ({}) | {} | {:.2} | {:.2} ({:.0e}) | {:.2}x | {} / {} |",
             c.class,
             cell(&c.pursuit),
             cell(&c.pursuit_program),
+            cell(&c.pursuit_compensated),
             cell(&c.servo_ff),
             cell(&c.servo_ff_best),
             c.servo_ff_best_k,
+            cell(&c.servo_ff_dc_best),
+            c.servo_ff_dc_best_k,
             cell(&c.baseline),
             c.estimator_mm,
             c.reference_mm,
             c.reference_q,
-            best / c.servo_ff_best.tool_mm,
+            best / servo,
             c.pursuit.rejected,
             c.pursuit.used
         );
@@ -133,16 +141,22 @@ type Series = (
 pub fn write_plot(r: &EvalReport, path: &Path) -> Result<(), String> {
     use plotters::prelude::*;
     crate::plot::ensure_font();
-    let series: [Series; 7] = [
+    let series: [Series; 9] = [
         ("pursuit", RGBColor(31, 119, 180), |c| c.pursuit.tool_mm),
         ("pursuit, program", RGBColor(23, 190, 207), |c| {
             c.pursuit_program.tool_mm
+        }),
+        ("pursuit, program + dc", RGBColor(20, 40, 120), |c| {
+            c.pursuit_compensated.tool_mm
         }),
         ("servo-ff default K", RGBColor(255, 127, 14), |c| {
             c.servo_ff.tool_mm
         }),
         ("servo-ff best K", RGBColor(44, 160, 44), |c| {
             c.servo_ff_best.tool_mm
+        }),
+        ("servo-ff + dc best K", RGBColor(140, 86, 75), |c| {
+            c.servo_ff_dc_best.tool_mm
         }),
         ("baseline", RGBColor(214, 39, 40), |c| c.baseline.tool_mm),
         ("estimator", RGBColor(148, 103, 189), |c| c.estimator_mm),
@@ -312,10 +326,16 @@ where
     let blue = RGBColor(31, 119, 180);
     let green = RGBColor(44, 160, 44);
     let cyan = RGBColor(23, 190, 207);
+    let purple = RGBColor(148, 103, 189);
+    let navy = RGBColor(20, 40, 120);
+    let brown = RGBColor(140, 86, 75);
     for (law, col, prefix) in [
         ("pursuit", blue, "λ"),
         ("pursuit-program", cyan, "λ"),
         ("servo-ff", green, "K"),
+        ("pursuit-dc", navy, "λ"),
+        ("pursuit-program-dc", purple, "λ"),
+        ("servo-ff-dc", brown, "K"),
     ] {
         let line: Vec<(f64, f64, Option<f64>)> = c
             .points
@@ -325,6 +345,9 @@ where
             .collect();
         let off = line.iter().filter(|p| !axes.shown(p.0, p.1)).count();
         let line: Vec<_> = line.into_iter().filter(|p| axes.shown(p.0, p.1)).collect();
+        if line.is_empty() && off == 0 {
+            continue;
+        }
         let label = if off > 0 {
             format!("{law} over {prefix} ({off} off scale)")
         } else {
@@ -395,23 +418,38 @@ where
         .draw()
         .map_err(|x| e(&x))?;
     draw_gain_lines(&mut chart, c, &axes)?;
-    let adaptive: Vec<(f64, f64)> = c
-        .points
-        .iter()
-        .filter(|p| p.law == "pursuit" && p.gain.is_none())
-        .map(|p| (p.figures.actual_accel_rms, p.figures.tool_mm))
-        .filter(|&(x, y)| axes.shown(x, y))
-        .collect();
-    let red = RGBColor(214, 39, 40);
-    chart
-        .draw_series(
-            adaptive
-                .iter()
-                .map(|&p| TriangleMarker::new(p, 7, red.filled())),
-        )
-        .map_err(|x| e(&x))?
-        .label("pursuit, adaptive λ (paper)")
-        .legend(move |(x, y)| TriangleMarker::new((x + 9, y), 6, red.filled()));
+    for (law, col, label) in [
+        (
+            "pursuit",
+            RGBColor(214, 39, 40),
+            "pursuit, adaptive λ (paper)",
+        ),
+        (
+            "pursuit-dc",
+            RGBColor(120, 20, 20),
+            "pursuit-dc, adaptive λ (paper)",
+        ),
+    ] {
+        let adaptive: Vec<(f64, f64)> = c
+            .points
+            .iter()
+            .filter(|p| p.law == law && p.gain.is_none())
+            .map(|p| (p.figures.actual_accel_rms, p.figures.tool_mm))
+            .filter(|&(x, y)| axes.shown(x, y))
+            .collect();
+        if adaptive.is_empty() {
+            continue;
+        }
+        chart
+            .draw_series(
+                adaptive
+                    .iter()
+                    .map(|&p| TriangleMarker::new(p, 7, col.filled())),
+            )
+            .map_err(|x| e(&x))?
+            .label(label)
+            .legend(move |(x, y)| TriangleMarker::new((x + 9, y), 6, col.filled()));
+    }
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))

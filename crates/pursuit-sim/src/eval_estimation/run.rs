@@ -32,7 +32,7 @@ fn law_lines(law: &LawSpec) -> String {
                 ""
             }
         ),
-        LawSpec::ServoFf(k) => format!("{servo}\nlaw = \"servo-ff\"\nservo_gain = {k:?}"),
+        LawSpec::ServoFf(k, _) => format!("{servo}\nlaw = \"servo-ff\"\nservo_gain = {k:?}"),
         LawSpec::Baseline => format!("{servo}\nlaw = \"servo-baseline\""),
     }
 }
@@ -47,12 +47,22 @@ fn lambda_line(l: &Lambda) -> String {
     }
 }
 
-fn scenario_text(
-    p0: Vector3<f64>,
-    controller_extra: &str,
-    o: &EvalOptions,
-    outliers: bool,
-) -> String {
+/// `[drive] compensate` of a law's run.
+fn compensates(law: &LawSpec) -> bool {
+    match law {
+        LawSpec::Pursuit(p) => p.compensate,
+        LawSpec::ServoFf(_, c) => *c,
+        LawSpec::Baseline => false,
+    }
+}
+
+fn scenario_text(p0: Vector3<f64>, law: &LawSpec, o: &EvalOptions, outliers: bool) -> String {
+    let controller_extra = law_lines(law);
+    let compensate = match (compensates(law), o.compensation_model) {
+        (false, _) => String::new(),
+        (true, None) => "compensate = true\n".into(),
+        (true, Some((t, zeta))) => format!("compensate = {{ T = {t:?}, zeta = {zeta:?} }}\n"),
+    };
     let (seed, duration) = (o.seed, o.duration);
     let outlier_lines = if outliers {
         format!(
@@ -97,7 +107,7 @@ hold = "acceleration"
 model = "servo2"
 T = 0.018
 zeta = 0.55
-[sim]
+{compensate}[sim]
 duration = {duration}
 step = 0.0004
 trace_every = {PERIOD}
@@ -133,7 +143,7 @@ pub(super) fn run_law(
     target: &TargetLaw,
     outliers: bool,
 ) -> Result<RunFigures, String> {
-    let sc = load(&scenario_text(p0, &law_lines(spec), o, outliers), target)?;
+    let sc = load(&scenario_text(p0, spec, o, outliers), target)?;
     let s = run(&sc, &mut Discard).map_err(|e| e.to_string())?;
     let tool = if s.diverged {
         f64::INFINITY
@@ -200,12 +210,17 @@ fn eval_class(class: MotionClass, o: &EvalOptions) -> Result<ClassResult, String
             .copied()
             .filter(|&k| k != DEFAULT_SERVO_GAIN),
     );
+    // 0 pursuit, 1 baseline, 2 pursuit-program, 3 compensated, then servo-ff over the gains
+    // without and with drive compensation.
     let mut laws = vec![
         LawSpec::Pursuit(o.pursuit),
         LawSpec::Baseline,
         LawSpec::Pursuit(o.pursuit_program),
+        LawSpec::Pursuit(o.pursuit_compensated),
     ];
-    laws.extend(gains.iter().map(|&k| LawSpec::ServoFf(k)));
+    const SERVO: usize = 4;
+    laws.extend(gains.iter().map(|&k| LawSpec::ServoFf(k, false)));
+    laws.extend(gains.iter().map(|&k| LawSpec::ServoFf(k, true)));
     // The default pursuit law again, on the camera with outliers: the last run.
     let mut jobs: Vec<(LawSpec, bool)> = laws.iter().map(|&l| (l, false)).collect();
     jobs.push((LawSpec::Pursuit(o.pursuit), true));
@@ -214,14 +229,14 @@ fn eval_class(class: MotionClass, o: &EvalOptions) -> Result<ClassResult, String
         .map(|(spec, out)| run_law(p0, spec, o, &law, *out))
         .collect::<Result<_, _>>()?;
     let pursuit_outliers = runs.pop().ok_or("no runs")?;
-    let sc = load(&scenario_text(p0, &law_lines(&laws[0]), o, false), &law)?;
+    let sc = load(&scenario_text(p0, &laws[0], o, false), &law)?;
     let default = sc
         .measured
         .as_ref()
         .map(|m| m.tracking.estimator)
         .ok_or("no estimator")?;
     let (estimator, _) = estimator_rms(&sc, default, &law)?;
-    let sc_out = load(&scenario_text(p0, &law_lines(&laws[0]), o, true), &law)?;
+    let sc_out = load(&scenario_text(p0, &laws[0], o, true), &law)?;
     let (estimator_outliers, injected) = estimator_rms(&sc_out, default, &law)?;
     let refs: Vec<f64> = o
         .q_grid
@@ -247,23 +262,31 @@ fn eval_class(class: MotionClass, o: &EvalOptions) -> Result<ClassResult, String
             (0, f64::INFINITY),
             |b, (i, r)| if r < b.1 { (i, r) } else { b },
         );
-    let (bi, _) = runs[3..]
-        .iter()
-        .enumerate()
-        .fold((0, f64::INFINITY), |b, (i, r)| {
-            if r.tool_mm < b.1 {
-                (i, r.tool_mm)
-            } else {
-                b
-            }
-        });
+    let best_of = |runs: &[RunFigures]| {
+        runs.iter()
+            .enumerate()
+            .fold((0, f64::INFINITY), |b, (i, r)| {
+                if r.tool_mm < b.1 {
+                    (i, r.tool_mm)
+                } else {
+                    b
+                }
+            })
+            .0
+    };
+    let ng = gains.len();
+    let bi = best_of(&runs[SERVO..SERVO + ng]);
+    let bdc = best_of(&runs[SERVO + ng..SERVO + 2 * ng]);
     Ok(ClassResult {
         class: class.name().into(),
         pursuit: runs[0],
         pursuit_program: runs[2],
-        servo_ff: runs[3],
-        servo_ff_best: runs[3 + bi],
+        pursuit_compensated: runs[3],
+        servo_ff: runs[SERVO],
+        servo_ff_best: runs[SERVO + bi],
         servo_ff_best_k: gains[bi],
+        servo_ff_dc_best: runs[SERVO + ng + bdc],
+        servo_ff_dc_best_k: gains[bdc],
         baseline: runs[1],
         estimator_mm: estimator * 1e3,
         reference_mm: reference * 1e3,
@@ -300,6 +323,8 @@ pub fn evaluate(classes: &[MotionClass], o: &EvalOptions) -> Result<EvalReport, 
         accel_limits_rad_s2: o.accel_limits.clone(),
         pursuit: o.pursuit,
         pursuit_program: o.pursuit_program,
+        pursuit_compensated: o.pursuit_compensated,
+        compensation_model: o.compensation_model,
         outliers: o.outliers,
         classes,
     })

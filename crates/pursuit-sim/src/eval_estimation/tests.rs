@@ -194,6 +194,7 @@ fn pareto_sweep_is_well_formed_and_deterministic() {
         lambdas: vec![8.0, 16.0],
         program_lambdas: vec![20.0],
         servo_gains: vec![4.0, 8.0],
+        compensated: true,
     };
     let p = pareto(&[MotionClass::Smooth], &o, &g).unwrap();
     assert_eq!(p, pareto(&[MotionClass::Smooth], &o, &g).unwrap());
@@ -208,6 +209,12 @@ fn pareto_sweep_is_well_formed_and_deterministic() {
             ("pursuit-program", Some(20.0)),
             ("servo-ff", Some(4.0)),
             ("servo-ff", Some(8.0)),
+            ("pursuit-dc", Some(8.0)),
+            ("pursuit-dc", Some(16.0)),
+            ("pursuit-dc", None),
+            ("pursuit-program-dc", Some(20.0)),
+            ("servo-ff-dc", Some(4.0)),
+            ("servo-ff-dc", Some(8.0)),
         ]
     );
     for pt in &p[0].points {
@@ -230,7 +237,7 @@ fn pareto_sweep_is_well_formed_and_deterministic() {
     assert!(csv.lines().all(|l| l.split(',').count() == 10), "{csv}");
     assert!(csv.contains("\nsmooth,pursuit,,"), "adaptive λ: empty gain");
     let v = pareto_verdict(&p[0]).unwrap();
-    assert!(v.law != "servo-ff" && (v.ratio - v.tool_mm / v.servo_ff_mm).abs() < 1e-12);
+    assert!(v.law.starts_with("pursuit") && (v.ratio - v.tool_mm / v.servo_ff_mm).abs() < 1e-12);
     assert_eq!(pareto_table(&p).lines().count(), 3);
     let dir = std::env::temp_dir().join(format!("pursuit-pareto-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

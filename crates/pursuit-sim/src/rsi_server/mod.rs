@@ -242,6 +242,13 @@ pub struct RsiServer<'s> {
 /// `(period, delay, velocity)`.
 fn rsi_timing(scenario: &Scenario) -> Result<(f64, usize, Velocity), ServerError> {
     let model = &scenario.model;
+    if scenario.drive_compensation.is_some() {
+        return Err(ServerError::Scenario(
+            "[drive] compensate is not supported by the RSI server (the robot controller \
+             interpolates the corrections itself); remove it"
+                .into(),
+        ));
+    }
     if model.nq() != 6 {
         return Err(ServerError::Scenario(format!(
             "RSI drives six axes; {} has {} joints",

@@ -14,7 +14,7 @@ use toml::Spanned;
 
 use super::lambda::{check_lambda_range, resolve_auto_lambda, Bound, LambdaBounds, LambdaSection};
 use super::limits::LimitsSection;
-use super::measured::{FeedbackKey, LawKey};
+use super::measured::{FeedForwardKey, FeedbackKey, LawKey};
 use super::sim::SimSection;
 use super::{Ctx, Mode, ScenarioError, MAX_STEPS, MAX_XI};
 
@@ -33,6 +33,8 @@ pub(super) struct ControllerSection {
     pub(super) stop_decel: Option<Spanned<f64>>,
     /// `feedback` (measured-target mode, pursuit law).
     pub(super) feedback: Option<Spanned<FeedbackKey>>,
+    /// `feed_forward` (measured-target mode, pursuit law).
+    pub(super) feed_forward: Option<Spanned<FeedForwardKey>>,
     /// `period` `[s]` (0: continuous).
     #[serde(default)]
     pub(super) period: f64,
@@ -86,6 +88,7 @@ impl Default for ControllerSection {
             servo_gain: None,
             stop_decel: None,
             feedback: None,
+            feed_forward: None,
             period: 0.0,
             delay: 0,
             hold: Hold::default(),

@@ -7,7 +7,8 @@ use pursuit_core::control::baseline::BaselineParams;
 use pursuit_core::control::controller::ControllerParams;
 use pursuit_core::control::servo_ff::ServoFfParams;
 use pursuit_core::control::tracking::{
-    PursuitFeedback, TrackingLaw, TrackingParams, DEFAULT_REACQUIRE_BLEND, DEFAULT_STOP_DECEL,
+    FeedForward, PursuitFeedback, TrackingLaw, TrackingParams, DEFAULT_REACQUIRE_BLEND,
+    DEFAULT_STOP_DECEL,
 };
 use pursuit_core::estimator::{
     BeltParams, EstimatorConfig, EstimatorError, EstimatorKind, EstimatorParams,
@@ -49,6 +50,17 @@ pub(super) enum FeedbackKey {
     /// The program state, the estimate ahead by the drives' lag
     /// ([`PursuitFeedback::Program`]).
     Program,
+}
+
+/// `[controller] feed_forward`: how the pursuit law feeds the estimated acceleration forward
+/// ([`FeedForward`]).
+#[derive(Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub(super) enum FeedForwardKey {
+    /// At full weight.
+    Full,
+    /// Weighted by its signal-to-noise ratio (default).
+    Weighted,
 }
 
 /// `[estimator]` as written: [`EstimatorConfig`]'s keys plus `reacquire_blend`.
@@ -215,7 +227,28 @@ fn unused_keys(cx: &Ctx, c: &ControllerSection) -> Result<(), ScenarioError> {
             "[controller] feedback: only used with [measurement] (the estimated target)".into(),
         ));
     }
+    if let Some(f) = &c.feed_forward {
+        return Err(cx.err_at(
+            Some(f.span()),
+            "[controller] feed_forward: only used with [measurement] (the estimated target)".into(),
+        ));
+    }
     Ok(())
+}
+
+/// `[controller] feed_forward` (pursuit law only: the servo laws feed no acceleration forward).
+fn feed_forward(cx: &Ctx, c: &ControllerSection) -> Result<FeedForward, ScenarioError> {
+    let law = c.law.as_ref().map_or(LawKey::Pursuit, |l| *l.get_ref());
+    Ok(match &c.feed_forward {
+        Some(f) if law != LawKey::Pursuit => {
+            return Err(cx.err_at(
+                Some(f.span()),
+                "[controller] feed_forward: only used with law = \"pursuit\"".into(),
+            ));
+        }
+        Some(f) if *f.get_ref() == FeedForwardKey::Full => FeedForward::Full,
+        _ => FeedForward::Weighted,
+    })
 }
 
 /// `[controller] feedback` (pursuit law only).
@@ -488,6 +521,7 @@ fn setup(
     let stop_decel = positive(cx, &c.stop_decel, "stop_decel", DEFAULT_STOP_DECEL)?;
     let tracking_law = tracking_law(cx, c, controller)?;
     let feedback = feedback(cx, c)?;
+    let feed_forward = feed_forward(cx, c)?;
     Ok(Some(MeasuredSetup {
         conveyor,
         measurement: meas,
@@ -497,6 +531,7 @@ fn setup(
             stop_decel: TrackingParams::stop_decel_for(model, stop_decel),
             reacquire_blend: blend,
             feedback,
+            feed_forward,
         },
     }))
 }

@@ -153,6 +153,10 @@ pub struct Scenario {
     pub controller: ControllerParams,
     /// Drive model.
     pub drive: DriveParams,
+    /// `[drive] compensate`: the drive model whose inverse shapes the command to the drives
+    /// ([`ProgramSegment::compensated`](pursuit_core::plant::ProgramSegment::compensated));
+    /// `None`: the program is commanded as it is.
+    pub drive_compensation: Option<DriveParams>,
     /// Mode.
     pub mode: Mode,
     /// Duration `[s]`.
@@ -331,6 +335,14 @@ fn resolve(f: File, cx: &Ctx, name: &str) -> Result<Scenario, ScenarioError> {
     let drive = drive::resolve(cx, &f.drive, n, f.sim.valid_step())?;
     let sim = sim::resolve(cx, &f.sim)?;
     let mode = c.mode();
+    let drive_compensation = drive::compensation(
+        cx,
+        &f.drive,
+        n,
+        f.sim.valid_step(),
+        &drive,
+        matches!(mode, Mode::Discrete { .. }),
+    )?;
     let lambda_bounds = controller::auto_lambda(cx, c, &mut controller, &drive, n, mode)?;
     let measured = measured::resolve(cx, &f, &model, &controller, &target.law)?;
     let rms_from = sim::rms_from(cx, &f.sim)?;
@@ -345,6 +357,7 @@ fn resolve(f: File, cx: &Ctx, name: &str) -> Result<Scenario, ScenarioError> {
         qd0,
         controller,
         drive,
+        drive_compensation,
         mode,
         duration: sim.duration,
         step: sim.step,

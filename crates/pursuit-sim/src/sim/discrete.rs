@@ -120,9 +120,13 @@ impl<'a> Discrete<'a> {
     /// error, if any, ends the run before its start).
     fn measured(&self, state: &ControllerState, outcome: &mut Outcome) -> Option<MeasuredRun<'a>> {
         let mut setup = self.w.scenario.measured.clone()?;
-        // `[controller] feedback = "program"`: the estimate ahead by the drives' lag.
+        // `[controller] feedback = "program"`: the estimate ahead by the drives' lag (none
+        // left when the command compensates the drives).
         if setup.tracking.feedback == (PursuitFeedback::Program { lead: None }) {
-            let lead = self.w.scenario.drive.velocity_lag(self.w.n);
+            let lead = match self.w.scenario.drive_compensation {
+                Some(_) => 0.0,
+                None => self.w.scenario.drive.velocity_lag(self.w.n),
+            };
             setup.tracking.feedback = PursuitFeedback::Program { lead: Some(lead) };
         }
         match MeasuredRun::new(&setup, *self.ctrl, state) {
@@ -186,9 +190,10 @@ impl<'a> Discrete<'a> {
         }
     }
 
-    /// The program the plant follows over the tick (`before`: the program at its start).
+    /// The command the plant follows over the tick (`before`: the program at its start): the
+    /// program, shaped by the inverse drive model with `[drive] compensate`.
     fn segment(&self, before: &ProgramState, out: &TickOutput) -> ProgramSegment {
-        match self.timing.hold {
+        let program = match self.timing.hold {
             Hold::Acceleration => ProgramSegment::Acceleration {
                 q: before.q,
                 qd: before.qd,
@@ -198,6 +203,10 @@ impl<'a> Discrete<'a> {
                 q: out.q_program,
                 qd: out.qd_program,
             },
+        };
+        match &self.w.scenario.drive_compensation {
+            Some(model) => program.compensated(model, &out.qdd, self.w.n),
+            None => program,
         }
     }
 }
