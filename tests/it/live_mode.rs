@@ -135,6 +135,67 @@ fn live_matches_the_offline_simulation_of_the_same_data() {
     assert!(worst < 1e-5, "{worst}");
 }
 
+/// `[drive] compensate` in `pursuit live`: the command sent is the program through the inverse
+/// servo model (`q + 2ζT·q̇ + T²·q̈`), and the simulated robot follows the program exactly,
+/// where without compensation it trails it.
+#[test]
+fn live_sends_the_compensated_command_and_the_robot_follows_the_program() {
+    use pursuit_sim::live::{LiveConfig, LiveCore};
+    use pursuit_sim::measurement::{MeasurementParams, MeasurementStream};
+    use pursuit_sim::scenario::TargetSource;
+
+    let mut gaps = Vec::new();
+    for dc in ["", "compensate = true\n"] {
+        let text =
+            paper_measured("", CAMERA, 3.0).replace("zeta = 0.55\n", &format!("zeta = 0.55\n{dc}"));
+        let sc = load(&text);
+        let TargetSource::Law(law) = &sc.target;
+        let mut stream = MeasurementStream::new(MeasurementParams {
+            rate: 30.0,
+            latency: 0.05,
+            noise_pos: 0.001,
+            seed: 1,
+            ..MeasurementParams::default()
+        })
+        .unwrap();
+        let mut cfg = LiveConfig::from_scenario(&sc);
+        cfg.robot_sim = true;
+        cfg.duration = Some(3.0);
+        assert_eq!(cfg.compensation.is_some(), !dc.is_empty());
+        let mut core = LiveCore::new(&cfg).unwrap();
+        let (mut gap, mut prev) = (0.0f64, None::<[f64; pursuit_core::MAX_DOF]>);
+        for _ in 0..500 {
+            let t = core.next_t();
+            while let Some(m) = stream.poll(t, &|t| law.sample(t)) {
+                core.measurement(&m);
+            }
+            let tick = core.tick();
+            let (q, qd, qdd) = (tick.out.q_program, tick.out.qd_program, tick.out.qdd);
+            for i in 0..3 {
+                let expected = if dc.is_empty() {
+                    q[i]
+                } else {
+                    q[i] + 2.0 * 0.55 * 0.018 * qd[i] + 0.018 * 0.018 * qdd[i]
+                };
+                assert!((tick.command.0[i] - expected).abs() < 1e-12, "{dc}");
+            }
+            if let (Some(p), true) = (prev, tick.t > 1.0) {
+                for (m, p) in tick.measured_q.iter().zip(&p).take(3) {
+                    gap = gap.max((m - p).abs());
+                }
+            }
+            prev = Some(q);
+        }
+        gaps.push(gap);
+    }
+    eprintln!(
+        "actual − program, max after 1 s [rad]: {:.2e} uncompensated, {:.2e} compensated",
+        gaps[0], gaps[1]
+    );
+    assert!(gaps[0] > 1e-4, "{gaps:?}");
+    assert!(gaps[1] < 1e-9, "{gaps:?}");
+}
+
 /// The binaries: `pursuit live` against `pursuit live-send`, stopped by Ctrl-C (SIGINT).
 #[cfg(unix)]
 #[test]

@@ -202,6 +202,19 @@ fn server_loop_equals_the_offline_simulation() {
     );
 }
 
+/// `[drive] compensate` is refused by the RSI server (the robot controller interpolates the
+/// corrections itself), with a message that names the key.
+#[test]
+fn rsi_server_refuses_drive_compensation() {
+    let s = scenario_with(|t| t.replace("zeta = 0.55\n", "zeta = 0.55\ncompensate = true\n"));
+    assert!(s.drive_compensation.is_some());
+    let e = RsiServer::new(&s, &ServerOptions::default())
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(e.contains("[drive] compensate"), "{e}");
+}
+
 /// A measured-target scenario (camera stream, Kalman estimator) served over RSI in-process
 /// against its offline simulation: the same measurements, the same estimate, the same |e|.
 #[test]
