@@ -271,6 +271,53 @@ fn sigma_min(model: &Model, d: &mut Data, q: &[f64], rows: usize) -> f64 {
         .sqrt()
 }
 
+/// The least distance from the tool to `target` over the configurations that Levenberg–Marquardt
+/// reaches from `q0` inside the joint limits (`range`): the boundary point nearest the target
+/// that a local pursuit can reach. 2 000 damped steps `Δq = (J_pᵀJ_p + μI)⁻¹J_pᵀe`, clamped to
+/// the limits, μ adapted (halved after a step that helps, ×4 after one that does not).
+fn nearest_reachable_distance(
+    model: &Model,
+    d: &mut Data,
+    q0: &[f64],
+    target: Vector3<f64>,
+    range: impl Fn(usize) -> [f64; 2],
+) -> f64 {
+    let n = q0.len();
+    let dist = |d: &mut Data, q: &[f64]| {
+        forward_kinematics(model, d, q).unwrap();
+        (target - d.tool_position()).norm()
+    };
+    let mut q = q0.to_vec();
+    let mut best = dist(d, &q);
+    let mut mu = 1e-3;
+    for _ in 0..2000 {
+        kinematics(model, d, &q, &vec![0.0; n]).unwrap();
+        let jp = d.jacobian().rows(0, 3).into_owned();
+        let e = target - d.tool_position();
+        let a = jp.transpose() * &jp + nalgebra::DMatrix::identity(n, n) * mu;
+        let Some(step) = a.cholesky().map(|c| c.solve(&(jp.transpose() * e))) else {
+            break;
+        };
+        let trial: Vec<f64> = (0..n)
+            .map(|i| {
+                let [lo, hi] = range(i);
+                (q[i] + step[i]).clamp(lo, hi)
+            })
+            .collect();
+        let dt = dist(d, &trial);
+        if dt < best {
+            (q, best) = (trial, dt);
+            mu = (mu * 0.5).max(1e-12);
+        } else {
+            mu *= 4.0;
+            if mu > 1e6 {
+                break;
+            }
+        }
+    }
+    best
+}
+
 /// What one campaign run pursued.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Kind {
@@ -480,21 +527,26 @@ fn campaign_run(seed: u64, f: &mut Figures) {
     }
     if singular && s.max_joint_speed < 1e-3 {
         // Staying at rest is right when the start is already where the arm must end: the
-        // target leaves along the stretched arm, so the start is a critical point of the
-        // distance to the target (`J_pᵀ·e = 0`, the orientation held). Those are counted apart;
-        // any other singular start that never moves is a failure.
+        // target leaves along the stretched arm, so the start is the boundary point nearest the
+        // target, or within the convergence tolerance (5 mm) of the nearest one a local search
+        // reaches from it (the orientation held). Those are counted apart; any other singular
+        // start that never moves is a failure.
         let target = tail.last_target.map_or(p0, |(_, p)| p);
         kinematics(&model, &mut d, &q0, &vec![0.0; n]).unwrap();
         let jp = d.jacobian().rows(0, 3).into_owned();
         let e = target - p0;
         let gradient = (jp.transpose() * e).norm();
-        if kind != Kind::Reachable && gradient <= 1e-6 * jp.norm() * e.norm() {
+        let nearest = nearest_reachable_distance(&model, &mut d, &q0, target, range);
+        if kind != Kind::Reachable && s.final_error_m - nearest <= 5e-3 {
             f.singular_at_boundary += 1;
         } else {
             f.singular_never_moved += 1;
             fail(
                 f,
-                format!("singular start never moved (|J_pᵀe| = {gradient:.3e})"),
+                format!(
+                    "singular start never moved (|J_pᵀe| = {gradient:.3e}, final distance {:.4} m, nearest reachable {nearest:.4} m)",
+                    s.final_error_m
+                ),
             );
         }
     }
