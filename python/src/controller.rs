@@ -26,6 +26,8 @@ pub(crate) struct Controller {
     period: f64,
     state: ControllerState,
     tracker: Option<TrackingState>,
+    /// The scenario's `[drive] compensate`: the drive model whose inverse shapes `"command"`.
+    compensation: Option<pursuit_core::control::drive::DriveParams>,
 }
 
 impl Controller {
@@ -35,6 +37,19 @@ impl Controller {
         d.set_item("qdd", out.qdd[..n].to_vec().into_pyarray(py))?;
         d.set_item("qd", out.qd_program[..n].to_vec().into_pyarray(py))?;
         d.set_item("q", out.q_program[..n].to_vec().into_pyarray(py))?;
+        // The position to command: the program, or with the scenario's `[drive] compensate`
+        // the program through the inverse drive model (`q + 2ζT·q̇ + T²·q̈`).
+        let end = pursuit_core::plant::ProgramSegment::Position {
+            q: out.q_program,
+            qd: out.qd_program,
+        };
+        let command = match &self.compensation {
+            Some(model) => end.compensated(model, &out.qdd, n),
+            None => end,
+        }
+        .end(self.period, n)
+        .0;
+        d.set_item("command", command[..n].to_vec().into_pyarray(py))?;
         d.set_item("lambda", out.lambda)?;
         let (status, detail) = status_name(&out.status);
         d.set_item("status", status)?;
@@ -64,7 +79,7 @@ impl Controller {
         period: f64,
         q0: Option<PyArrayLike1<'_, f64, AllowTypeChange>>,
     ) -> PyResult<Controller> {
-        let (model, params, tracking, period, start) = match scenario {
+        let (model, params, tracking, period, start, compensation) = match scenario {
             Some(text) => {
                 let sc = scenario_of(text)?;
                 let model = match &robot {
@@ -88,7 +103,14 @@ impl Controller {
                     Some(m) => m.tracking,
                     None => pursuit_sim::live::LiveConfig::for_model(model.clone()).tracking,
                 };
-                (model, sc.controller, tracking, period, sc.q0.clone())
+                (
+                    model,
+                    sc.controller,
+                    tracking,
+                    period,
+                    sc.q0.clone(),
+                    sc.drive_compensation,
+                )
             }
             None => {
                 let Some(r) = robot else {
@@ -145,7 +167,7 @@ impl Controller {
                 };
                 let tracking = pursuit_sim::live::LiveConfig::for_model(model.clone()).tracking;
                 let start = model.neutral_configuration();
-                (model, params, tracking, period, start)
+                (model, params, tracking, period, start, None)
             }
         };
         if !(period.is_finite() && period > 0.0) {
@@ -165,6 +187,7 @@ impl Controller {
             period,
             state,
             tracker: None,
+            compensation,
         })
     }
 

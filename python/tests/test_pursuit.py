@@ -193,3 +193,25 @@ def test_identify_recovers_a_step_response():
     assert r["drive"] == {"model": "servo2", "T": j["T"], "zeta": j["zeta"]}
     with pytest.raises(pursuit.Error, match="no excitation"):
         pursuit.identify(t, np.zeros_like(t), np.zeros_like(t))
+
+
+def test_controller_command_is_the_compensated_program(root):
+    """`[drive] compensate` in the scenario: out["command"] is the program through the inverse
+    servo model, q + 2ζT·q̇ + T²·q̈ (T = 0.018 s, ζ = 0.55); without it, the program itself."""
+    plain = pursuit.Controller(scenario=str(root / "examples/scenarios/measured.toml"))
+    dc = pursuit.Controller(scenario=str(root / "examples/scenarios/measured_compensated.toml"))
+    for c, compensated in ((plain, False), (dc, True)):
+        q = np.array(c.step_estimated(0.0, np.zeros(c.dof), np.zeros(c.dof))["q"])
+        moved = False
+        for k in range(200):
+            t = k * c.period
+            if k % 8 == 0:
+                c.measure(t, np.array([0.25 * math.sin(0.5 * t) + 1.25, -0.3 * t + 1.5, 0.3]))
+            out = c.step_estimated(t, q, np.zeros(c.dof))
+            want = out["q"]
+            if compensated:
+                want = out["q"] + 2 * 0.55 * 0.018 * out["qd"] + 0.018**2 * out["qdd"]
+            np.testing.assert_allclose(out["command"], want, rtol=0, atol=1e-12)
+            moved |= bool(np.any(out["qdd"] != 0.0))
+            q = np.array(out["q"])
+        assert moved
