@@ -466,7 +466,7 @@ fn measured_scenario_errors_name_file_line_and_key() {
         ("fblaw.toml", "[measurement]\n[controller]\nperiod = 0.004\nlaw = \"servo-ff\"\nfeedback = \"program\"\n", "fblaw.toml:9: [controller] feedback: only used with law = \"pursuit\""),
         ("fbknown.toml", "[controller]\nperiod = 0.004\nfeedback = \"program\"\n", "fbknown.toml:7: [controller] feedback: only used with [measurement]"),
         ("fbval.toml", "[measurement]\n[controller]\nperiod = 0.004\nfeedback = \"actual\"\n", "fbval.toml:8: [controller] feedback: unknown variant `actual`"),
-        ("fflaw.toml", "[measurement]\n[controller]\nperiod = 0.004\nlaw = \"servo-ff\"\nfeed_forward = \"full\"\n", "fflaw.toml:9: [controller] feed_forward: only used with law = \"pursuit\""),
+        ("fflaw.toml", "[measurement]\n[controller]\nperiod = 0.004\nlaw = \"servo-baseline\"\nfeed_forward = \"full\"\n", "fflaw.toml:9: [controller] feed_forward: only used with law = \"pursuit\" or \"servo-ff\""),
         ("ffknown.toml", "[controller]\nperiod = 0.004\nfeed_forward = \"full\"\n", "ffknown.toml:7: [controller] feed_forward: only used with [measurement]"),
         ("ffval.toml", "[measurement]\n[controller]\nperiod = 0.004\nfeed_forward = \"half\"\n", "ffval.toml:8: [controller] feed_forward: unknown variant `half`"),
         ("dccont.toml", "[drive]\nmodel = \"servo2\"\nT = 0.018\nzeta = 0.55\ncompensate = true\n", "dccont.toml:9: [drive] compensate: needs a discrete controller"),

@@ -87,31 +87,33 @@ pub struct TrackingParams {
     pub reacquire_blend: f64,
     /// What the pursuit law closes its loop on (the servo laws: always the measured state).
     pub feedback: PursuitFeedback,
-    /// How the pursuit law feeds the estimated acceleration forward.
+    /// How the pursuit law and servo-ff feed the estimated rates forward.
     pub feed_forward: FeedForward,
 }
 
-/// How the pursuit law feeds the estimate's acceleration forward (`[controller] feed_forward`).
+/// How the laws feed the estimate's rates forward (`[controller] feed_forward`).
 ///
-/// The law's `r̈_d` is the estimate's acceleration, the noisiest thing the estimator gives (its
-/// standard deviation on a 25 Hz / 1 mm camera is 0.1–1 m/s², as large as the accelerations
-/// of a hand-held part). [`FeedForward::Weighted`] scales each axis by its signal-to-noise
-/// weight `â²/(â² + σ_a²)` (a Wiener shrinkage: 1 where the estimated acceleration stands well
-/// above its uncertainty, → 0 where it is noise), with `σ_a²` the estimator's acceleration
-/// variance predicted to the tick ([`Estimate::acceleration_var`], the mixture's with
-/// interacting models); the angular acceleration alike. Estimators without a covariance
-/// (α-β-γ, belt) are fed forward at full weight.
+/// The pursuit law's `ṙ_d` and `r̈_d` (servo-ff's `v̂`) are the estimate's velocity and
+/// acceleration, the noisiest things the estimator gives (with a 25 Hz / 1 mm camera the
+/// acceleration's standard deviation is 0.1–1 m/s², as large as a hand-held part's
+/// accelerations; the velocity's a few cm/s, as large as its drift). [`FeedForward::Weighted`]
+/// scales each axis of each by its signal-to-noise weight `x̂²/(x̂² + σ²)` (a Wiener
+/// shrinkage: 1 where the estimate stands well above its uncertainty, → 0 where it is noise),
+/// with `σ²` the estimator's variance predicted to the tick ([`Estimate::velocity_var`],
+/// [`Estimate::acceleration_var`]: the mixture's with interacting models); the angular rates
+/// alike. The position is not weighted. Estimators without a covariance (α-β-γ, belt) are fed
+/// forward at full weight.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum FeedForward {
-    /// The estimate's acceleration as it is.
+    /// The estimate's rates as they are.
     Full,
-    /// Per axis, weighted by `â²/(â² + σ_a²)` (default).
+    /// Per axis, velocity and acceleration each weighted by `x̂²/(x̂² + σ²)` (default).
     #[default]
     Weighted,
 }
 
 impl FeedForward {
-    /// The law's target from the estimate `est` (its acceleration weighted as configured).
+    /// The law's target from the estimate `est` (its rates weighted as configured).
     pub fn target(&self, est: &Estimate, mut target: TargetState) -> TargetState {
         if *self == FeedForward::Weighted {
             let weigh = |a: &mut Vector3<f64>, var: Option<f64>| {
@@ -124,7 +126,9 @@ impl FeedForward {
                     *x = if w.is_finite() { *x * w } else { 0.0 };
                 }
             };
+            weigh(&mut target.velocity, est.velocity_var);
             weigh(&mut target.acceleration, est.acceleration_var);
+            weigh(&mut target.angular_velocity, est.angular_velocity_var);
             weigh(
                 &mut target.angular_acceleration,
                 est.angular_acceleration_var,
@@ -464,8 +468,9 @@ impl<'m> Tracker<'m> {
         st.ramp = StopRamp::plan(&cs.program.qd, &self.params.stop_decel, n);
     }
 
-    /// The target the law is given at `t` (estimate, blended after a re-acquisition): `est` is
-    /// the estimate at `t_eval` (`t` plus the feedback's lead), and so is the blend's origin.
+    /// The target the law is given at `t` (estimate, its rates weighted by their uncertainty
+    /// ([`FeedForward`]), blended after a re-acquisition): `est` is the estimate at `t_eval`
+    /// (`t` plus the feedback's lead), and so is the blend's origin.
     fn law_target(
         &self,
         st: &mut TrackingState,
@@ -473,19 +478,24 @@ impl<'m> Tracker<'m> {
         t: f64,
         t_eval: f64,
     ) -> TargetState {
+        let ff = self.params.feed_forward;
+        let to = ff.target(est, est.target);
         let Some(b) = st.blend.as_mut() else {
-            return est.target;
+            return to;
         };
         let t0 = *b.start.get_or_insert(t);
         let tb = self.params.reacquire_blend;
         let u = (t - t0) / tb;
         if u >= 1.0 || u.is_nan() {
             st.blend = None;
-            return est.target;
+            return to;
         }
         let (s, sd, sdd) = smoothstep(u);
-        let from = b.from.estimate(t_eval).target;
-        blend_targets(&from, &est.target, s, sd / tb, sdd / (tb * tb))
+        // Each side weighted by its own uncertainty, then blended: the old estimate's rates,
+        // uncertain after its extrapolation, hand over smoothly to the new one's.
+        let from_est = b.from.estimate(t_eval);
+        let from = ff.target(&from_est, from_est.target);
+        blend_targets(&from, &to, s, sd / tb, sdd / (tb * tb))
     }
 
     /// One tick at time `t` with the measured joint state `(q, q̇)`; integrates the program in
@@ -526,11 +536,9 @@ impl<'m> Tracker<'m> {
                 Some(b) => b.estimate(t + lead),
                 None => st.estimator.estimate(t + lead),
             };
-            let target = self.law_target(st, &ahead, t, t + lead);
-            self.params.feed_forward.target(&ahead, target)
+            self.law_target(st, &ahead, t, t + lead)
         } else {
-            let target = self.law_target(st, &est, t, t);
-            self.params.feed_forward.target(&est, target)
+            self.law_target(st, &est, t, t)
         };
         let out = match st.phase {
             Phase::Tracking => match self.params.law {
@@ -733,19 +741,24 @@ mod tests {
         }
     }
 
-    /// The weight `â²/(â² + σ²)` per axis: ≈ 1 well above the noise, ½ at one σ, → 0 below;
-    /// no covariance or `Full`: unchanged; never non-finite.
+    /// The weight `x̂²/(x̂² + σ²)` per axis, velocity and acceleration, linear and angular: ≈ 1
+    /// well above the noise, ½ at one σ, → 0 below; no covariance or `Full`: unchanged; never
+    /// non-finite.
     #[test]
-    fn weighted_feed_forward_shrinks_the_acceleration_by_its_snr() {
+    fn weighted_feed_forward_shrinks_the_rates_by_their_snr() {
         let mut t = TargetState::at_rest(Vector3::zeros());
         t.acceleration = Vector3::new(10.0, 1.0, 0.01);
         t.angular_acceleration = Vector3::new(0.0, 2.0, -2.0);
+        t.velocity = Vector3::new(0.3, -0.01, 0.0);
+        t.angular_velocity = Vector3::new(0.1, 0.0, 0.0);
         let mut est = Estimate {
             target: t,
             status: TrackStatus::Tracking,
             age: 0.0,
             has_orientation: true,
+            velocity_var: Some(1e-4),
             acceleration_var: Some(1.0),
+            angular_velocity_var: Some(0.01),
             angular_acceleration_var: Some(4.0),
         };
         let w = FeedForward::Weighted.target(&est, t);
@@ -755,9 +768,15 @@ mod tests {
         assert_eq!(w.angular_acceleration[0], 0.0);
         assert!((w.angular_acceleration[1] - 1.0).abs() < 1e-12);
         assert!((w.angular_acceleration[2] + 1.0).abs() < 1e-12);
-        assert_eq!((w.position, w.velocity), (t.position, t.velocity));
+        assert!((w.velocity[0] - 0.3 * 0.09 / (0.09 + 1e-4)).abs() < 1e-15);
+        assert!((w.velocity[1] + 0.01 * 0.5).abs() < 1e-15);
+        assert_eq!(w.velocity[2], 0.0);
+        assert!((w.angular_velocity[0] - 0.05).abs() < 1e-15);
+        assert_eq!((w.position, w.orientation), (t.position, t.orientation));
         assert_eq!(FeedForward::Full.target(&est, t), t);
+        est.velocity_var = None;
         est.acceleration_var = None;
+        est.angular_velocity_var = Some(0.0);
         est.angular_acceleration_var = Some(0.0);
         assert_eq!(FeedForward::Weighted.target(&est, t), t);
         est.acceleration_var = Some(f64::INFINITY);

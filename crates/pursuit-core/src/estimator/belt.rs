@@ -180,7 +180,9 @@ impl BeltTracker {
             status,
             age,
             has_orientation: trig.orientation.is_some(),
+            velocity_var: None,
             acceleration_var: None,
+            angular_velocity_var: None,
             angular_acceleration_var: None,
         }
     }

@@ -295,6 +295,10 @@ pub struct Estimator {
     /// agrees with it and not with them (they were two outliers in a row).
     pub(super) rollback: Option<Checkpoint>,
     pub(super) counters: Counters,
+    /// The stream's sampling interval `[s]`: a running mean (weight 0.2) of the pose-time
+    /// intervals between accepted measurements (intervals longer than `timeout` — dropouts —
+    /// left out); `None` until two have been accepted.
+    pub(super) interval: Option<f64>,
 }
 
 impl Estimator {
@@ -310,6 +314,7 @@ impl Estimator {
             held: None,
             rollback: None,
             counters: Counters::default(),
+            interval: None,
         })
     }
 
@@ -843,6 +848,19 @@ impl Estimator {
     /// Book-keeping after a fused measurement: an orientation measured for the first time (or
     /// after its own loss) initialises it; the filter time moves to `m`.
     fn fused(&mut self, m: &Measurement) {
+        let interval = m.t_measured - self.t;
+        if self.pos.is_some()
+            && self.counters.accepted > 0
+            && interval > 0.0
+            && interval <= self.params.timeout
+        {
+            if interval.is_finite() {
+                self.interval = Some(match self.interval {
+                    Some(a) => 0.8 * a + 0.2 * interval,
+                    None => interval,
+                });
+            }
+        }
         let lost_after = self.params.timeout + self.params.hold;
         if let Some(rm) = m.orientation {
             let fresh = match self.rot {
@@ -902,37 +920,63 @@ impl Estimator {
             target.angular_velocity = w;
             target.angular_acceleration = wd;
         }
-        let (mut acceleration_var, mut angular_acceleration_var) = (None, None);
+        // The covariance predicted to the evaluation time (white jerk: `F·P·Fᵀ + Q(q, dt)`,
+        // with the mixture's density with interacting models, the adapted one with a single
+        // model), over at most one sampling interval (`rate_horizon`): the variances of the
+        // rates the law feeds forward.
+        let (mut pos_var, mut rot_var) = (None, None);
         if let FilterParams::Kalman(k) = &self.params.filter {
-            // Var(a) grows by q·dt over a prediction of dt (white jerk): the mixture's
-            // density with interacting models, the adapted one with a single model.
             let q = if k.n_models > 1 {
                 let n = k.n_models.min(MAX_MODELS);
                 (0..n).map(|j| pos.mu[j] * k.models[j]).sum::<f64>()
             } else {
                 k.q * pos.adapt
             };
-            let dt = (t_eval - self.t).max(0.0);
-            acceleration_var = Some(pos.cov[(2, 2)].max(0.0) + q * dt);
-            angular_acceleration_var = self
-                .rot
-                .map(|rf| rf.cov[(2, 2)].max(0.0) + k.q_rot * rf.adapt * (t_eval - rf.t).max(0.0));
+            let predicted = |cov: &Matrix3<f64>, q: f64, dt: f64| {
+                let dt = dt.max(0.0);
+                let f = transition(dt);
+                let p = f * cov * f.transpose() + process_noise(q, dt);
+                (p[(1, 1)].max(0.0), p[(2, 2)].max(0.0))
+            };
+            pos_var = Some(predicted(&pos.cov, q, self.rate_horizon(t_eval - self.t)));
+            rot_var = self.rot.map(|rf| {
+                predicted(
+                    &rf.cov,
+                    k.q_rot * rf.adapt,
+                    self.rate_horizon(t_eval - rf.t),
+                )
+            });
         }
         if status == TrackStatus::Lost {
             target.velocity = Vector3::zeros();
             target.acceleration = Vector3::zeros();
             target.angular_velocity = Vector3::zeros();
             target.angular_acceleration = Vector3::zeros();
-            acceleration_var = None;
-            angular_acceleration_var = None;
+            pos_var = None;
+            rot_var = None;
         }
         Estimate {
             target,
             status,
             age,
             has_orientation: self.rot.is_some(),
-            acceleration_var,
-            angular_acceleration_var,
+            velocity_var: pos_var.map(|v| v.0),
+            acceleration_var: pos_var.map(|v| v.1),
+            angular_velocity_var: rot_var.map(|v| v.0),
+            angular_acceleration_var: rot_var.map(|v| v.1),
+        }
+    }
+
+    /// The prediction horizon of the fed-forward rates' variances for an estimate `age` old:
+    /// the age itself up to one sampling interval of the stream (`interval`), no further —
+    /// the uncertainty the next measurement is expected to correct. A dropout extrapolates the
+    /// rates at the weight they had (the model's prediction is the best bridge) instead of
+    /// fading them out, and the weight does not depend on arrival times (a live receiver
+    /// stamps them to its cycle).
+    fn rate_horizon(&self, age: f64) -> f64 {
+        match self.interval {
+            Some(i) => age.min(i),
+            None => age,
         }
     }
 

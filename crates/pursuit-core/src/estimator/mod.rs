@@ -163,12 +163,17 @@ pub struct Estimate {
     /// True if an orientation has been measured (otherwise the orientation is the identity
     /// and the angular rates are zero).
     pub has_orientation: bool,
-    /// Variance of each axis's estimated acceleration at `t_now` `[m²/s⁴]` (the Kalman
-    /// covariance predicted to `t_now`; with interacting models, the mixture's, spread
-    /// included); `None` where the estimator keeps no covariance (α-β-γ, belt) or when lost.
+    /// Variance of each axis's estimated velocity at `t_now` `[m²/s²]` (the Kalman covariance
+    /// predicted to `t_now`; with interacting models, the mixture's, spread included); `None`
+    /// where the estimator keeps no covariance (α-β-γ, belt) or when lost.
+    pub velocity_var: Option<f64>,
+    /// Variance of each axis's estimated acceleration at `t_now` `[m²/s⁴]`, as `velocity_var`.
     pub acceleration_var: Option<f64>,
+    /// Variance of each axis's estimated angular velocity at `t_now` `[rad²/s²]`, as
+    /// `velocity_var`.
+    pub angular_velocity_var: Option<f64>,
     /// Variance of each axis's estimated angular acceleration at `t_now` `[rad²/s⁴]`, as
-    /// `acceleration_var`.
+    /// `velocity_var`.
     pub angular_acceleration_var: Option<f64>,
 }
 
@@ -180,7 +185,9 @@ impl Estimate {
             status: TrackStatus::NotInitialised,
             age: 0.0,
             has_orientation: false,
+            velocity_var: None,
             acceleration_var: None,
+            angular_velocity_var: None,
             angular_acceleration_var: None,
         }
     }

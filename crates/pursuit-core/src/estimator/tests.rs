@@ -159,9 +159,9 @@ fn single_model() -> EstimatorParams {
     p
 }
 
-/// The acceleration variance the estimate carries: the filter's, growing by `q·dt` while it
-/// is predicted (single model: `q`·adapt; IMM: the mixture's density), for the orientation too;
-/// none for α-β-γ, before initialisation or once lost.
+/// The velocity and acceleration variances the estimate carries: the filter's covariance,
+/// growing while it is predicted (single model: `q`·adapt; IMM: the mixture's density), for
+/// the orientation too; none for α-β-γ, before initialisation or once lost.
 #[test]
 fn estimate_carries_the_acceleration_variance() {
     for params in [EstimatorParams::default(), single_model()] {
@@ -175,25 +175,40 @@ fn estimate_carries_the_acceleration_variance() {
             est.update(&m);
         }
         let t0 = 59.0 / 30.0;
-        let (v0, w0) = (
-            est.estimate(t0).acceleration_var.unwrap(),
-            est.estimate(t0).angular_acceleration_var.unwrap(),
+        let e0 = est.estimate(t0);
+        let (v0, a0, w0, wd0) = (
+            e0.velocity_var.unwrap(),
+            e0.acceleration_var.unwrap(),
+            e0.angular_velocity_var.unwrap(),
+            e0.angular_acceleration_var.unwrap(),
         );
-        let v1 = est.estimate(t0 + 0.1).acceleration_var.unwrap();
-        assert!(v0 > 0.0 && v0 < 9.0, "{v0}: below the initial 3² m²/s⁴");
-        assert!(w0 > 0.0 && w0 < 25.0, "{w0}");
-        assert!(v1 > v0, "{v1} vs {v0}");
+        let e1 = est.estimate(t0 + 0.1);
+        assert!(v0 > 0.0 && v0 < 1.0, "{v0}: below the initial 1² m²/s²");
+        assert!(a0 > 0.0 && a0 < 9.0, "{a0}: below the initial 3² m²/s⁴");
+        assert!(
+            w0 > 0.0 && w0 < 4.0 && wd0 > 0.0 && wd0 < 25.0,
+            "{w0} {wd0}"
+        );
+        assert!(e1.velocity_var.unwrap() > v0 && e1.acceleration_var.unwrap() > a0);
+        // Predicted over at most one sampling interval (1/30 s): frozen beyond it.
+        let e2 = est.estimate(t0 + 0.2);
+        assert_eq!(e2.velocity_var, e1.velocity_var);
+        assert_eq!(e2.acceleration_var, e1.acceleration_var);
+        let e_half = est.estimate(t0 + 0.5 / 30.0);
+        assert!(e_half.velocity_var.unwrap() < e1.velocity_var.unwrap());
         // Lost: no rates, no variance.
         let lost = est.estimate(t0 + 100.0);
         assert_eq!(lost.status, TrackStatus::Lost);
+        assert_eq!((lost.velocity_var, lost.acceleration_var), (None, None));
         assert_eq!(
-            (lost.acceleration_var, lost.angular_acceleration_var),
+            (lost.angular_velocity_var, lost.angular_acceleration_var),
             (None, None)
         );
     }
     let mut abg = Estimator::new(EstimatorParams::abg_default()).unwrap();
     abg.update(&Measurement::position_at(0.0, Vector3::zeros()));
     assert_eq!(abg.estimate(0.0).acceleration_var, None);
+    assert_eq!(abg.estimate(0.0).velocity_var, None);
 }
 
 #[test]

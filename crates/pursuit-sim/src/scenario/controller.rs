@@ -33,7 +33,7 @@ pub(super) struct ControllerSection {
     pub(super) stop_decel: Option<Spanned<f64>>,
     /// `feedback` (measured-target mode, pursuit law).
     pub(super) feedback: Option<Spanned<FeedbackKey>>,
-    /// `feed_forward` (measured-target mode, pursuit law).
+    /// `feed_forward` (measured-target mode, pursuit law and servo-ff).
     pub(super) feed_forward: Option<Spanned<FeedForwardKey>>,
     /// `period` `[s]` (0: continuous).
     #[serde(default)]

@@ -52,8 +52,8 @@ pub(super) enum FeedbackKey {
     Program,
 }
 
-/// `[controller] feed_forward`: how the pursuit law feeds the estimated acceleration forward
-/// ([`FeedForward`]).
+/// `[controller] feed_forward`: how the pursuit law and servo-ff feed the estimated rates
+/// forward ([`FeedForward`]).
 #[derive(Deserialize, Debug, Clone, Copy, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub(super) enum FeedForwardKey {
@@ -236,14 +236,17 @@ fn unused_keys(cx: &Ctx, c: &ControllerSection) -> Result<(), ScenarioError> {
     Ok(())
 }
 
-/// `[controller] feed_forward` (pursuit law only: the servo laws feed no acceleration forward).
+/// `[controller] feed_forward` (the pursuit law and servo-ff: the baseline feeds nothing
+/// forward).
 fn feed_forward(cx: &Ctx, c: &ControllerSection) -> Result<FeedForward, ScenarioError> {
     let law = c.law.as_ref().map_or(LawKey::Pursuit, |l| *l.get_ref());
     Ok(match &c.feed_forward {
-        Some(f) if law != LawKey::Pursuit => {
+        Some(f) if law == LawKey::ServoBaseline => {
             return Err(cx.err_at(
                 Some(f.span()),
-                "[controller] feed_forward: only used with law = \"pursuit\"".into(),
+                "[controller] feed_forward: only used with law = \"pursuit\" or \"servo-ff\" \
+                 (the baseline feeds nothing forward)"
+                    .into(),
             ));
         }
         Some(f) if *f.get_ref() == FeedForwardKey::Full => FeedForward::Full,
