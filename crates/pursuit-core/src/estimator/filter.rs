@@ -854,12 +854,10 @@ impl Estimator {
             && interval > 0.0
             && interval <= self.params.timeout
         {
-            if interval.is_finite() {
-                self.interval = Some(match self.interval {
-                    Some(a) => 0.8 * a + 0.2 * interval,
-                    None => interval,
-                });
-            }
+            self.interval = Some(match self.interval {
+                Some(a) => 0.8 * a + 0.2 * interval,
+                None => interval,
+            });
         }
         let lost_after = self.params.timeout + self.params.hold;
         if let Some(rm) = m.orientation {
