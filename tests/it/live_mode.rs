@@ -196,6 +196,28 @@ fn live_sends_the_compensated_command_and_the_robot_follows_the_program() {
     assert!(gaps[1] < 1e-9, "{gaps:?}");
 }
 
+/// `feedback = "program"` in `pursuit live` (and the RSI server, which takes its tracking from
+/// the same place): the estimate's lead is the drives' `2ζT` as in the offline simulation, 0
+/// with `[drive] compensate`.
+#[test]
+fn live_takes_the_program_feedback_lead_from_the_drives() {
+    use pursuit_core::control::tracking::PursuitFeedback;
+    use pursuit_sim::live::LiveConfig;
+    for (dc, lead) in [("", 2.0 * 0.55 * 0.018), ("compensate = true\n", 0.0)] {
+        let text = paper_measured("feedback = \"program\"", CAMERA, 2.0)
+            .replace("zeta = 0.55\n", &format!("zeta = 0.55\n{dc}"));
+        let cfg = LiveConfig::from_scenario(&load(&text));
+        match cfg.tracking.feedback {
+            PursuitFeedback::Program { lead: Some(l) } => {
+                assert!((l - lead).abs() < 1e-15, "{dc}: {l} vs {lead}")
+            }
+            other => panic!("{dc}: {other:?}"),
+        }
+    }
+    let cfg = LiveConfig::from_scenario(&load(&paper_measured("", CAMERA, 2.0)));
+    assert_eq!(cfg.tracking.feedback, PursuitFeedback::Measured);
+}
+
 /// The binaries: `pursuit live` against `pursuit live-send`, stopped by Ctrl-C (SIGINT).
 #[cfg(unix)]
 #[test]

@@ -163,8 +163,10 @@ impl LiveConfig {
     }
 
     /// Settings from a scenario: robot, controller, `[estimator]` (and the measurement noise
-    /// defaults), law, stop deceleration, drives, hold, delay, initial state, period (if the
-    /// scenario's is > 0). Its `[target]` only places the robot (`[initial] offset`).
+    /// defaults), law, stop deceleration, drives (and `[drive] compensate`), hold, delay,
+    /// initial state, period (if the scenario's is > 0); with `feedback = "program"` the
+    /// estimate's lead from the drives, as offline. Its `[target]` only places the robot
+    /// (`[initial] offset`).
     pub fn from_scenario(s: &Scenario) -> LiveConfig {
         let mut c = LiveConfig::for_model(s.model.clone());
         c.controller = s.controller;
@@ -173,6 +175,15 @@ impl LiveConfig {
         }
         c.drive = s.drive;
         c.compensation = s.drive_compensation;
+        // `[controller] feedback = "program"`: the estimate ahead by the drives' lag, as the
+        // offline simulation of the same scenario takes it (none left with compensation).
+        if c.tracking.feedback == (PursuitFeedback::Program { lead: None }) {
+            let lead = match s.drive_compensation {
+                Some(_) => 0.0,
+                None => s.drive.velocity_lag(s.model.nq()),
+            };
+            c.tracking.feedback = PursuitFeedback::Program { lead: Some(lead) };
+        }
         if let Mode::Discrete {
             period,
             delay,
