@@ -455,7 +455,8 @@ where
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .label_font(("sans-serif", 13))
-        .position(SeriesLabelPosition::UpperRight)
+        // lower left: low acceleration and low error together is where no law reaches
+        .position(SeriesLabelPosition::LowerLeft)
         .draw()
         .map_err(|x| e(&x))?;
     root.present().map_err(|x| e(&x))?;
