@@ -181,13 +181,14 @@ pub fn write_plot(r: &EvalReport, path: &Path) -> Result<(), String> {
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..n, (0.1f64..hi).log_scale())
+        // Room at the right for the legend (it would cover the last groups' bars).
+        .build_cartesian_2d(0.0..n + 1.6, (0.1f64..hi).log_scale())
         .map_err(|x| e(&x))?;
     let names: Vec<String> = r.classes.iter().map(|c| c.class.clone()).collect();
     chart
         .configure_mesh()
         .disable_x_mesh()
-        .x_labels(r.classes.len() * 2 + 1)
+        .x_labels(((n + 1.6) * 2.0).ceil() as usize + 1)
         .x_label_formatter(&|x| {
             let i = x.floor() as usize;
             if (x - x.floor() - 0.5).abs() < 1e-6 && i < names.len() {
