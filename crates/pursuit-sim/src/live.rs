@@ -175,15 +175,9 @@ impl LiveConfig {
         }
         c.drive = s.drive;
         c.compensation = s.drive_compensation;
-        // `[controller] feedback = "program"`: the estimate ahead by the drives' lag, as the
-        // offline simulation of the same scenario takes it (none left with compensation).
-        if c.tracking.feedback == (PursuitFeedback::Program { lead: None }) {
-            let lead = match s.drive_compensation {
-                Some(_) => 0.0,
-                None => s.drive.velocity_lag(s.model.nq()),
-            };
-            c.tracking.feedback = PursuitFeedback::Program { lead: Some(lead) };
-        }
+        // `[controller] feedback = "program"`: the estimate's lead as the offline simulation
+        // of the same scenario takes it.
+        c.tracking.feedback = s.resolve_feedback(c.tracking.feedback);
         if let Mode::Discrete {
             period,
             delay,

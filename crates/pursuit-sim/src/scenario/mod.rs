@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use pursuit_core::control::controller::ControllerParams;
 use pursuit_core::control::drive::DriveParams;
+use pursuit_core::control::tracking::PursuitFeedback;
 use pursuit_core::tomlx::{describe_path, num, TomlIndex};
 use pursuit_core::{Model, MAX_DOF};
 use serde::Deserialize;
@@ -182,6 +183,22 @@ pub struct LoadOptions {
 }
 
 impl Scenario {
+    /// `feedback` with the lead of `[controller] feedback = "program"` resolved from the
+    /// drives, as every runner of the scenario takes it (the simulation, `pursuit live`, the
+    /// RSI server): the estimate ahead by the drives' velocity lag (the largest `2ζT` of the
+    /// joints; 0 on ideal drives), or by nothing with `[drive] compensate` (no lag left). A
+    /// lead already given, and measured feedback, are returned as they are.
+    pub fn resolve_feedback(&self, feedback: PursuitFeedback) -> PursuitFeedback {
+        if feedback != (PursuitFeedback::Program { lead: None }) {
+            return feedback;
+        }
+        let lead = match self.drive_compensation {
+            Some(_) => 0.0,
+            None => self.drive.velocity_lag(self.model.nq()),
+        };
+        PursuitFeedback::Program { lead: Some(lead) }
+    }
+
     /// Read and resolve a scenario file.
     pub fn from_file(path: &Path) -> Result<Scenario, ScenarioError> {
         let display = path.display().to_string();

@@ -6,7 +6,6 @@
 use pursuit_core::control::controller::{
     ControllerState, ProgramState, PursuitController, TickInput, TickOutput, TickStatus,
 };
-use pursuit_core::control::tracking::PursuitFeedback;
 use pursuit_core::plant::{DelayLine, DrivePlant, Plant, ProgramSegment};
 use pursuit_core::MAX_DOF;
 
@@ -120,15 +119,8 @@ impl<'a> Discrete<'a> {
     /// error, if any, ends the run before its start).
     fn measured(&self, state: &ControllerState, outcome: &mut Outcome) -> Option<MeasuredRun<'a>> {
         let mut setup = self.w.scenario.measured.clone()?;
-        // `[controller] feedback = "program"`: the estimate ahead by the drives' lag (none
-        // left when the command compensates the drives).
-        if setup.tracking.feedback == (PursuitFeedback::Program { lead: None }) {
-            let lead = match self.w.scenario.drive_compensation {
-                Some(_) => 0.0,
-                None => self.w.scenario.drive.velocity_lag(self.w.n),
-            };
-            setup.tracking.feedback = PursuitFeedback::Program { lead: Some(lead) };
-        }
+        // `[controller] feedback = "program"`: the estimate ahead by the drives' lag.
+        setup.tracking.feedback = self.w.scenario.resolve_feedback(setup.tracking.feedback);
         match MeasuredRun::new(&setup, *self.ctrl, state) {
             Ok(mut m) => {
                 if let Some(c) = self.w.truth.conveyor() {
