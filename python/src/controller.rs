@@ -100,7 +100,11 @@ impl Controller {
                     _ => period,
                 };
                 let tracking = match &sc.measured {
-                    Some(m) => m.tracking,
+                    // The program-feedback lead as the offline simulation takes it.
+                    Some(m) => TrackingParams {
+                        feedback: sc.resolve_feedback(m.tracking.feedback),
+                        ..m.tracking
+                    },
                     None => pursuit_sim::live::LiveConfig::for_model(model.clone()).tracking,
                 };
                 (

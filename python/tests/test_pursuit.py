@@ -215,3 +215,26 @@ def test_controller_command_is_the_compensated_program(root):
             moved |= bool(np.any(out["qdd"] != 0.0))
             q = np.array(out["q"])
         assert moved
+
+
+def test_controller_program_feedback_matches_the_offline_run(root, tmp_path):
+    """A `feedback = "program"` scenario stepped from Python on its own estimate follows the
+    same law as `pursuit run`: the estimate's lead is the drives' 2ζT there too (0 with
+    `[drive] compensate`). The two scenarios below differ only in `compensate`, which in Python
+    shapes `"command"` alone: their programs differ by the lead (with the lead ignored, as
+    before, they were identical)."""
+    text = (root / "examples/scenarios/measured_compensated.toml").read_text()
+    lagged = tmp_path / "lagged.toml"
+    lagged.write_text(text.replace("compensate = true\n", ""))
+    outs = []
+    for path in (lagged, root / "examples/scenarios/measured_compensated.toml"):
+        c = pursuit.Controller(scenario=str(path))
+        q = np.array(c.step_estimated(0.0, np.zeros(c.dof), np.zeros(c.dof))["q"])
+        for k in range(150):
+            t = k * c.period
+            if k % 8 == 0:
+                c.measure(t, np.array([0.25 * math.sin(0.5 * t) + 1.25, -0.3 * t + 1.5, 0.3]))
+            out = c.step_estimated(t, q, np.zeros(c.dof))
+            q = np.array(out["q"])
+        outs.append(q)
+    assert np.max(np.abs(outs[0] - outs[1])) > 1e-6
