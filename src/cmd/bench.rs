@@ -40,6 +40,28 @@ pub struct BenchArgs {
     /// The stage `--ticks` runs.
     #[arg(long, value_enum, default_value_t = Stage::Tick)]
     stage: Stage,
+    /// The inputs the tick stages run on.
+    #[arg(long, value_enum, default_value_t = Inputs::Random)]
+    inputs: Inputs,
+    /// Also count the instructions per call of each stage by callgrind (valgrind on the PATH):
+    /// this binary run with `--ticks N` and `--ticks 2N` per stage, the difference divided by
+    /// N (the set-up cancels). Deterministic to a few instructions, unlike seconds.
+    #[arg(long, value_name = "N")]
+    instructions: Option<usize>,
+}
+
+/// The input sets of the tick benchmark (1 024 seeded configurations each, targets near the
+/// tool).
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum, Debug)]
+pub enum Inputs {
+    /// Configurations drawn uniformly within the joint limits: many are near a singularity or
+    /// a joint limit (the law's spectral path, the limits' braking).
+    Random,
+    /// Random configurations whose tick is a regular tracking tick: q̇ within ±0.5 rad/s, the
+    /// target 5 mm and ≈ 0.5° from the tool and moving with it, every singular value of the task
+    /// Jacobian at least 0.1 (5 σ₀, the reach bound's σ_r / 3), no joint limit active (checked
+    /// by running the tick: no saturation, damping 0, ρ = 1).
+    Regular,
 }
 
 /// The stages of a tick, each timed cumulatively (a stage includes the ones before it, so that
@@ -168,10 +190,32 @@ struct BenchReport<'a> {
     fk_j_jdot_solve_ns: Option<f64>,
     tick_task: &'static str,
     tick_limits: bool,
+    /// The input set of the tick stages (`--inputs`).
+    tick_inputs: &'static str,
     stages_cumulative_ns: std::collections::BTreeMap<&'static str, f64>,
     stages_ns: std::collections::BTreeMap<&'static str, f64>,
     calls: usize,
+    /// Instructions per call (callgrind), with `--instructions`: the whole tick, each stage
+    /// alone (as `stages_ns`) and cumulatively; `null` without valgrind.
+    instructions: Option<Instructions>,
 }
+
+/// Instructions per call of the tick's stages (see [`BenchReport::instructions`]).
+#[derive(serde::Serialize)]
+struct Instructions {
+    tick: i64,
+    stages: std::collections::BTreeMap<&'static str, i64>,
+    stages_cumulative: std::collections::BTreeMap<&'static str, i64>,
+    /// Calls counted per stage (the difference of two runs).
+    calls: usize,
+    tool: String,
+}
+
+/// Joint states `(q, q̇)` of the tick benchmark.
+type States = Vec<(Vec<f64>, Vec<f64>)>;
+
+/// Instructions per call of each stage (cumulative) and the tool that counted them.
+type StageCounts = (Vec<(Stage, i64)>, String);
 
 /// Seeded random (q, q̇) within the joint limits (±π where unlimited), q̇ in ±1 rad/s.
 pub fn random_states(model: &Model, count: usize, seed: u64) -> Vec<(Vec<f64>, Vec<f64>)> {
@@ -237,6 +281,90 @@ fn targets_near_tool(
         .collect()
 }
 
+/// `count` seeded inputs whose tick is a regular tracking tick (see [`Inputs::Regular`]).
+fn regular_inputs(
+    ctrl: &PursuitController,
+    data: &mut Data,
+    count: usize,
+) -> Result<(States, Vec<TargetState>)> {
+    let model = ctrl.model;
+    let m = ctrl.params.law.task.rows();
+    let (mut states, mut targets) = (Vec::new(), Vec::new());
+    for seed in 43u64.. {
+        if states.len() == count {
+            break;
+        }
+        anyhow::ensure!(
+            seed < 43 + 1000,
+            "{}: too few regular configurations (found {} of {count})",
+            model.name,
+            states.len()
+        );
+        let mut candidates = random_states(model, 1024, seed);
+        for (_, qd) in &mut candidates {
+            qd.iter_mut().for_each(|v| *v *= 0.5);
+        }
+        let near = targets_tracked(model, data, &candidates)?;
+        for (state, target) in candidates.into_iter().zip(near) {
+            if states.len() == count {
+                break;
+            }
+            let (q, qd) = (&state.0, &state.1);
+            let mut st = ctrl.init(q, qd);
+            let out = ctrl.step(
+                &mut st,
+                &TickInput {
+                    q,
+                    qd,
+                    target: &target,
+                },
+                0.004,
+            );
+            let regular = out.saturation.is_none()
+                && out
+                    .law
+                    .is_some_and(|l| l.damping == 0.0 && l.reach == 1.0 && l.sigma_min > 0.1);
+            // σ_min of the tick is an estimate from above: checked by an SVD
+            let regular = regular && {
+                kinematics(model, data, q, qd)?;
+                let (j, _) = data.jacobian_buf();
+                let jm = j.rows(0, m).columns(0, model.nq()).into_owned();
+                jm.singular_values().min() >= 0.1
+            };
+            if regular {
+                states.push(state);
+                targets.push(target);
+            }
+        }
+    }
+    Ok((states, targets))
+}
+
+/// Targets a tracking tick sees at each state: 5 mm and ≈ 0.5° from the tool, moving with it
+/// (the tool's twist plus a few cm/s), accelerating moderately.
+fn targets_tracked(
+    model: &Model,
+    data: &mut Data,
+    states: &[(Vec<f64>, Vec<f64>)],
+) -> Result<Vec<TargetState>> {
+    states
+        .iter()
+        .map(|(q, qd)| {
+            kinematics(model, data, q, qd)?;
+            let tool = data.world_from_tool();
+            let twist = *data.tool_twist();
+            Ok(TargetState {
+                position: tool.translation.vector + Vector3::new(0.004, -0.003, 0.002),
+                velocity: twist.fixed_rows::<3>(0) + Vector3::new(0.02, -0.01, 0.01),
+                acceleration: Vector3::new(0.3, 0.0, -0.1),
+                orientation: tool.rotation * Rotation3::from_euler_angles(0.005, -0.004, 0.006),
+                angular_velocity: twist.fixed_rows::<3>(3) + Vector3::new(0.0, 0.01, -0.01),
+                angular_acceleration: Vector3::zeros(),
+            })
+        })
+        .collect()
+}
+
 /// Like for like with Pinocchio's fused benchmark: FK + J + J̇, then q̈ = J⁻¹(a − J̇q̇) by a
 /// 6×6 LU (square robots only).
 fn lu_solve_ns(
@@ -265,6 +393,92 @@ struct Timings {
     solve_ns: Option<f64>,
     /// Each stage from the same start state, cumulatively.
     stage_ns: Vec<(Stage, f64)>,
+    /// The input set of the stages.
+    inputs: Inputs,
+    /// Instructions per call of each stage (cumulative), if counted.
+    instructions: Option<(StageCounts, usize)>,
+}
+
+/// The five stage increments from cumulative figures (`at(stage)`).
+fn stage_deltas<T: Copy + std::ops::Sub<Output = T>>(
+    at: impl Fn(Stage) -> T,
+) -> [(&'static str, T); 5] {
+    let diff = |a: Stage, b: Stage| at(b) - at(a);
+    [
+        ("kinematics", diff(Stage::Empty, Stage::Kinematics)),
+        ("prepare_rest", diff(Stage::Kinematics, Stage::Prepare)),
+        ("tune", diff(Stage::Prepare, Stage::Tune)),
+        ("solve", diff(Stage::Tune, Stage::Law)),
+        ("limits_integrate", diff(Stage::Law, Stage::Tick)),
+    ]
+}
+
+/// Instructions of `n` calls of `stage` by callgrind on this binary (the whole process).
+fn callgrind_count(a: &BenchArgs, stage: Stage, n: usize) -> Result<u64> {
+    let exe = std::env::current_exe()?;
+    let mut cmd = std::process::Command::new("valgrind");
+    cmd.args(["--tool=callgrind", "--callgrind-out-file=/dev/null"])
+        .arg(exe)
+        .arg("bench")
+        .arg(&a.robot.robot);
+    if let Some(b) = &a.robot.base {
+        cmd.args(["--base", b]);
+    }
+    if let Some(t) = &a.robot.tip {
+        cmd.args(["--tip", t]);
+    }
+    if let Some(t) = &a.robot.tool {
+        cmd.args(["--tool", t]);
+    }
+    for l in &a.robot.lock {
+        cmd.args(["--lock", l]);
+    }
+    let inputs = match a.inputs {
+        Inputs::Random => "random",
+        Inputs::Regular => "regular",
+    };
+    cmd.args(["--ticks", &n.to_string(), "--stage", stage.name()])
+        .args(["--inputs", inputs]);
+    let out = cmd
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .output()?;
+    let text = String::from_utf8_lossy(&out.stderr);
+    anyhow::ensure!(
+        out.status.success(),
+        "valgrind failed: {}",
+        text.lines().last().unwrap_or("")
+    );
+    text.lines()
+        .find_map(|l| {
+            l.split("Collected :")
+                .nth(1)
+                .and_then(|v| v.trim().parse::<u64>().ok())
+        })
+        .ok_or_else(|| anyhow::anyhow!("no instruction count in valgrind's output"))
+}
+
+/// Instructions per call of every stage (cumulative), or `None` without valgrind.
+fn count_instructions(a: &BenchArgs, n: usize) -> Result<Option<StageCounts>> {
+    let version = std::process::Command::new("valgrind")
+        .arg("--version")
+        .output();
+    let Some(version) = version.ok().filter(|o| o.status.success()) else {
+        eprintln!("pursuit bench: valgrind not found, no instruction counts");
+        return Ok(None);
+    };
+    let tool = format!(
+        "callgrind ({})",
+        String::from_utf8_lossy(&version.stdout).trim()
+    );
+    let n = n.max(1);
+    let mut per = Vec::new();
+    for stage in Stage::ALL {
+        let once = callgrind_count(a, stage, n)?;
+        let twice = callgrind_count(a, stage, 2 * n)?;
+        per.push((stage, (twice as i64 - once as i64) / n as i64));
+    }
+    Ok(Some((per, tool)))
 }
 
 /// The figures, as JSON or as text.
@@ -279,17 +493,26 @@ fn print_timings(
         fk_ns,
         solve_ns,
         stage_ns,
+        inputs,
+        instructions,
     } = t;
+    let inputs = match inputs {
+        Inputs::Random => "random",
+        Inputs::Regular => "regular",
+    };
     let ns_of = |s: Stage| stage_ns.iter().find(|(t, _)| *t == s).map_or(0.0, |x| x.1);
     let tick_ns = ns_of(Stage::Tick);
-    let diff = |a: Stage, b: Stage| ns_of(b) - ns_of(a);
-    let stages_delta = [
-        ("kinematics", diff(Stage::Empty, Stage::Kinematics)),
-        ("prepare_rest", diff(Stage::Kinematics, Stage::Prepare)),
-        ("tune", diff(Stage::Prepare, Stage::Tune)),
-        ("solve", diff(Stage::Tune, Stage::Law)),
-        ("limits_integrate", diff(Stage::Law, Stage::Tick)),
-    ];
+    let stages_delta = stage_deltas(ns_of);
+    let instructions = instructions.as_ref().map(|((per, tool), calls)| {
+        let at = |s: Stage| per.iter().find(|(t, _)| *t == s).map_or(0, |x| x.1);
+        Instructions {
+            tick: at(Stage::Tick) - at(Stage::Empty),
+            stages: stage_deltas(at).into_iter().collect(),
+            stages_cumulative: per.iter().map(|(s, v)| (s.name(), *v)).collect(),
+            calls: *calls,
+            tool: tool.clone(),
+        }
+    });
     let calls = batch * batches;
     if json_out {
         println!(
@@ -306,9 +529,11 @@ fn print_timings(
                     "position"
                 },
                 tick_limits: params.limits.is_some(),
+                tick_inputs: inputs,
                 stages_cumulative_ns: stage_ns.iter().map(|(s, ns)| (s.name(), *ns)).collect(),
                 stages_ns: stages_delta.into_iter().collect(),
                 calls,
+                instructions,
             })
             .expect("the bench report serializes")
         );
@@ -323,11 +548,20 @@ fn print_timings(
             println!("  FK + J + J̇ + 6×6 LU solve: {ns:.1} ns");
         }
         println!(
-            "  controller tick ({:?} task, adaptive λ, limits): {tick_ns:.1} ns",
+            "  controller tick ({:?} task, adaptive λ, limits, {inputs} inputs): {tick_ns:.1} ns",
             params.law.task
         );
         for (s, ns) in stages_delta {
             println!("    {s}: {ns:.1} ns");
+        }
+        if let Some(i) = instructions {
+            println!(
+                "  instructions per tick ({}, {} calls): {}",
+                i.tool, i.calls, i.tick
+            );
+            for (s, v) in &i.stages {
+                println!("    {s}: {v}");
+            }
         }
     }
 }
@@ -336,14 +570,20 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
     let model = a.robot.load()?;
     let batch = a.batch.max(1);
     let batches = a.batches.max(1);
-    let states = random_states(&model, 1024, 42);
     let mut data = Data::new(&model);
     // A full controller tick: FK + J + J̇ + λ tuning + solve + limits + program integration; a
     // pose task for robots with ≥ 6 joints, position task otherwise; adaptive λ, the model's
     // joint limits, targets near the tool.
     let params = tick_params(&model);
     let ctrl = PursuitController::new(&model, params);
-    let targets = targets_near_tool(&model, &mut data, &states);
+    let (states, targets) = match a.inputs {
+        Inputs::Random => {
+            let states = random_states(&model, 1024, 42);
+            let targets = targets_near_tool(&model, &mut data, &states);
+            (states, targets)
+        }
+        Inputs::Regular => regular_inputs(&ctrl, &mut data, 1024)?,
+    };
     let new_bench = |states: Vec<(Vec<f64>, Vec<f64>)>, targets: Vec<TargetState>| TickBench {
         ctrl,
         state: ctrl.init(&states[0].0, &states[0].1),
@@ -362,6 +602,10 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
         let _ = std::hint::black_box(kinematics(&model, &mut data, std::hint::black_box(q), qd));
     });
     let solve_ns = lu_solve_ns(&model, &mut data, &states, (batch, batches));
+    let instructions = match a.instructions {
+        Some(n) => count_instructions(&a, n)?.map(|counts| (counts, n)),
+        None => None,
+    };
     let mut stage_ns = Vec::new();
     for stage in Stage::ALL {
         let mut b = new_bench(states.clone(), targets.clone());
@@ -371,6 +615,8 @@ pub fn run(a: BenchArgs) -> Result<ExitCode> {
         fk_ns,
         solve_ns,
         stage_ns,
+        inputs: a.inputs,
+        instructions,
     };
     print_timings(a.json, &model, &params, &timings, (batch, batches));
     Ok(ExitCode::SUCCESS)

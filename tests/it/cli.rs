@@ -305,3 +305,47 @@ fn argument_errors_from_clap_are_one_line() {
     );
     assert_bad_input(&["bogus"], "unrecognized subcommand 'bogus'");
 }
+
+/// `pursuit bench --json` on both input sets: the report names its inputs and every stage;
+/// `--ticks` runs one stage on the regular set (the instruction-count path). No timing is
+/// asserted.
+#[test]
+fn bench_reports_both_input_sets_and_every_stage() {
+    for inputs in ["random", "regular"] {
+        let out = pursuit(&[
+            "bench",
+            "kr30-3",
+            "--inputs",
+            inputs,
+            "--json",
+            "--batch",
+            "20",
+            "--batches",
+            "3",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["tick_inputs"], inputs);
+        assert_eq!(v["tick_task"], "pose");
+        assert!(v["instructions"].is_null(), "not requested");
+        for stage in [
+            "kinematics",
+            "prepare_rest",
+            "tune",
+            "solve",
+            "limits_integrate",
+        ] {
+            assert!(v["stages_ns"][stage].is_number(), "{stage}: {v}");
+        }
+        assert!(v["tick_ns"].as_f64().unwrap() > 0.0);
+    }
+    let out = pursuit(&[
+        "bench", "kr30-3", "--inputs", "regular", "--ticks", "50", "--stage", "tick",
+    ]);
+    assert!(out.status.success());
+    assert!(out.stdout.is_empty(), "--ticks prints nothing");
+}

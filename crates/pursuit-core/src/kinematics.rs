@@ -215,13 +215,13 @@ fn rotate_local(
 #[inline(always)]
 fn pass<const JAC: bool, const JDOT: bool>(model: &Model, data: &mut Data, q: &[f64], qd: &[f64]) {
     let hot = model.hot();
-    let n = hot.len().min(MAX_CHAIN);
+    let hot = &hot[..hot.len().min(MAX_CHAIN)];
     let mut has_mimic = false;
     let mut rot = Matrix3::identity(); // base_from_body(i−1): rotation
     let mut pos = Vector3::zeros(); //                        and origin
     let mut omega = Vector3::zeros(); // angular velocity of body i−1
     let mut vel = Vector3::zeros(); // linear velocity of body i−1's origin
-    for (k, j) in hot.iter().enumerate().take(n) {
+    for (k, j) in hot.iter().enumerate() {
         // A mimic joint follows its master: q = m·q_master + offset, q̇ = m·q̇_master.
         let (qk, qdk) = if j.mimic {
             has_mimic = true;
@@ -289,7 +289,7 @@ fn pass<const JAC: bool, const JDOT: bool>(model: &Model, data: &mut Data, q: &[
         if pass_mimic && !has_mimic {
             break;
         }
-        for (k, j) in hot.iter().enumerate().take(n) {
+        for (k, j) in hot.iter().enumerate() {
             if j.mimic != pass_mimic {
                 continue;
             }

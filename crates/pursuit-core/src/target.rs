@@ -35,11 +35,12 @@ impl TargetState {
 
     /// True if every component is finite.
     pub fn is_finite(&self) -> bool {
-        self.position.iter().all(|v| v.is_finite())
-            && self.velocity.iter().all(|v| v.is_finite())
-            && self.acceleration.iter().all(|v| v.is_finite())
-            && self.orientation.matrix().iter().all(|v| v.is_finite())
-            && self.angular_velocity.iter().all(|v| v.is_finite())
-            && self.angular_acceleration.iter().all(|v| v.is_finite())
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        finite(self.position.as_slice())
+            && finite(self.velocity.as_slice())
+            && finite(self.acceleration.as_slice())
+            && finite(self.orientation.matrix().as_slice())
+            && finite(self.angular_velocity.as_slice())
+            && finite(self.angular_acceleration.as_slice())
     }
 }

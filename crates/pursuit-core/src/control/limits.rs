@@ -107,6 +107,32 @@ fn braking_speed(a_b: f64, room: f64, v: f64, dt: f64) -> f64 {
     0.5 * (-a_b * dt + disc.sqrt())
 }
 
+/// Whether a joint with `room` to its position limit, moving towards it at `v` `[rad/s]`, is so
+/// far from it that none of the position bounds of [`bounds`] can be tighter than `h`, the
+/// bound already set on that side (acceleration, velocity): then they need not be computed. A
+/// sufficient test with a wide margin (each bound is `≥ h` exactly when the room exceeds a
+/// quantity the test bounds from above by 0.1 % and 1 nrad), so the bounds are the same with or
+/// without it.
+#[inline]
+fn far_from_limit(room: f64, v: f64, h: f64, a_max: f64, dt: f64) -> bool {
+    if !(h.is_finite() && a_max > 0.0) {
+        return false;
+    }
+    let (v, h) = (v.abs(), h.abs());
+    // 2(room − v·dt)/dt² ≥ h and (room − 1.5·v·dt)/dt² ≥ h
+    let near = 1.5 * v * dt + h * dt * dt;
+    if !a_max.is_finite() {
+        // no braking curve
+        return room > 1.001 * near + 1e-9;
+    }
+    // the braking curve: its speed after the tick ≥ w = v + h·dt where
+    // w² + a_b·dt·w + a_b·(v·dt − 2·room) ≤ 0 (see `braking_speed`)
+    let a_b = 0.9 * a_max;
+    let w = v + h * dt;
+    let braking = (w * w + a_b * dt * w + a_b * v * dt) / (2.0 * a_b);
+    room > 1.001 * near.max(braking) + 1e-9
+}
+
 /// Admissible acceleration interval of joint `i` for the next tick, with the kind of limit that
 /// set each side.
 fn bounds(
@@ -119,13 +145,17 @@ fn bounds(
     let a_max = l.acceleration[i];
     let mut hi = (a_max, LimitKind::Acceleration);
     let mut lo = (-a_max, LimitKind::Acceleration);
+    let v_hi = (l.velocity[i] - qd) / dt;
+    if v_hi < hi.0 {
+        hi = (v_hi, LimitKind::Velocity);
+    }
+    let far = far_from_limit(l.upper[i] - q, qd, hi.0, a_max, dt);
     let mut tighten_hi = |v: f64, k: LimitKind| {
         if v < hi.0 {
             hi = (v, k);
         }
     };
-    tighten_hi((l.velocity[i] - qd) / dt, LimitKind::Velocity);
-    if l.upper[i].is_finite() {
+    if l.upper[i].is_finite() && !far {
         let room = l.upper[i] - q;
         tighten_hi(2.0 * (room - qd * dt) / (dt * dt), LimitKind::Position);
         // and the room after the tick at least half a tick at the speed then
@@ -139,13 +169,17 @@ fn bounds(
             );
         }
     }
+    let v_lo = (-l.velocity[i] - qd) / dt;
+    if v_lo > lo.0 {
+        lo = (v_lo, LimitKind::Velocity);
+    }
+    let far = far_from_limit(q - l.lower[i], -qd, -lo.0, a_max, dt);
     let mut tighten_lo = |v: f64, k: LimitKind| {
         if v > lo.0 {
             lo = (v, k);
         }
     };
-    tighten_lo((-l.velocity[i] - qd) / dt, LimitKind::Velocity);
-    if l.lower[i].is_finite() {
+    if l.lower[i].is_finite() && !far {
         let room = q - l.lower[i];
         tighten_lo(-2.0 * (room + qd * dt) / (dt * dt), LimitKind::Position);
         tighten_lo(-(room + 1.5 * qd * dt) / (dt * dt), LimitKind::Position);

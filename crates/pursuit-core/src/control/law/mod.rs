@@ -30,13 +30,14 @@
 //! descent still descends, where the per-direction solve with configuration-dependent scaling
 //! can feed a limit cycle.
 
-use nalgebra::{SMatrix, SVector, Vector3, Vector6};
+use nalgebra::{SVector, Vector3, Vector6};
 
 use crate::kinematics::{kinematics, Data, KinematicsError};
 use crate::math::so3_log;
 use crate::model::{Model, MAX_DOF};
 use crate::target::TargetState;
 
+mod chol;
 mod solve;
 #[cfg(test)]
 mod tests;
@@ -559,7 +560,7 @@ fn finish_inner(
     let mut qdd_task = [0.0; MAX_DOF];
     let mut qdd_damp = [0.0; MAX_DOF];
     // Jᵀ·[y₀ y₁ y₂ y₃] (rows beyond m of y are zero)
-    let jty: SMatrix<f64, MAX_DOF, 4> = j.transpose() * y;
+    let jty = chol::jt_mul(j, n, &y);
     for c in 0..n {
         let (d, t) = (z[c] + jty[(c, 0)], jty[(c, 1)]);
         qdd_drift[c] = d;

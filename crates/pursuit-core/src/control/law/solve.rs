@@ -2,8 +2,9 @@
 //! regular path, a Jacobi eigen-decomposition on the weak one), the singularity slowdown and the
 //! reach limit (see the module docs of [`super`]).
 
-use nalgebra::{Cholesky, SMatrix, SVector, Vector6};
+use nalgebra::{SMatrix, SVector, Vector6};
 
+use super::chol::{gram, Chol};
 use super::{LawError, LawParams};
 use crate::model::MAX_DOF;
 
@@ -121,10 +122,8 @@ fn solve_rows<const M: usize>(
     params: &LawParams,
     warm: &mut Option<Vector6<f64>>,
 ) -> Result<Solved, LawError> {
-    // JJᵀ as one static product: the buffer's columns beyond n are zero.
-    let jm = j.fixed_rows::<M>(0);
-    let a: SMatrix<f64, M, M> = jm * jm.transpose();
-    if !a.iter().all(|v| v.is_finite()) {
+    let a = gram::<M>(j, MAX_DOF);
+    if !gram_is_finite(&a) {
         return Err(LawError::Singular);
     }
     let widen2 = |y: SMatrix<f64, M, 4>| {
@@ -136,7 +135,7 @@ fn solve_rows<const M: usize>(
     // σ_min² = smallest eigenvalue of JJᵀ by inverse iteration, warm-started from the last call
     // (one step when warm, four from scratch). An exactly singular JJᵀ (no Cholesky factor)
     // takes the spectral path.
-    if let Some(chol) = Cholesky::new(a) {
+    if let Some(chol) = Chol::new(&a) {
         let (mut x, iterations) = match warm {
             Some(w) if w.iter().all(|v| v.is_finite()) && w.fixed_rows::<M>(0).norm() > 1e-6 => {
                 (SVector::<f64, M>::from_fn(|r, _| w[r]), 1)
@@ -156,21 +155,21 @@ fn solve_rows<const M: usize>(
         if regular {
             // One 4-column solve for the reach test's `(JJᵀ)⁻¹e` and the three right-hand
             // sides (column by column the same arithmetic as four separate solves).
-            let b = SMatrix::<f64, M, 4>::from_fn(|r, c| match c {
-                0 => rhs.error[r],
-                1 => rhs.drift[r],
-                2 => rhs.commanded[r],
-                _ => rhs.damp[r],
-            });
-            let y = chol.solve(&b);
+            let rows = |v: &Vector6<f64>| SVector::<f64, M>::from_fn(|r, _| v[r]);
+            let error = rows(&rhs.error);
             let reachable = !rhs.attenuate || {
-                let dq2 = SVector::<f64, M>::from_fn(|r, _| rhs.error[r]).dot(&y.column(0));
+                let dq2 = error.dot(&chol.solve(&error));
                 within_reach_bound(dq2, sigma_est, params)
             };
             if reachable {
                 let mut o = SMatrix::<f64, 6, 4>::zeros();
-                o.fixed_view_mut::<M, 3>(0, 0)
-                    .copy_from(&y.fixed_columns::<3>(1));
+                for (c, v) in [&rhs.drift, &rhs.commanded, &rhs.damp]
+                    .into_iter()
+                    .enumerate()
+                {
+                    let y = chol.solve(&rows(v));
+                    o.fixed_view_mut::<M, 1>(0, c).copy_from(&y);
+                }
                 return Ok(Solved {
                     y: o,
                     sigma_min: sigma_est,
@@ -300,6 +299,16 @@ fn solve_rows<const M: usize>(
     })
 }
 
+/// Whether every entry of `JJᵀ` is finite, from its diagonal where that is conclusive: a
+/// non-finite entry of `J` makes a diagonal entry non-finite (`Σ J²`), and with a finite `J` an
+/// off-diagonal entry is bounded by the diagonal's (`|Σ J_r J_c| ≤ (a_rr + a_cc)/2` term by term,
+/// seven terms), so it cannot overflow while every diagonal entry is below 10³⁰⁰. Otherwise
+/// every entry is checked.
+#[inline(always)]
+fn gram_is_finite<const M: usize>(a: &SMatrix<f64, M, M>) -> bool {
+    (0..M).all(|i| a[(i, i)] < 1e300) || a.as_slice().iter().all(|v| v.is_finite())
+}
+
 /// `ρ = minᵢ (1 − pᵢ·(1 − βᵢ))` over the eigen-decomposition `(values, vectors)` of `JJᵀ`
 /// (see [`solve_rows`]).
 fn reach_of<const M: usize>(
@@ -364,7 +373,7 @@ fn reach_ratio_of(sigma: f64, ce: f64, params: &LawParams) -> f64 {
 /// vector `x` (left at the last iterate): the Rayleigh quotient `yᵀAy/yᵀy = yᵀx/yᵀy` of the
 /// last step; 0 when a step is not finite.
 fn smallest_eigenvalue<const M: usize>(
-    chol: &Cholesky<f64, nalgebra::Const<M>>,
+    chol: &Chol<M>,
     x: &mut SVector<f64, M>,
     iterations: usize,
 ) -> f64 {
@@ -428,9 +437,8 @@ fn reach_of_rows<const M: usize>(
     error: &Vector6<f64>,
     params: &LawParams,
 ) -> f64 {
-    let jm = j.fixed_rows::<M>(0);
-    let a: SMatrix<f64, M, M> = jm * jm.transpose();
-    if let Some(chol) = Cholesky::new(a) {
+    let a = gram::<M>(j, MAX_DOF);
+    if let Some(chol) = Chol::new(&a) {
         let mut x = SVector::<f64, M>::from_element(1.0).normalize();
         let sigma = smallest_eigenvalue(&chol, &mut x, 4).max(0.0).sqrt();
         let e = SVector::<f64, M>::from_fn(|r, _| error[r]);

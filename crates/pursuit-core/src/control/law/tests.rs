@@ -2,6 +2,7 @@
 
 use super::solve::symmetric_eigen;
 use super::*;
+use nalgebra::SMatrix;
 
 #[test]
 fn jacobi_eigen_decomposes_a_symmetric_matrix() {
