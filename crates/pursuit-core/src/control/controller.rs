@@ -468,9 +468,27 @@ impl<'m> PursuitController<'m> {
             target: input.target,
             lambda: state.lambda.lambda,
         };
-        let result =
-            prepare(&self.params.law, self.model, &mut state.data, &law_in).and_then(|p| {
+        // The output is filled in place (the law's output, 440 bytes, is copied once).
+        let mut out = TickOutput {
+            qdd: [0.0; MAX_DOF],
+            q_program: [0.0; MAX_DOF],
+            qd_program: [0.0; MAX_DOF],
+            lambda: state.lambda.lambda,
+            tuner: TunerOutput {
+                lambda: state.lambda.lambda,
+                rule: super::lambda::Rule::Undefined,
+                coefficients: (0.0, 0.0, 0.0),
+                phi: None,
+            },
+            law: None,
+            saturation: None,
+            status: TickStatus::Ok,
+        };
+        let accelerated = match prepare(&self.params.law, self.model, &mut state.data, &law_in) {
+            Ok(p) => {
                 let t = tuner.step(&mut state.lambda, &self.tuner_input(&p), dt);
+                out.tuner = t;
+                out.lambda = t.lambda;
                 accelerate(
                     &self.params.law,
                     self.model,
@@ -488,58 +506,45 @@ impl<'m> PursuitController<'m> {
                         ramp: self.ramp_scale(state.elapsed),
                     },
                 )
-                .map(|o| (o, t))
-            });
-        let mut saturation = None;
-        let (qdd, law, tuner_out, status) = match result {
-            Ok((
-                Accelerated {
-                    qdd,
-                    law: o,
-                    saturation: sat,
-                },
-                t,
-            )) => {
-                saturation = sat;
-                let status = match (saturation, o.damping > 0.0) {
+            }
+            Err(e) => Err(e),
+        };
+        match accelerated {
+            Ok(a) => {
+                out.qdd = a.qdd;
+                out.saturation = a.saturation;
+                out.status = match (a.saturation, a.law.damping > 0.0) {
                     (Some(s), _) => TickStatus::Saturated {
                         joint: s.joint,
                         kind: s.kind,
                     },
                     (None, true) => TickStatus::NearSingular {
-                        sigma_min: o.sigma_min,
+                        sigma_min: a.law.sigma_min,
                     },
                     (None, false) => TickStatus::Ok,
                 };
-                (qdd, Some(o), t, status)
+                out.law = Some(a.law);
             }
-            Err(e) => (
-                [0.0; MAX_DOF],
-                None,
-                TunerOutput {
+            Err(e) => {
+                // the tuner's decision is not reported when the tick failed
+                out.lambda = state.lambda.lambda;
+                out.tuner = TunerOutput {
                     lambda: state.lambda.lambda,
                     rule: super::lambda::Rule::Undefined,
                     coefficients: (0.0, 0.0, 0.0),
                     phi: None,
-                },
-                TickStatus::Fault(e),
-            ),
-        };
+                };
+                out.status = TickStatus::Fault(e);
+            }
+        }
         if dt.is_finite() && dt > 0.0 {
-            state.program.integrate(&qdd, n, dt);
+            state.program.integrate(&out.qdd, n, dt);
             state.elapsed += dt;
         }
-        state.last_qdd = qdd;
-        TickOutput {
-            qdd,
-            q_program: state.program.q,
-            qd_program: state.program.qd,
-            lambda: tuner_out.lambda,
-            tuner: tuner_out,
-            law,
-            saturation,
-            status,
-        }
+        state.last_qdd = out.qdd;
+        out.q_program = state.program.q;
+        out.qd_program = state.program.qd;
+        out
     }
 }
 

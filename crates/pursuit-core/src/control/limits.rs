@@ -145,6 +145,17 @@ fn bounds(
     let a_max = l.acceleration[i];
     let mut hi = (a_max, LimitKind::Acceleration);
     let mut lo = (-a_max, LimitKind::Acceleration);
+    // Below the speed limit by more than a tick of full acceleration and far from both
+    // position limits: the interval is the acceleration limit's. (Sufficient tests with
+    // margins: what the full computation below gives then, to the bit.)
+    if a_max.is_finite()
+        && a_max > 0.0
+        && qd.abs() + a_max * dt * (1.0 + 1e-9) + 1e-12 <= l.velocity[i]
+        && far_from_limit(l.upper[i] - q, qd, a_max, a_max, dt)
+        && far_from_limit(q - l.lower[i], -qd, a_max, a_max, dt)
+    {
+        return (lo, hi);
+    }
     let v_hi = (l.velocity[i] - qd) / dt;
     if v_hi < hi.0 {
         hi = (v_hi, LimitKind::Velocity);
@@ -492,6 +503,20 @@ pub fn enforce_within(
 ) -> ([f64; MAX_DOF], Option<Saturation>) {
     let n = n.min(MAX_DOF);
     let mut out = [0.0; MAX_DOF];
+    // Every joint's whole demand inside its interval with a margin: the scale is 1 (what the
+    // computation below gives then, to the bit), nothing binds.
+    let inside = (0..n).all(|i| {
+        let ((lo, _), (hi, _)) = b[i];
+        let (d, t) = (drift[i], task[i]);
+        let margin = 1e-12 * (d.abs() + t.abs() + lo.abs() + hi.abs());
+        t.abs() >= 1e-300 && d + t >= lo + margin && d + t <= hi - margin
+    });
+    if inside {
+        for i in 0..n {
+            out[i] = drift[i] + task[i];
+        }
+        return (out, None);
+    }
     // s ∈ [s_lo, s_hi]; the joint that sets s_hi is reported.
     let (mut s_lo, mut s_hi) = (0.0f64, 1.0f64);
     let mut binding: Option<(usize, LimitKind)> = None;

@@ -113,18 +113,19 @@ impl<const M: usize> Chol<M> {
     }
 }
 
-/// `Jᵀ·y` for the first `n` joints: entry `(c, k)` is `Σᵣ J[r][c]·y[r][k]` over the six rows in
-/// order (as nalgebra's `j.transpose() * y`; rows of `y` beyond the task's are zero). Entries
-/// from `n` on are zero.
+/// `Jᵀ·y` for the first `n` joints and the first `cols` columns of `y`: entry `(c, k)` is
+/// `Σᵣ J[r][c]·y[r][k]` over the six rows in order (as nalgebra's `j.transpose() * y`; rows of
+/// `y` beyond the task's are zero). The other entries are zero.
 #[inline(always)]
 pub(super) fn jt_mul(
     j: &SMatrix<f64, 6, MAX_DOF>,
     n: usize,
     y: &SMatrix<f64, 6, 4>,
+    cols: usize,
 ) -> SMatrix<f64, MAX_DOF, 4> {
     let mut o = SMatrix::<f64, MAX_DOF, 4>::zeros();
     for c in 0..n.min(MAX_DOF) {
-        for k in 0..4 {
+        for k in 0..cols.min(4) {
             let mut s = j[(0, c)] * y[(0, k)];
             for r in 1..6 {
                 s += j[(r, c)] * y[(r, k)];
@@ -203,7 +204,7 @@ mod tests {
         let y =
             SMatrix::<f64, 6, 4>::from_fn(|r, _| if r < M { rng.uniform(-1.0, 1.0) } else { 0.0 });
         let want: SMatrix<f64, MAX_DOF, 4> = j.transpose() * y;
-        let got = jt_mul(&j, n, &y);
+        let got = jt_mul(&j, n, &y, 4);
         for c in 0..n {
             for k in 0..4 {
                 assert_eq!(got[(c, k)].to_bits(), want[(c, k)].to_bits());

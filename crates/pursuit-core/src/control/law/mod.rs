@@ -542,6 +542,7 @@ fn finish_inner(
         stiffness: k2,
         reach_cap: 1.0,
         attenuate: true,
+        cols: n,
     };
     for r in m..6 {
         rhs.drift[r] = 0.0;
@@ -560,7 +561,12 @@ fn finish_inner(
     let mut qdd_task = [0.0; MAX_DOF];
     let mut qdd_damp = [0.0; MAX_DOF];
     // Jᵀ·[y₀ y₁ y₂ y₃] (rows beyond m of y are zero)
-    let jty = chol::jt_mul(j, n, &y);
+    // (column 3, the out-of-reach pull, only where it is blended in)
+    let jty = if solved.reach < 1.0 {
+        chol::jt_mul(j, n, &y, 4)
+    } else {
+        chol::jt_mul(j, n, &y, 3)
+    };
     for c in 0..n {
         let (d, t) = (z[c] + jty[(c, 0)], jty[(c, 1)]);
         qdd_drift[c] = d;

@@ -28,6 +28,7 @@ pub(crate) fn solve_damped(
         stiffness: 0.0,
         reach_cap: 1.0,
         attenuate: false,
+        cols: MAX_DOF,
     };
     let s = if m == 3 {
         solve_rows::<3>(j, &rhs, params, warm)
@@ -60,6 +61,8 @@ pub(super) struct TaskRhs {
     /// Apply the singularity slowdown and the reach limit (the law); false: damped solve only
     /// (the baseline servo).
     pub attenuate: bool,
+    /// The columns of `J` in use (the joints; the buffer's others are zero).
+    pub cols: usize,
 }
 
 /// What [`solve_rows`] returns.
@@ -122,7 +125,12 @@ fn solve_rows<const M: usize>(
     params: &LawParams,
     warm: &mut Option<Vector6<f64>>,
 ) -> Result<Solved, LawError> {
-    let a = gram::<M>(j, MAX_DOF);
+    // (the common column counts as constants: the loops unroll)
+    let a = match rhs.cols {
+        3 => gram::<M>(j, 3),
+        6 => gram::<M>(j, 6),
+        _ => gram::<M>(j, MAX_DOF),
+    };
     if !gram_is_finite(&a) {
         return Err(LawError::Singular);
     }

@@ -37,6 +37,7 @@ fn only_the_singular_direction_is_attenuated() {
         stiffness: 144.0,
         reach_cap: 1.0,
         attenuate: true,
+        cols: MAX_DOF,
     };
     let s = solve_task(&j, 6, &rhs, &LawParams::default(), &mut None).unwrap();
     let (y, sigma_min, damping) = (s.y, s.sigma_min, s.damping);
