@@ -135,7 +135,20 @@ fn far_from_limit(room: f64, v: f64, h: f64, a_max: f64, dt: f64) -> bool {
 
 /// Admissible acceleration interval of joint `i` for the next tick, with the kind of limit that
 /// set each side.
+#[inline]
 fn bounds(
+    l: &JointLimits,
+    i: usize,
+    q: f64,
+    qd: f64,
+    dt: f64,
+) -> ((f64, LimitKind), (f64, LimitKind)) {
+    bounds_impl::<true>(l, i, q, qd, dt)
+}
+
+/// [`bounds`]; `FAST = false`: without the shortcuts of joints far from their limits (the
+/// reference the tests compare the shortcuts with, bit for bit).
+fn bounds_impl<const FAST: bool>(
     l: &JointLimits,
     i: usize,
     q: f64,
@@ -148,7 +161,8 @@ fn bounds(
     // Below the speed limit by more than a tick of full acceleration and far from both
     // position limits: the interval is the acceleration limit's. (Sufficient tests with
     // margins: what the full computation below gives then, to the bit.)
-    if a_max.is_finite()
+    if FAST
+        && a_max.is_finite()
         && a_max > 0.0
         && qd.abs() + a_max * dt * (1.0 + 1e-9) + 1e-12 <= l.velocity[i]
         && far_from_limit(l.upper[i] - q, qd, a_max, a_max, dt)
@@ -160,7 +174,7 @@ fn bounds(
     if v_hi < hi.0 {
         hi = (v_hi, LimitKind::Velocity);
     }
-    let far = far_from_limit(l.upper[i] - q, qd, hi.0, a_max, dt);
+    let far = FAST && far_from_limit(l.upper[i] - q, qd, hi.0, a_max, dt);
     let mut tighten_hi = |v: f64, k: LimitKind| {
         if v < hi.0 {
             hi = (v, k);
@@ -184,7 +198,7 @@ fn bounds(
     if v_lo > lo.0 {
         lo = (v_lo, LimitKind::Velocity);
     }
-    let far = far_from_limit(q - l.lower[i], -qd, -lo.0, a_max, dt);
+    let far = FAST && far_from_limit(q - l.lower[i], -qd, -lo.0, a_max, dt);
     let mut tighten_lo = |v: f64, k: LimitKind| {
         if v > lo.0 {
             lo = (v, k);
@@ -495,7 +509,19 @@ pub fn enforce(
 }
 
 /// [`enforce`] with the tick's bounds already computed ([`joint_bounds`], `dt > 0`).
+#[inline]
 pub fn enforce_within(
+    b: &Bounds,
+    n: usize,
+    drift: &[f64; MAX_DOF],
+    task: &[f64; MAX_DOF],
+) -> ([f64; MAX_DOF], Option<Saturation>) {
+    enforce_within_impl::<true>(b, n, drift, task)
+}
+
+/// [`enforce_within`]; `FAST = false`: without the shortcut of a demand inside every interval
+/// (the reference of the tests).
+fn enforce_within_impl<const FAST: bool>(
     b: &Bounds,
     n: usize,
     drift: &[f64; MAX_DOF],
@@ -505,12 +531,13 @@ pub fn enforce_within(
     let mut out = [0.0; MAX_DOF];
     // Every joint's whole demand inside its interval with a margin: the scale is 1 (what the
     // computation below gives then, to the bit), nothing binds.
-    let inside = (0..n).all(|i| {
-        let ((lo, _), (hi, _)) = b[i];
-        let (d, t) = (drift[i], task[i]);
-        let margin = 1e-12 * (d.abs() + t.abs() + lo.abs() + hi.abs());
-        t.abs() >= 1e-300 && d + t >= lo + margin && d + t <= hi - margin
-    });
+    let inside = FAST
+        && (0..n).all(|i| {
+            let ((lo, _), (hi, _)) = b[i];
+            let (d, t) = (drift[i], task[i]);
+            let margin = 1e-12 * (d.abs() + t.abs() + lo.abs() + hi.abs());
+            t.abs() >= 1e-300 && d + t >= lo + margin && d + t <= hi - margin
+        });
     if inside {
         for i in 0..n {
             out[i] = drift[i] + task[i];
@@ -616,6 +643,133 @@ pub fn clamp_each(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A seeded generator (splitmix64) for the shortcut tests.
+    struct Rng(u64);
+
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        }
+
+        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * (self.next() >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// One of `of`, by the random draw `k`.
+    fn pick<T: Copy>(k: u64, of: &[T]) -> T {
+        of[(k % of.len() as u64) as usize]
+    }
+
+    fn same(a: f64, b: f64) -> bool {
+        a.to_bits() == b.to_bits()
+    }
+
+    /// The shortcuts of joints far from their limits (the acceleration box at once, the
+    /// position bounds skipped) give the bounds of the full computation bit for bit, and the
+    /// shortcut of a demand inside every interval the full scale search's output: on random
+    /// limits (some infinite), states at, near, beyond and far from the limits, speeds up to
+    /// twice the limit, and demands near the bounds' edges.
+    #[test]
+    fn the_shortcuts_give_the_full_computation_bit_for_bit() {
+        let mut rng = Rng(18);
+        let mut shortcut_taken = (0, 0);
+        for _ in 0..200_000 {
+            let mut l = JointLimits::unlimited();
+            let i = 0;
+            l.acceleration[i] = pick(
+                rng.next(),
+                &[f64::INFINITY, 0.5, 6.0, rng.uniform(0.1, 50.0)],
+            );
+            l.velocity[i] = pick(rng.next(), &[f64::INFINITY, 1.0, rng.uniform(0.05, 5.0)]);
+            let (lo, hi) = (rng.uniform(-3.0, 0.0), rng.uniform(0.0, 3.0));
+            l.lower[i] = pick(rng.next(), &[f64::NEG_INFINITY, lo]);
+            l.upper[i] = pick(rng.next(), &[f64::INFINITY, hi]);
+            let edge = pick(rng.next(), &[lo, hi]);
+            let q = pick(
+                rng.next(),
+                &[
+                    rng.uniform(-3.5, 3.5),
+                    edge + rng.uniform(-1e-3, 1e-3),
+                    edge + rng.uniform(-0.2, 0.2),
+                    edge,
+                ],
+            );
+            let vmax = if l.velocity[i].is_finite() {
+                l.velocity[i]
+            } else {
+                3.0
+            };
+            let qd = pick(
+                rng.next(),
+                &[rng.uniform(-2.0 * vmax, 2.0 * vmax), 0.0, vmax, -vmax],
+            );
+            let dt = pick(rng.next(), &[0.0002, 0.001, 0.004, 0.012]);
+            let fast = bounds_impl::<true>(&l, i, q, qd, dt);
+            let full = bounds_impl::<false>(&l, i, q, qd, dt);
+            assert!(
+                same(fast.0 .0, full.0 .0)
+                    && same(fast.1 .0, full.1 .0)
+                    && fast.0 .1 == full.0 .1
+                    && fast.1 .1 == full.1 .1,
+                "{l:?} q {q} qd {qd} dt {dt}: {fast:?} against {full:?}"
+            );
+            // a demand for a few joints around this interval
+            let n = 3;
+            let mut b: Bounds = [(
+                (0.0, LimitKind::Acceleration),
+                (0.0, LimitKind::Acceleration),
+            ); MAX_DOF];
+            let (mut drift, mut task) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
+            for k in 0..n {
+                b[k] = if k == 0 {
+                    full
+                } else {
+                    let a = rng.uniform(0.5, 8.0);
+                    ((-a, LimitKind::Acceleration), (a, LimitKind::Velocity))
+                };
+                let ((blo, _), (bhi, _)) = b[k];
+                let (blo, bhi) = (blo.max(-100.0), bhi.min(100.0));
+                let want = pick(
+                    rng.next(),
+                    &[
+                        rng.uniform(blo, bhi),
+                        bhi * (1.0 - 1e-14),
+                        bhi + rng.uniform(-1e-9, 1e-9),
+                        blo,
+                        rng.uniform(blo - 1.0, bhi + 1.0),
+                    ],
+                );
+                drift[k] = rng.uniform(-1.0, 1.0) * pick(rng.next(), &[0.0, 1.0]);
+                task[k] = pick(rng.next(), &[want - drift[k], 0.0, 1e-310]);
+            }
+            let (o_fast, s_fast) = enforce_within_impl::<true>(&b, n, &drift, &task);
+            let (o_full, s_full) = enforce_within_impl::<false>(&b, n, &drift, &task);
+            assert!(
+                (0..MAX_DOF).all(|k| same(o_fast[k], o_full[k])) && s_fast == s_full,
+                "{b:?} {drift:?} {task:?}"
+            );
+            let box_taken = fast.0 .1 == LimitKind::Acceleration
+                && fast.1 .1 == LimitKind::Acceleration
+                && l.acceleration[i].is_finite();
+            shortcut_taken.0 += usize::from(box_taken);
+            shortcut_taken.1 += usize::from(s_full.is_none());
+        }
+        // both shortcuts are exercised, and so are their refusals
+        assert!(
+            shortcut_taken.0 > 10_000 && shortcut_taken.0 < 190_000,
+            "{shortcut_taken:?}"
+        );
+        assert!(
+            shortcut_taken.1 > 10_000 && shortcut_taken.1 < 190_000,
+            "{shortcut_taken:?}"
+        );
+    }
 
     fn lim() -> JointLimits {
         let mut l = JointLimits::unlimited();
