@@ -47,6 +47,8 @@ pub mod plant;
 pub mod rsi;
 pub mod stability;
 pub mod target;
+#[cfg(test)]
+mod test_rng;
 pub mod tomlx;
 
 pub use kinematics::{forward_kinematics, kinematics, Data, KinematicsError};

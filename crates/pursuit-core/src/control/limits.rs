@@ -644,27 +644,7 @@ pub fn clamp_each(
 mod tests {
     use super::*;
 
-    /// A seeded generator (splitmix64) for the shortcut tests.
-    struct Rng(u64);
-
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
-        }
-
-        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            lo + (hi - lo) * (self.next() >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
-
-    /// One of `of`, by the random draw `k`.
-    fn pick<T: Copy>(k: u64, of: &[T]) -> T {
-        of[(k % of.len() as u64) as usize]
-    }
+    use crate::test_rng::{pick, Rng};
 
     fn same(a: f64, b: f64) -> bool {
         a.to_bits() == b.to_bits()

@@ -139,30 +139,8 @@ pub(super) fn jt_mul(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_rng::Rng;
     use nalgebra::Cholesky;
-
-    /// A seeded generator (splitmix64) for the test inputs.
-    struct Rng(u64);
-
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
-        }
-
-        /// Uniform in `[lo, hi)`.
-        fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            lo + (hi - lo) * (self.next() >> 11) as f64 / (1u64 << 53) as f64
-        }
-
-        /// Uniform in `lo..hi`.
-        fn below(&mut self, lo: usize, hi: usize) -> usize {
-            lo + (self.next() % (hi - lo) as u64) as usize
-        }
-    }
 
     fn random_j(rng: &mut Rng, n: usize) -> SMatrix<f64, 6, MAX_DOF> {
         let mut j = SMatrix::<f64, 6, MAX_DOF>::zeros();
