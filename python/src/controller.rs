@@ -43,12 +43,10 @@ impl Controller {
             q: out.q_program,
             qd: out.qd_program,
         };
-        let command = match &self.compensation {
-            Some(model) => end.compensated(model, &out.qdd, n),
-            None => end,
-        }
-        .end(self.period, n)
-        .0;
+        let command = end
+            .compensated(self.compensation.as_ref(), &out.qdd, n)
+            .end(self.period, n)
+            .0;
         d.set_item("command", command[..n].to_vec().into_pyarray(py))?;
         d.set_item("lambda", out.lambda)?;
         let (status, detail) = status_name(&out.status);

@@ -65,11 +65,11 @@ impl ProgramSegment {
     /// program) follows the program exactly — its lag and overshoot are gone, only the
     /// mismatch between `model` and the real drives is left. With the position held, the
     /// same shift of the end point, with `qdd` the period's program acceleration (the
-    /// staircase's own lag of half a period is not compensated). Ideal drives: unchanged.
-    /// Only an acceleration-level law has the `q̈` this needs (a velocity servo's program
-    /// velocity steps every tick).
-    pub fn compensated(&self, model: &DriveParams, qdd: &[f64; MAX_DOF], n: usize) -> Self {
-        let DriveParams::Servo2(s) = model else {
+    /// staircase's own lag of half a period is not compensated). No model (no
+    /// `[drive] compensate`) or ideal drives: unchanged. Only an acceleration-level law has
+    /// the `q̈` this needs (a velocity servo's program velocity steps every tick).
+    pub fn compensated(&self, model: Option<&DriveParams>, qdd: &[f64; MAX_DOF], n: usize) -> Self {
+        let Some(DriveParams::Servo2(s)) = model else {
             return *self;
         };
         let n = n.min(MAX_DOF);
@@ -279,12 +279,11 @@ mod tests {
                 let mut qdd = [0.0; MAX_DOF];
                 qdd[0] = 6.0 * (0.37 * k as f64).sin();
                 qdd[1] = -4.0 * (0.11 * k as f64).cos();
-                let seg = ProgramSegment::Acceleration { q, qd, qdd };
-                let seg = if compensate {
-                    seg.compensated(&drive, &qdd, n)
-                } else {
-                    seg
-                };
+                let seg = ProgramSegment::Acceleration { q, qd, qdd }.compensated(
+                    compensate.then_some(&drive),
+                    &qdd,
+                    n,
+                );
                 plant.advance(&seg, period).unwrap();
                 (q, qd) = ProgramSegment::Acceleration { q, qd, qdd }.end(period, n);
                 let (y, yd) = plant.measure();
@@ -306,9 +305,10 @@ mod tests {
             qd: [2.0; MAX_DOF],
         };
         assert_eq!(
-            seg.compensated(&DriveParams::Ideal, &[3.0; MAX_DOF], 6),
+            seg.compensated(Some(&DriveParams::Ideal), &[3.0; MAX_DOF], 6),
             seg
         );
+        assert_eq!(seg.compensated(None, &[3.0; MAX_DOF], 6), seg);
     }
 
     #[test]

@@ -503,10 +503,8 @@ impl<'c> LiveCore<'c> {
             self.stop_requested = false;
             self.request_stop();
         }
-        let compensate = |seg: ProgramSegment| match &cfg.compensation {
-            Some(model) => seg.compensated(model, &tick.out.qdd, n),
-            None => seg,
-        };
+        let compensate =
+            |seg: ProgramSegment| seg.compensated(cfg.compensation.as_ref(), &tick.out.qdd, n);
         let end = compensate(ProgramSegment::Position {
             q: tick.out.q_program,
             qd: tick.out.qd_program,

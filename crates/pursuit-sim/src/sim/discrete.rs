@@ -196,9 +196,10 @@ impl<'a> Discrete<'a> {
                 qd: out.qd_program,
             },
         };
-        match &self.w.scenario.drive_compensation {
-            Some(model) => program.compensated(model, &out.qdd, self.w.n),
-            None => program,
-        }
+        program.compensated(
+            self.w.scenario.drive_compensation.as_ref(),
+            &out.qdd,
+            self.w.n,
+        )
     }
 }
