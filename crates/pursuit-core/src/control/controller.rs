@@ -474,12 +474,7 @@ impl<'m> PursuitController<'m> {
             q_program: [0.0; MAX_DOF],
             qd_program: [0.0; MAX_DOF],
             lambda: state.lambda.lambda,
-            tuner: TunerOutput {
-                lambda: state.lambda.lambda,
-                rule: super::lambda::Rule::Undefined,
-                coefficients: (0.0, 0.0, 0.0),
-                phi: None,
-            },
+            tuner: TunerOutput::undefined(state.lambda.lambda),
             law: None,
             saturation: None,
             status: TickStatus::Ok,
@@ -528,12 +523,7 @@ impl<'m> PursuitController<'m> {
             Err(e) => {
                 // the tuner's decision is not reported when the tick failed
                 out.lambda = state.lambda.lambda;
-                out.tuner = TunerOutput {
-                    lambda: state.lambda.lambda,
-                    rule: super::lambda::Rule::Undefined,
-                    coefficients: (0.0, 0.0, 0.0),
-                    phi: None,
-                };
+                out.tuner = TunerOutput::undefined(state.lambda.lambda);
                 out.status = TickStatus::Fault(e);
             }
         }

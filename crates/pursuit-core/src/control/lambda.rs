@@ -229,6 +229,18 @@ pub fn angle_between(u: &Vector6<f64>, v: &Vector6<f64>, eps: f64) -> Option<f64
     Some(cross2.max(0.0).sqrt().atan2(u.dot(v)))
 }
 
+impl TunerOutput {
+    /// No decision (φ undefined, or no tuner step this tick): λ kept at `lambda`.
+    pub fn undefined(lambda: f64) -> TunerOutput {
+        TunerOutput {
+            lambda,
+            rule: Rule::Undefined,
+            coefficients: (0.0, 0.0, 0.0),
+            phi: None,
+        }
+    }
+}
+
 impl LambdaTuner {
     /// The start state.
     pub fn init(&self) -> LambdaState {
@@ -257,12 +269,7 @@ impl LambdaTuner {
         let phi = angle_between(u, v, p.eps);
         if phi.is_none() {
             state.prev_log_norm = None;
-            return TunerOutput {
-                lambda: state.lambda,
-                rule: Rule::Undefined,
-                coefficients: (0.0, 0.0, 0.0),
-                phi,
-            };
+            return TunerOutput::undefined(state.lambda);
         }
         let (a, b, c) = match p.coefficients {
             Coefficients::Exact => {

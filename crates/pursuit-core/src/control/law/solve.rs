@@ -161,8 +161,8 @@ fn solve_rows<const M: usize>(
         // joint motion the error asks for, eᵀ(JJᵀ)⁻¹e = Σ (uᵢᵀe/σᵢ)², is within the bound of
         // the weakest direction (σ_est, an upper estimate of σ_min, taken with the margin).
         if regular {
-            // One 4-column solve for the reach test's `(JJᵀ)⁻¹e` and the three right-hand
-            // sides (column by column the same arithmetic as four separate solves).
+            // The reach test's `(JJᵀ)⁻¹e`, then the three right-hand sides, each one solve on
+            // the factor (the same arithmetic as nalgebra's 4-column solve, column by column).
             let rows = |v: &Vector6<f64>| SVector::<f64, M>::from_fn(|r, _| v[r]);
             let error = rows(&rhs.error);
             let reachable = !rhs.attenuate || {
@@ -310,7 +310,7 @@ fn solve_rows<const M: usize>(
 /// Whether every entry of `JJᵀ` is finite, from its diagonal where that is conclusive: a
 /// non-finite entry of `J` makes a diagonal entry non-finite (`Σ J²`), and with a finite `J` an
 /// off-diagonal entry is bounded by the diagonal's (`|Σ J_r J_c| ≤ (a_rr + a_cc)/2` term by term,
-/// seven terms), so it cannot overflow while every diagonal entry is below 10³⁰⁰. Otherwise
+/// at most seven terms), so it cannot overflow while every diagonal entry is below 10³⁰⁰. Otherwise
 /// every entry is checked.
 #[inline(always)]
 fn gram_is_finite<const M: usize>(a: &SMatrix<f64, M, M>) -> bool {
