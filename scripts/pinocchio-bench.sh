@@ -73,15 +73,20 @@ EOF
         pe=$(per_call empty "$bench" "$robot" tool0)
         pk=$(per_call kinematics "$bench" "$robot" tool0)
         pt=$(per_call tick "$bench" "$robot" tool0)
-        oe=$(per_call empty "$pursuit" bench "$robot" --inputs regular)
-        ok=$(per_call kinematics "$pursuit" bench "$robot" --inputs regular)
-        orr=$(per_call tick "$pursuit" bench "$robot" --inputs regular)
-        ora=$(per_call tick "$pursuit" bench "$robot" --inputs random)
-        oer=$(per_call empty "$pursuit" bench "$robot" --inputs random)
-        python3 - "$pe" "$pk" "$pt" "$oe" "$ok" "$orr" "$ora" "$oer" <<'EOF'
+        # pursuit counts its own (`pursuit bench --instructions`: the same N / 2N difference,
+        # the empty loop subtracted)
+        counted() { # inputs -> the report's JSON
+            "$pursuit" bench "$robot" --inputs "$1" --instructions 1000 --batch 1 --batches 1 \
+                --json 2>/dev/null
+        }
+        reg=$(counted regular)
+        ok=$(echo "$reg" | json '["instructions"]["stages"]["kinematics"]')
+        orr=$(echo "$reg" | json '["instructions"]["tick"]')
+        ora=$(counted random | json '["instructions"]["tick"]')
+        python3 - "$pe" "$pk" "$pt" "$ok" "$orr" "$ora" <<'EOF'
 import sys
-pe, pk, pt, oe, ok, orr, ora, oer = map(int, sys.argv[1:])
-pk, pt, ok, orr, ora = pk - pe, pt - pe, ok - oe, orr - oe, ora - oer
+pe, pk, pt, ok, orr, ora = map(int, sys.argv[1:])
+pk, pt = pk - pe, pt - pe
 print(f"instructions per call: Pinocchio FK+J+J̇ {pk}, fused tick {pt} | pursuit FK+J+J̇ {ok} "
       f"({ok / pk:.2f}x), tick regular {orr} ({orr / pt:.2f}x), tick random {ora} "
       f"({ora / pt:.2f}x)")

@@ -64,6 +64,16 @@ pub enum Inputs {
     Regular,
 }
 
+impl Inputs {
+    /// The name `--inputs` takes (and the report's `tick_inputs`).
+    fn name(self) -> &'static str {
+        match self {
+            Inputs::Random => "random",
+            Inputs::Regular => "regular",
+        }
+    }
+}
+
 /// The stages of a tick, each timed cumulatively (a stage includes the ones before it, so that
 /// each runs on the inputs the real tick gives it; the cost of a stage is the difference).
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum, Debug)]
@@ -433,10 +443,7 @@ fn callgrind_count(a: &BenchArgs, stage: Stage, n: usize) -> Result<u64> {
     for l in &a.robot.lock {
         cmd.args(["--lock", l]);
     }
-    let inputs = match a.inputs {
-        Inputs::Random => "random",
-        Inputs::Regular => "regular",
-    };
+    let inputs = a.inputs.name();
     cmd.args(["--ticks", &n.to_string(), "--stage", stage.name()])
         .args(["--inputs", inputs]);
     let out = cmd
@@ -496,10 +503,7 @@ fn print_timings(
         inputs,
         instructions,
     } = t;
-    let inputs = match inputs {
-        Inputs::Random => "random",
-        Inputs::Regular => "regular",
-    };
+    let inputs = inputs.name();
     let ns_of = |s: Stage| stage_ns.iter().find(|(t, _)| *t == s).map_or(0.0, |x| x.1);
     let tick_ns = ns_of(Stage::Tick);
     let stages_delta = stage_deltas(ns_of);
