@@ -178,6 +178,21 @@ impl Failure {
         (self.d.max(other.d) <= gate || close(&self.y, &other.y))
             && (self.dr.max(other.dr) <= gate || close(&self.r, &other.r))
     }
+
+    /// `self` (the next measurement's failure against the same filter as `held`'s) continues
+    /// `held` as a motion the filter does not follow would: each part that failed in `held`
+    /// points the same way (within 60°) and has grown at least [`STEP_GROWTH`]-fold. A step
+    /// of velocity or acceleration makes the miss grow linearly or quadratically with the
+    /// time since the step (from a miss of zero: 2× or 4× from one sample to the next; less
+    /// while the filter is already behind); two outliers of one size in a row do not grow.
+    fn continues_step(&self, held: &Failure, gate: f64) -> bool {
+        let grows = |a: &Vector3<f64>, b: &Vector3<f64>| {
+            a.dot(b) >= 0.5 * a.norm() * b.norm() && a.norm() >= STEP_GROWTH * b.norm()
+        };
+        (held.d <= gate || grows(&self.y, &held.y))
+            && (held.dr <= gate || grows(&self.r, &held.r))
+            && (held.d > gate || held.dr > gate)
+    }
 }
 
 /// One three-axis channel (position or orientation) of a Kalman update: the predicted
@@ -267,6 +282,12 @@ pub const MAX_MODELS: usize = 4;
 /// A held gate failure whose `|y|²/S` is within this many gates may be the noise's own tail
 /// (χ²₃ beyond 99.9 % happens once in 1000 samples; a 20σ outlier is ≈ 16 gates out).
 const TAIL_GATES: f64 = 4.0;
+
+/// How much a second miss must exceed the first, the same way, to be a step of velocity
+/// or acceleration rather than two outliers ([`Failure::continues_step`]). 2 (a step from
+/// a miss of zero) lets a throw whose filter is already behind lose a run of samples and
+/// re-initialise (docs/estimation.md).
+const STEP_GROWTH: f64 = 1.25;
 
 /// The filter's state at one time (for a roll-back).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -463,7 +484,10 @@ impl Estimator {
     /// if that one agrees with the filter before the pair and not with the pair (two outliers
     /// in a row that happened to point the same way). Holding the pair for that third
     /// measurement instead costs every real manoeuvre 40 ms at 25 Hz (measured:
-    /// docs/estimation.md).
+    /// docs/estimation.md). Where no explanation lets `m` through (a step of acceleration
+    /// beyond what the agile model follows in a sample: a throw), `m` may still continue `h`
+    /// ([`Failure::continues_step`]): the two are then fused as a manoeuvre, with the same
+    /// roll-back; otherwise `h` is rejected and `m` held in its place.
     fn update_kalman(&mut self, m: &Measurement, k: &KalmanParams) -> UpdateOutcome {
         let Some((h, f_h)) = self.held.take() else {
             let rollback = self.rollback.take();
@@ -518,6 +542,21 @@ impl Estimator {
         };
         let mut outlier = self.clone();
         let outlier_score = outlier.kalman_fuse(m, k, Fuse::Gated);
+        // A step beyond the agile model: no explanation lets `m` through, but `m` continues
+        // `h` as a step of velocity or acceleration would (the same way, further): both are
+        // fused as a manoeuvre, to be rolled back like a confirmed pair.
+        if let (None, None, Err(fail)) = (&manoeuvre, &tail, &outlier_score) {
+            if fail.continues_step(&f_h, k.gate_chi2) {
+                let mut e = self.clone();
+                if e.kalman_fuse(&h, k, Fuse::Manoeuvre).is_ok()
+                    && e.kalman_fuse(m, k, Fuse::Manoeuvre).is_ok()
+                {
+                    *self = e;
+                    self.rollback = Some(checkpoint);
+                    return UpdateOutcome::Accepted;
+                }
+            }
+        }
         match (manoeuvre, tail, outlier_score) {
             (Some((ms, me)), Some((ts, te)), _) => *self = if ms < ts { me } else { te },
             (None, Some((_, te)), _) => *self = te,

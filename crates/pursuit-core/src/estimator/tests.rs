@@ -388,9 +388,11 @@ fn imm_tells_outliers_from_manoeuvres_and_noise() {
     let z = Vector3::zeros();
     let x = Vector3::new(0.02, 0.0, 0.0);
     let second = Vector3::new(0.02, 0.02, 0.0).normalize() * 0.02;
-    for pair in [[x, second, z], [x, -x, z]] {
+    // Two outliers in a row: at random, the same way and of one size, the same way and
+    // growing as a step would (fused as one, then rolled back by the third measurement).
+    for pair in [[x, second, z], [x, -x, z], [x, x * 1.1, z], [x, x * 2.5, z]] {
         let (_, est, err) = kalman_with_offsets(p, &pair);
-        assert_eq!(est.counters().rejected, 2, "{:?}", est.counters());
+        assert_eq!(est.counters().rejected, 2, "{pair:?}: {:?}", est.counters());
         assert_eq!(est.counters().accepted, 90 + 1 + 30);
         assert!(err < 1e-3, "{err}");
     }
@@ -402,11 +404,11 @@ fn imm_tells_outliers_from_manoeuvres_and_noise() {
         .map(|i| x * i as f64)
         .collect();
     // The trip's velocity steps (0 → 0.6 → −0.6 m/s within one sample) are beyond what the
-    // IMM's mixing lets its agile model follow at once: the first sample of the departure and
-    // one at the reversal are rejected (measured: 2; the single model, whose forced manoeuvre
-    // keeps its raised noise, loses none).
+    // IMM's mixing lets its agile model follow at once; each second miss continues the first
+    // as a step does, and both are fused (before that rule: the first sample of the
+    // departure and one at the reversal were rejected).
     let (o, est, err) = kalman_with_offsets(p, &trip);
-    assert!(est.counters().rejected <= 2, "{:?} {o:?}", est.counters());
+    assert_eq!(est.counters().rejected, 0, "{:?} {o:?}", est.counters());
     assert_eq!(est.counters().reinitialised, 0);
     assert!(err < 2e-3, "{err}");
     // A 10 cm teleport (no motion model explains it): re-initialised at the new place after
@@ -424,6 +426,43 @@ fn imm_tells_outliers_from_manoeuvres_and_noise() {
     assert!(err < 1e-3, "{err} {:?}", est.counters());
     assert!(est.counters().reinitialised <= 1, "{:?}", est.counters());
     assert!(est.counters().rejected <= 4, "{:?}", est.counters());
+}
+
+/// A throw (issue 14's class; noise-free, 30 Hz, on the paper's law): thrown up at 10 m/s²
+/// for 0.25 s, ballistic, caught at 10 m/s² over 0.25 s, from 13 ms after a sample. Its
+/// acceleration steps (10 and 20 m/s² within a sample) are beyond what the agile model
+/// follows in one sample, and no explanation of the first miss lets the second through: the
+/// second continues the first as a step does, and both are fused. Before that rule each
+/// step lost its first sample (3 per throw) and the estimate lagged.
+#[test]
+fn a_throw_loses_no_sample() {
+    let (a, v1, g) = (10.0, 2.5, 9.81);
+    let (t1, t_fall) = (0.25, 2.0 * 2.5 / 9.81);
+    let height = |s: f64| -> f64 {
+        let z1 = 0.5 * a * t1 * t1;
+        if s <= 0.0 {
+            0.0
+        } else if s < t1 {
+            0.5 * a * s * s
+        } else if s < t1 + t_fall {
+            let u = s - t1;
+            z1 + v1 * u - 0.5 * g * u * u
+        } else if s < 2.0 * t1 + t_fall {
+            let u = s - t1 - t_fall;
+            z1 - v1 * u + 0.5 * a * u * u
+        } else {
+            0.0
+        }
+    };
+    let throw: Vec<Vector3<f64>> = (0..36)
+        .map(|i| Vector3::z() * height(i as f64 / 30.0 - 0.013))
+        .collect();
+    for p in [EstimatorParams::default(), single_model()] {
+        let (o, est, err) = kalman_with_offsets(p, &throw);
+        let c = est.counters();
+        assert_eq!((c.rejected, c.reinitialised), (0, 0), "{c:?} {o:?}");
+        assert!(err < 1e-3, "{err}");
+    }
 }
 
 #[test]

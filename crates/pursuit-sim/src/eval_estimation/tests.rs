@@ -142,7 +142,7 @@ fn same_seed_same_report_and_a_short_run_is_sane() {
 }
 
 /// Issue 14's gate criteria, on every class (seed 1, the evaluation's 8 s): no measurement of
-/// a clean stream rejected (the throw aside); with 2 % of the samples 20σ off, the outliers rejected (all but at
+/// a clean stream rejected; with 2 % of the samples 20σ off, the outliers rejected (all but at
 /// most one: an outlier in a manoeuvre, where the gate is wide, may pass) and the default
 /// pursuit law's tool RMS within 10 % of the clean run's.
 #[test]
@@ -154,21 +154,10 @@ fn clean_streams_lose_nothing_and_outliers_are_rejected() {
     };
     let r = evaluate(&CLASSES, &o).unwrap();
     for c in &r.classes {
-        // The throw's acceleration steps (+10 → −9.8 m/s² within a sample) cost the IMM seven
-        // samples (measured; the single model lost none); every C² class loses none.
-        let allowed = if c.class == "throw" { 7 } else { 0 };
-        assert!(
-            c.pursuit.rejected <= allowed,
-            "{}: {}",
-            c.class,
-            c.pursuit.rejected
-        );
-        assert!(
-            c.baseline.rejected <= allowed,
-            "{}: {}",
-            c.class,
-            c.baseline.rejected
-        );
+        // The throw too: its acceleration steps (+10 → −9.8 m/s² within a sample) cost the
+        // IMM seven samples before a second miss continuing the first was fused as a step.
+        assert_eq!(c.pursuit.rejected, 0, "{}", c.class);
+        assert_eq!(c.baseline.rejected, 0, "{}", c.class);
         assert!(c.outliers_injected >= 3, "{}", c.class);
         assert!(
             c.pursuit_outliers.rejected + 1 >= c.outliers_injected,
