@@ -1,5 +1,5 @@
 //! `pursuit eval-estimation [--json] [--out DIR] [--seed N] [--duration S] [--no-limits]
-//! [--pareto] [--dc-model T ZETA]`: the default estimator and the laws on the project's motion classes against a
+//! [--pareto] [--dc-model T ZETA] [--outliers P SIZE]`: the default estimator and the laws on the project's motion classes against a
 //! per-class tuned constant-acceleration Kalman filter, under the KR 30-3's acceleration
 //! limits; `--pareto` adds the sweep of tool RMS against RMS joint acceleration per class
 //! (docs/estimation.md).
@@ -42,6 +42,10 @@ pub struct EvalEstimationArgs {
     /// 0.018 0.55): the cost of a mis-identified drive.
     #[arg(long, num_args = 2, value_names = ["T", "ZETA"])]
     dc_model: Option<Vec<f64>>,
+    /// The outliers of the second camera stream, `P SIZE`: each sample, with probability P,
+    /// moved by SIZE [m] in a random direction (default 0.02 0.02: 2 % at 20σ).
+    #[arg(long, num_args = 2, value_names = ["P", "SIZE"])]
+    outliers: Option<Vec<f64>>,
 }
 
 pub fn run(a: EvalEstimationArgs) -> Result<ExitCode> {
@@ -65,6 +69,17 @@ pub fn run(a: EvalEstimationArgs) -> Result<ExitCode> {
             bail!("--dc-model: ZETA must be in (0, 10], got {zeta}");
         }
         opts.compensation_model = Some((t, zeta));
+    }
+    if let Some(o) = &a.outliers {
+        let (p, size) = (o[0], o[1]);
+        if !(p.is_finite() && p > 0.0 && p <= 0.5) {
+            bail!("--outliers: P must be in (0, 0.5], got {p}");
+        }
+        if !(size.is_finite() && size > 0.0 && size <= 1.0) {
+            bail!("--outliers: SIZE must be in (0, 1] m, got {size}");
+        }
+        opts.outliers.probability = p;
+        opts.outliers.size_m = size;
     }
     let report = match evaluate(&CLASSES, &opts) {
         Ok(r) => r,

@@ -555,7 +555,8 @@ fn conveyor_scenario_follows_the_part_on_the_belt() {
 }
 
 /// `pursuit eval-estimation --pareto --out DIR` (short runs): the table, the verdicts, and the
-/// files of both; `--no-limits` records that no limits were given.
+/// files of both; `--no-limits` records that no limits were given; `--outliers P SIZE` sets
+/// the second stream's outliers, and a value out of range is one line and exit 2.
 #[test]
 fn eval_estimation_cli_writes_the_pareto_files() {
     let dir = std::env::temp_dir().join(format!("pursuit-evalcli-{}", std::process::id()));
@@ -609,6 +610,29 @@ fn eval_estimation_cli_writes_the_pareto_files() {
     assert!(free.status.success());
     let json: serde_json::Value = serde_json::from_slice(&free.stdout).unwrap();
     assert!(json["accel_limits_rad_s2"].is_null());
+    // Another class of outliers: 5 % at 8σ.
+    let other = crate::cli::pursuit(&[
+        "eval-estimation",
+        "--duration",
+        "3",
+        "--outliers",
+        "0.05",
+        "0.008",
+        "--json",
+    ]);
+    assert!(other.status.success());
+    let json: serde_json::Value = serde_json::from_slice(&other.stdout).unwrap();
+    assert_eq!(json["outliers"]["probability"].as_f64(), Some(0.05));
+    assert_eq!(json["outliers"]["size_m"].as_f64(), Some(0.008));
+    for bad in [["0.9", "0.01"], ["0.05", "nan"], ["0.05", "0"]] {
+        let out = crate::cli::pursuit(&["eval-estimation", "--outliers", bad[0], bad[1]]);
+        assert_eq!(out.status.code(), Some(2), "{bad:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("--outliers") && err.lines().count() == 1,
+            "{err}"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -283,6 +283,10 @@ pub const MAX_MODELS: usize = 4;
 /// (χ²₃ beyond 99.9 % happens once in 1000 samples; a 20σ outlier is ≈ 16 gates out).
 const TAIL_GATES: f64 = 4.0;
 
+/// The noise tail is preferred to the outlier while `h`'s distance plus the rise of `m`'s
+/// score that fusing `h` causes stays within this many gates.
+const TAIL_EVIDENCE: f64 = 2.0;
+
 /// How much a second miss must exceed the first, the same way, to be a step of velocity
 /// or acceleration rather than two outliers ([`Failure::continues_step`]). 2 (a step from
 /// a miss of zero) lets a throw whose filter is already behind lose a run of samples and
@@ -311,8 +315,8 @@ pub struct Estimator {
     pub(super) consecutive_rejections: u32,
     /// A Kalman gate failure waiting for the next measurement's verdict, and its innovations.
     pub(super) held: Option<(Measurement, Failure)>,
-    /// The filter before the last two measurements, fused as a manoeuvre that the second
-    /// confirmed only under the forced fusion of the first: restored if the next measurement
+    /// The filter before the last two measurements, a held one and the one that decided to
+    /// keep it (as a manoeuvre, the noise's tail or a step): restored if the next measurement
     /// agrees with it and not with them (they were two outliers in a row).
     pub(super) rollback: Option<Checkpoint>,
     pub(super) counters: Counters,
@@ -475,17 +479,17 @@ impl Estimator {
     /// The explanations of the held measurement `h` are tried on copies (estimators are plain
     /// data, on the stack): *manoeuvre* — `h` fused with the process noise at its bound (IMM:
     /// without the gate), then `m`; *noise tail* (only within [`TAIL_GATES`] gates) — `h` fused
-    /// as it is, then `m`; *outlier* — `m` alone. Among those under which `m` passes the gate,
-    /// the one under which `m` is the more likely wins (the smaller `|y|²/S + 3 ln S`: the
-    /// forced fusion's wider covariance is paid for), the noise tail before the outlier. A
-    /// manoeuvre that only the forced fusion
-    /// explains must have taken `h` and `m` away from the filter the same way (innovations
-    /// within 60° of each other); it is fused at once, and rolled back at the next measurement
-    /// if that one agrees with the filter before the pair and not with the pair (two outliers
-    /// in a row that happened to point the same way). Holding the pair for that third
-    /// measurement instead costs every real manoeuvre 40 ms at 25 Hz (measured:
-    /// docs/estimation.md). Where no explanation lets `m` through (a step of acceleration
-    /// beyond what the agile model follows in a sample: a throw), `m` may still continue `h`
+    /// as it is, then `m`; *outlier* — `m` alone. Where the outlier explains `m`, the manoeuvre
+    /// beats it by `m`'s likelihood (the smaller `|y|²/S + 3 ln S`: the forced fusion's wider
+    /// covariance is paid for) and the tail by the whole evidence (`h`'s distance plus the rise
+    /// of `m`'s score, within [`TAIL_EVIDENCE`] gates). Where it does not, the tail wins, or a
+    /// manoeuvre that has taken `h` and `m` away from the filter the same way (innovations
+    /// within 60° of each other). A pair kept so is fused at once, and rolled back at the next
+    /// measurement if that one agrees with the filter before the pair and not with the pair
+    /// (two outliers in a row). Holding the pair for that third measurement instead costs
+    /// every real manoeuvre 40 ms at 25 Hz (measured: docs/estimation.md). Where no
+    /// explanation lets `m` through (a step of acceleration beyond what the agile model
+    /// follows in a sample: a throw), `m` may still continue `h`
     /// ([`Failure::continues_step`]): the two are then fused as a manoeuvre, with the same
     /// roll-back; otherwise `h` is rejected and `m` held in its place.
     fn update_kalman(&mut self, m: &Measurement, k: &KalmanParams) -> UpdateOutcome {
@@ -542,40 +546,56 @@ impl Estimator {
         };
         let mut outlier = self.clone();
         let outlier_score = outlier.kalman_fuse(m, k, Fuse::Gated);
-        // A step beyond the agile model: no explanation lets `m` through, but `m` continues
-        // `h` as a step of velocity or acceleration would (the same way, further): both are
-        // fused as a manoeuvre, to be rolled back like a confirmed pair.
-        if let (None, None, Err(fail)) = (&manoeuvre, &tail, &outlier_score) {
-            if fail.continues_step(&f_h, k.gate_chi2) {
-                let mut e = self.clone();
-                if e.kalman_fuse(&h, k, Fuse::Manoeuvre).is_ok()
-                    && e.kalman_fuse(m, k, Fuse::Manoeuvre).is_ok()
-                {
-                    *self = e;
-                    self.rollback = Some(checkpoint);
-                    return UpdateOutcome::Accepted;
-                }
-            }
+        // The explanations that keep `h`, each against the outlier's: the manoeuvre by `m`'s
+        // likelihood; the noise tail by the whole evidence, `h`'s own distance plus what
+        // fusing it costs `m`, within [`TAIL_EVIDENCE`] gates; where the outlier does not
+        // explain `m`, the tail, or the manoeuvre if `h` and `m` left the filter the same way.
+        // Either is rolled back if the next measurement agrees with the filter before `h`
+        // and not with `h` and `m`.
+        let d_h = f_h.d.max(f_h.dr);
+        let tail = tail.filter(|(ts, _)| {
+            outlier_score
+                .as_ref()
+                .map_or(true, |os| d_h + (ts - os) <= TAIL_EVIDENCE * k.gate_chi2)
+        });
+        let manoeuvre = manoeuvre.filter(|(ms, _)| match &outlier_score {
+            Ok(os) => ms < os,
+            Err(fail) => tail.is_some() || fail.same_way(&f_h, k.gate_chi2),
+        });
+        let kept = match (manoeuvre, tail) {
+            (Some((ms, me)), Some((ts, te))) => Some(if ms < ts { me } else { te }),
+            (Some((_, e)), None) | (None, Some((_, e))) => Some(e),
+            (None, None) => None,
+        };
+        if let Some(e) = kept {
+            *self = e;
+            self.rollback = Some(checkpoint);
+            return UpdateOutcome::Accepted;
         }
-        match (manoeuvre, tail, outlier_score) {
-            (Some((ms, me)), Some((ts, te)), _) => *self = if ms < ts { me } else { te },
-            (None, Some((_, te)), _) => *self = te,
-            (Some((ms, me)), None, Ok(os)) if ms < os => *self = me,
-            (Some((_, me)), None, Err(fail)) if fail.same_way(&f_h, k.gate_chi2) => {
-                *self = me;
-                self.rollback = Some(checkpoint);
-            }
-            (_, None, Ok(_)) => {
+        let fail = match outlier_score {
+            Ok(_) => {
                 *self = outlier;
                 self.counters.rejected += 1;
+                return UpdateOutcome::Accepted;
             }
-            (_, None, Err(fail)) => {
-                self.counters.rejected += 1;
-                self.consecutive_rejections = self.consecutive_rejections.saturating_add(1);
-                return self.hold(m, fail);
+            Err(fail) => fail,
+        };
+        // A step beyond the agile model: no explanation lets `m` through, but `m` continues
+        // `h` as a step of velocity or acceleration would (the same way, further): both are
+        // fused as a manoeuvre, to be rolled back like a pair.
+        if fail.continues_step(&f_h, k.gate_chi2) {
+            let mut e = self.clone();
+            if e.kalman_fuse(&h, k, Fuse::Manoeuvre).is_ok()
+                && e.kalman_fuse(m, k, Fuse::Manoeuvre).is_ok()
+            {
+                *self = e;
+                self.rollback = Some(checkpoint);
+                return UpdateOutcome::Accepted;
             }
         }
-        UpdateOutcome::Accepted
+        self.counters.rejected += 1;
+        self.consecutive_rejections = self.consecutive_rejections.saturating_add(1);
+        self.hold(m, fail)
     }
 
     /// Hold a gate failure until the next measurement, or re-initialise from it if it is the

@@ -399,6 +399,22 @@ fn imm_tells_outliers_from_manoeuvres_and_noise() {
     let (o, est, _) = kalman_with_offsets(p, &[Vector3::new(0.005, 0.0, 0.0), z]);
     assert_eq!(o, [UpdateOutcome::Held, UpdateOutcome::Accepted]);
     assert_eq!(est.counters().rejected, 0);
+    // An 8 mm sample (past the gate, within four gates) followed by one back on the filter:
+    // the tail explains the second only at a cost the outlier does not pay; rejected. A pair
+    // of them 37° apart (within the 60° of a manoeuvre's start): fused, then rolled back by
+    // the third. Before the tail was weighed by the evidence, the single model fused the one
+    // and the IMM the pair (the estimate kicked by 0.1 mm here, by 20-40 mm at the
+    // evaluation's 60 ms latency).
+    let e8 = Vector3::new(0.008, 0.0, 0.0);
+    for params in [p, single_model()] {
+        let (_, est, err) = kalman_with_offsets(params, &[e8, z]);
+        assert_eq!(est.counters().rejected, 1, "{:?}", est.counters());
+        assert!(err < 1e-4, "{err}");
+        let pair = [e8, Vector3::new(0.0064, 0.0048, 0.0), z];
+        let (_, est, err) = kalman_with_offsets(params, &pair);
+        assert_eq!(est.counters().rejected, 2, "{:?}", est.counters());
+        assert!(err < 1e-4, "{err}");
+    }
     let trip: Vec<Vector3<f64>> = (1..=10)
         .chain((0..10).rev())
         .map(|i| x * i as f64)
