@@ -24,11 +24,11 @@ use super::RobotArgs;
 pub struct BenchArgs {
     #[command(flatten)]
     robot: RobotArgs,
-    /// Calls per timed batch.
-    #[arg(long, default_value_t = 1000)]
+    /// Calls per timed batch (at least 1).
+    #[arg(long, default_value_t = 1000, value_parser = at_least_one)]
     batch: usize,
-    /// Number of batches (total calls = batch × batches, at least 1e5 by default).
-    #[arg(long, default_value_t = 200)]
+    /// Number of batches (total calls = batch × batches, at least 1e5 by default; at least 1).
+    #[arg(long, default_value_t = 200, value_parser = at_least_one)]
     batches: usize,
     /// Print JSON.
     #[arg(long)]
@@ -45,9 +45,17 @@ pub struct BenchArgs {
     inputs: Inputs,
     /// Also count the instructions per call of each stage by callgrind (valgrind on the PATH):
     /// this binary run with `--ticks N` and `--ticks 2N` per stage, the difference divided by
-    /// N (the set-up cancels). Deterministic to a few instructions, unlike seconds.
-    #[arg(long, value_name = "N")]
+    /// N (the set-up cancels). Deterministic to a few instructions, unlike seconds. At least 1.
+    #[arg(long, value_name = "N", value_parser = at_least_one)]
     instructions: Option<usize>,
+}
+
+/// A count flag's parser: an integer ≥ 1 (0 would be silently meaningless).
+fn at_least_one(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(format!("must be an integer ≥ 1, got '{s}'")),
+    }
 }
 
 /// The input sets of the tick benchmark (1 024 seeded configurations each, targets near the
@@ -478,7 +486,6 @@ fn count_instructions(a: &BenchArgs, n: usize) -> Result<Option<StageCounts>> {
         "callgrind ({})",
         String::from_utf8_lossy(&version.stdout).trim()
     );
-    let n = n.max(1);
     let mut per = Vec::new();
     for stage in Stage::ALL {
         let once = callgrind_count(a, stage, n)?;
@@ -572,8 +579,7 @@ fn print_timings(
 
 pub fn run(a: BenchArgs) -> Result<ExitCode> {
     let model = a.robot.load()?;
-    let batch = a.batch.max(1);
-    let batches = a.batches.max(1);
+    let (batch, batches) = (a.batch, a.batches);
     let mut data = Data::new(&model);
     // A full controller tick: FK + J + J̇ + λ tuning + solve + limits + program integration; a
     // pose task for robots with ≥ 6 joints, position task otherwise; adaptive λ, the model's

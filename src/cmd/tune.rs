@@ -9,9 +9,11 @@ use clap::Args;
 use pursuit_core::stability::{
     poles, recommend, Hold, LoopParams, Pole, Recommendation, Requirements, Servo2, Timing,
 };
+use pursuit_core::tomlx::num;
 use pursuit_sim::plot_locus::{
     write_root_locus, Boundary, LocusPoint, Marker, MarkerShape, RootLocusChart,
 };
+use pursuit_sim::scenario::{MAX_DRIVE_T, MAX_DRIVE_ZETA, MAX_XI};
 use pursuit_sim::tune_report::report_json;
 
 use super::parse_values;
@@ -72,7 +74,12 @@ fn integer(text: &str, option: &str) -> Result<i64> {
         .map_err(|_| anyhow::anyhow!("{option}: '{}' is not an integer", text.trim()))
 }
 
-/// The loop and requirements the arguments describe (validated by the library).
+/// The shortest and longest controller period the analysis takes `[s]` (100 kHz to 0.1 Hz).
+const MIN_PERIOD: f64 = 1e-5;
+const MAX_PERIOD: f64 = 10.0;
+
+/// The loop and requirements the arguments describe (the physical ranges here, the rest
+/// validated by the library).
 fn params(a: &TuneArgs) -> Result<(LoopParams, Requirements)> {
     let ts = parse_values(&a.t, "--T")?;
     let zetas = parse_values(&a.zeta, "--zeta")?;
@@ -82,6 +89,27 @@ fn params(a: &TuneArgs) -> Result<(LoopParams, Requirements)> {
             ts.len(),
             zetas.len()
         );
+    }
+    // The scenario's physical ranges (docs/scenario.md; the library rejects values ≤ 0): the
+    // analysis's numerics are not meant for a drive of a billion seconds or a controller of a
+    // picosecond.
+    for (i, &t) in ts.iter().enumerate() {
+        if t > MAX_DRIVE_T {
+            bail!(
+                "--T: value {} = {} s is longer than {MAX_DRIVE_T} s",
+                i + 1,
+                num(t)
+            );
+        }
+    }
+    for (i, &z) in zetas.iter().enumerate() {
+        if z > MAX_DRIVE_ZETA {
+            bail!(
+                "--zeta: value {} = {} is above {MAX_DRIVE_ZETA}",
+                i + 1,
+                num(z)
+            );
+        }
     }
     let drives = ts
         .iter()
@@ -95,6 +123,13 @@ fn params(a: &TuneArgs) -> Result<(LoopParams, Requirements)> {
         Some(p) => one(p, "--period")?,
         None => 0.0,
     };
+    if period > 0.0 && !(MIN_PERIOD..=MAX_PERIOD).contains(&period) {
+        bail!(
+            "--period: {} s is neither 0 (continuous) nor in [{}, {MAX_PERIOD}] s",
+            num(period),
+            num(MIN_PERIOD)
+        );
+    }
     let delay = a
         .delay
         .as_deref()
@@ -105,11 +140,11 @@ fn params(a: &TuneArgs) -> Result<(LoopParams, Requirements)> {
     if timing == Timing::Continuous && hold.is_some() {
         bail!("--hold needs --period (a discrete controller)");
     }
-    let p = LoopParams {
-        drives,
-        xi: one(&a.xi, "--xi")?,
-        timing,
-    };
+    let xi = one(&a.xi, "--xi")?;
+    if xi > MAX_XI {
+        bail!("--xi: {} is above {MAX_XI}", num(xi));
+    }
+    let p = LoopParams { drives, xi, timing };
     p.validate()?;
     let req = Requirements {
         min_damping: one(&a.min_damping, "--min-damping")?,

@@ -307,8 +307,8 @@ fn argument_errors_from_clap_are_one_line() {
 }
 
 /// `pursuit bench --json` on both input sets: the report names its inputs and every stage;
-/// `--ticks` runs one stage on the regular set (the instruction-count path). No timing is
-/// asserted.
+/// `--ticks` runs one stage on the regular set (the instruction-count path); a count of 0 is
+/// exit 2. No timing is asserted.
 #[test]
 fn bench_reports_both_input_sets_and_every_stage() {
     for inputs in ["random", "regular"] {
@@ -348,4 +348,11 @@ fn bench_reports_both_input_sets_and_every_stage() {
     ]);
     assert!(out.status.success());
     assert!(out.stdout.is_empty(), "--ticks prints nothing");
+    // A count of 0 is an error, not a silent 1.
+    for flag in ["--batch", "--batches", "--instructions"] {
+        assert_bad_input(
+            &["bench", "kr30-3", flag, "0"],
+            "must be an integer ≥ 1, got '0'",
+        );
+    }
 }

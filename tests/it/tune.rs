@@ -202,4 +202,19 @@ fn bad_arguments_give_one_line_and_exit_2() {
         &["tune", "--T", "0.036,0.02", "--zeta", "0.5,0.5,0.5"],
         "--zeta: expected 1 or 2 values",
     );
+    // Beyond the scenario's physical ranges (the analysis's numerics failed or gave
+    // nonsense there: a picosecond period "did not converge", T = 1e9 s "damping -1").
+    assert_bad_input(
+        &with(&["--period", "1e-12"]),
+        "--period: 1e-12 s is neither 0 (continuous) nor in [1e-5, 10] s",
+    );
+    assert_bad_input(
+        &["tune", "--T", "0.036,1e9", "--zeta", "0.55"],
+        "--T: value 2 = 1e9 s is longer than 10 s",
+    );
+    assert_bad_input(
+        &["tune", "--T", "0.036", "--zeta", "1e9"],
+        "--zeta: value 1 = 1e9 is above 10",
+    );
+    assert_bad_input(&with(&["--xi", "100"]), "--xi: 100 is above 10");
 }
