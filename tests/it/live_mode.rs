@@ -324,4 +324,21 @@ fn live_cli_runs_counts_malformed_lines_and_stops_on_ctrl_c() {
         &["live", "--robot", "kr30-3", "--listen", "nowhere"],
         "--listen 'nowhere': not an address",
     );
+    // A nanosecond period missed every tick and, the duration counted in ticks, never ended.
+    for (period, shown) in [("1e-9", "1e-9"), ("5", "5")] {
+        assert_bad_input(
+            &[
+                "live",
+                "--robot",
+                "kr30-3",
+                "--listen",
+                "127.0.0.1:0",
+                "--period",
+                period,
+                "--duration",
+                "0.1",
+            ],
+            &format!("--period: {shown} s is outside [0.0001, 1] s"),
+        );
+    }
 }

@@ -14,6 +14,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use pursuit_core::control::controller::PursuitController;
 use pursuit_core::control::tracking::{Phase, Tracker};
 use pursuit_core::estimator::{Counters, Measurement};
+use pursuit_core::tomlx::num;
 use pursuit_core::MAX_DOF;
 use pursuit_sim::latency::LatencyHistogram;
 #[allow(unused_imports)]
@@ -179,6 +180,14 @@ fn set_rt_priority(priority: i32) -> bool {
 
 pub use crate::host::realtime;
 
+/// The shortest live controller period `[s]`: below it a general-purpose host cannot keep
+/// the loop (every tick missed; `pursuit rt-check` measures this host's wake-up latency),
+/// and the run's duration, counted in ticks, would stretch without bound.
+pub const MIN_LIVE_PERIOD: f64 = 1e-4;
+
+/// The longest live controller period `[s]`.
+pub const MAX_LIVE_PERIOD: f64 = 1.0;
+
 impl Live {
     /// Validate `cfg` and bind the measurement socket at `listen` (port 0: any free port).
     pub fn bind(cfg: LiveConfig, listen: SocketAddr) -> Result<Live, LiveError> {
@@ -187,6 +196,14 @@ impl Live {
             return Err(LiveError::Config(format!(
                 "--period: must be positive, got {}",
                 cfg.period
+            )));
+        }
+        if !(MIN_LIVE_PERIOD..=MAX_LIVE_PERIOD).contains(&cfg.period) {
+            return Err(LiveError::Config(format!(
+                "--period: {} s is outside [{}, {MAX_LIVE_PERIOD}] s (below 0.1 ms a \
+                 general-purpose host misses every tick)",
+                num(cfg.period),
+                num(MIN_LIVE_PERIOD)
             )));
         }
         if cfg.q0.len() != n || cfg.qd0.len() != n {
