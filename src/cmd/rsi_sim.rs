@@ -20,8 +20,10 @@ use pursuit_core::rsi::{
     DatagramBuf, LateCounting, ReplyOutcome, RobotControllerSim, SimConfig, SimStatus,
     SimStopReason, MAX_PIPELINE_DELAY,
 };
+use pursuit_core::tomlx::num;
 use pursuit_core::{ChainSpec, Model};
 use pursuit_sim::latency::LatencyHistogram;
+use pursuit_sim::scenario::{DRIVE_T_STEPS, MAX_DRIVE_T, MAX_DRIVE_ZETA};
 use serde::Serialize;
 
 use super::rsi::{fmt_deg, TagArgs};
@@ -195,6 +197,21 @@ fn sim_config(a: &RsiSimArgs) -> Result<SimConfig> {
     let drive = if a.t == 0.0 {
         DriveParams::Ideal
     } else {
+        // The scenario's physical ranges: T from 10 of the drive's integration steps (RK4 is
+        // accurate there; it is unstable below T ≈ step/2.8) to 10 s, ζ ≤ 10.
+        let t_min = DRIVE_T_STEPS * a.cycle_ms as f64 * 1e-3 / f64::from(drive_substeps(a));
+        if a.t.is_finite() && a.t > 0.0 && !(t_min..=MAX_DRIVE_T).contains(&a.t) {
+            bail!(
+                "--T: {} s is outside [{}, {MAX_DRIVE_T}] s (0: ideal drives; at least \
+                 {DRIVE_T_STEPS} integration steps of {} s)",
+                num(a.t),
+                num(t_min),
+                num(t_min / DRIVE_T_STEPS)
+            );
+        }
+        if a.zeta > MAX_DRIVE_ZETA {
+            bail!("--zeta: {} is above {MAX_DRIVE_ZETA}", num(a.zeta));
+        }
         DriveParams::servo2_uniform(a.t, a.zeta).map_err(|e| anyhow::anyhow!("--T/--zeta: {e}"))?
     };
     let window = parse_axis_values(&a.window_deg, "--window-deg")?;
@@ -217,7 +234,7 @@ fn sim_config(a: &RsiSimArgs) -> Result<SimConfig> {
         },
         pipeline_delay: a.delay_cycles,
         // 0.2 ms integration steps at 4 ms, like the offline simulation's default step.
-        drive_substeps: (a.cycle_ms * 5) as u32,
+        drive_substeps: drive_substeps(a),
         send_aspos: !a.no_aspos,
         ipoc_step: a.ipoc_step,
         ..SimConfig::default()
@@ -644,4 +661,9 @@ fn wait_until(t: Instant, spin: Duration) {
     while Instant::now() < t {
         std::hint::spin_loop();
     }
+}
+
+/// The simulated drives' integration steps per cycle (0.2 ms each).
+fn drive_substeps(a: &RsiSimArgs) -> u32 {
+    (a.cycle_ms * 5) as u32
 }

@@ -295,6 +295,21 @@ fn argument_errors_from_clap_are_one_line() {
         "'--rt-priority <1-99>': 100 is not in 1..=99",
     );
     assert_bad_input(&["rsi-sim", "--cycle-ms", "x"], "invalid value 'x'");
+    // The simulated drives within the scenario's ranges (10 integration steps at least: RK4
+    // is inaccurate below, unstable below a third of a step).
+    let sim = ["rsi-sim", "--connect", "127.0.0.1:9", "--robot", "kr30-3"];
+    assert_bad_input(
+        &[&sim[..], &["--T", "0.001"]].concat(),
+        "--T: 0.001 s is outside [0.002, 10] s (0: ideal drives",
+    );
+    assert_bad_input(
+        &[&sim[..], &["--T", "1e9"]].concat(),
+        "--T: 1e9 s is outside",
+    );
+    assert_bad_input(
+        &[&sim[..], &["--zeta", "11"]].concat(),
+        "--zeta: 11 is above 10",
+    );
     assert_bad_input(
         &["run"],
         "the following required arguments were not provided: <SCENARIO>",
