@@ -172,6 +172,37 @@ fn clean_streams_lose_nothing_and_outliers_are_rejected() {
     assert!(outlier_table(&r).contains("| smooth |"));
 }
 
+/// Smaller, denser outliers (5 % at 8 mm, 8σ: past the gate, within four gates), seed 2, where
+/// a noise-tail explanation used to be preferred to the outlier and a pair of them 37° apart
+/// was kept as a manoeuvre without a roll-back: the tool RMS 9.7× and 4.4× the clean run's on
+/// the smooth and manoeuvring classes, 5 of 13 rejected. Measured after: 1.81× and 1.19×, 12
+/// of 13 rejected (issue 14's 10 % is not met for this class of outliers: docs/estimation.md).
+#[test]
+fn eight_sigma_outliers_are_rejected_not_fused_as_tails() {
+    let o = EvalOptions {
+        seed: 2,
+        q_grid: vec![1e-3],
+        servo_gains: vec![8.0],
+        outliers: OutlierOptions {
+            probability: 0.05,
+            size_m: 0.008,
+        },
+        ..EvalOptions::default()
+    };
+    let r = evaluate(&[MotionClass::Smooth, MotionClass::Manoeuvring], &o).unwrap();
+    for c in &r.classes {
+        let ratio = c.pursuit_outliers.tool_mm / c.pursuit.tool_mm;
+        assert!(ratio < 2.0, "{}: {ratio}", c.class);
+        assert!(
+            c.pursuit_outliers.rejected + 2 >= c.outliers_injected,
+            "{}: {} of {}",
+            c.class,
+            c.pursuit_outliers.rejected,
+            c.outliers_injected
+        );
+    }
+}
+
 /// A tiny sweep: one class, two gains per law; well-formed points, CSV, plot and verdict.
 #[test]
 fn pareto_sweep_is_well_formed_and_deterministic() {
