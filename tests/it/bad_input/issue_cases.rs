@@ -210,6 +210,25 @@ pub(super) fn issue_cases(corpus: &mut Vec<Case>) {
         "<child link=\"l2\"/>",
         &[&["robot.urdf:23:"], &["joint 'j3'", "child of two joints"]],
     ));
+    // A name given twice (scenarios, tip/base and locks refer to joints and links by name),
+    // and an effort that is no limit (not used, but a broken file).
+    corpus.push(urdf(
+        "<joint name=\"j3\"",
+        "<joint name=\"j2\"",
+        &[&["robot.urdf:21:"], &["joint name 'j2' is used twice"]],
+    ));
+    corpus.push(urdf(
+        "<link name=\"l2\"/>",
+        "<link name=\"l1\"/>",
+        &[&["robot.urdf:5:"], &["link name 'l1' is used twice"]],
+    ));
+    for v in ["-100", "nan"] {
+        corpus.push(urdf(
+            "upper=\"2\" velocity=\"2\" effort=\"100\"",
+            &format!("upper=\"2\" velocity=\"2\" effort=\"{v}\""),
+            &[&["robot.urdf:19:"], &["joint 'j2'", "effort"]],
+        ));
+    }
     // CSV: rows 1e-15 s apart.
     corpus.push(case(
         "CSV rows 1e-15 s apart".into(),

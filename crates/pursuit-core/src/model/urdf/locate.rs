@@ -11,10 +11,26 @@ pub(super) fn one_line(s: &str) -> String {
 
 /// Byte range of the `<joint ... name="NAME" ...>` element (to its `</joint>`), if found.
 pub(super) fn joint_range(xml: &str, name: &str) -> Option<std::ops::Range<usize>> {
+    named_range(xml, "joint", name)
+}
+
+/// 1-based line of the second `<TAG name="NAME">` (a name given twice), 0 if not found.
+pub(super) fn second_named_line(xml: &str, tag: &str, name: &str) -> usize {
+    let Some(first) = named_range(xml, tag, name) else {
+        return 0;
+    };
+    named_range(&xml[first.end..], tag, name)
+        .map_or(0, |r| crate::line_of(xml, first.end + r.start))
+}
+
+/// Byte range of the `<TAG ... name="NAME" ...>` element (to its `</TAG>`), if found.
+fn named_range(xml: &str, tag_name: &str, name: &str) -> Option<std::ops::Range<usize>> {
+    let open = format!("<{tag_name}");
+    let close = format!("</{tag_name}>");
     let mut from = 0;
-    while let Some(rel) = xml[from..].find("<joint") {
+    while let Some(rel) = xml[from..].find(&open) {
         let start = from + rel;
-        from = start + 6;
+        from = start + open.len();
         let after = xml[from..].chars().next();
         if !after.is_some_and(|c| c.is_whitespace()) {
             continue;
@@ -35,8 +51,8 @@ pub(super) fn joint_range(xml: &str, name: &str) -> Option<std::ops::Range<usize
                 tag_end
             } else {
                 xml[tag_end..]
-                    .find("</joint>")
-                    .map_or(xml.len(), |e| tag_end + e + 8)
+                    .find(&close)
+                    .map_or(xml.len(), |e| tag_end + e + close.len())
             };
             return Some(start..end);
         }

@@ -1,7 +1,7 @@
 //! URDF → [`Model`]: cut the chain from the base link (default: the root) to the tip, fold
 //! fixed, floating, planar and locked joints, and resolve mimic joints onto their masters.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 use nalgebra::{Unit, Vector3};
 use urdf_rs::JointType;
@@ -57,6 +57,24 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
         joint: j.name.clone(),
         message,
     };
+    // Names are how scenarios, `tip`/`base` and locks refer to joints and links: each once.
+    let twice = |tag: &str, name: &str| ModelError::Urdf {
+        path: source.to_string(),
+        line: second_named_line(xml, tag, name),
+        message: format!("{tag} name '{name}' is used twice"),
+    };
+    let mut seen: HashSet<&str> = HashSet::new();
+    for j in &robot.joints {
+        if !seen.insert(j.name.as_str()) {
+            return Err(twice("joint", &j.name));
+        }
+    }
+    seen.clear();
+    for l in &robot.links {
+        if !seen.insert(l.name.as_str()) {
+            return Err(twice("link", &l.name));
+        }
+    }
     for (i, j) in robot.joints.iter().enumerate() {
         if parent_joint.insert(j.child.link.as_str(), i).is_some() {
             return Err(joint_err(
@@ -387,6 +405,16 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
             Ok(Some(v))
         };
         let max_velocity = rate("velocity", j.limit.velocity, super::MAX_JOINT_SPEED)?;
+        // The effort is not used (a kinematic controller), but a negative or non-finite one is
+        // a broken file, not a value to pass over.
+        let effort = j.limit.effort;
+        if has_attr(xml, &j.name, "limit", "effort") && !(effort.is_finite() && effort >= 0.0) {
+            return Err(bad_at(
+                "limit",
+                "effort",
+                format!("<limit effort> = {effort} must be non-negative and finite"),
+            ));
+        }
         // urdf-rs does not read `acceleration` from the attribute: take it from the text.
         let accel = attr_value(xml, &j.name, "limit", "acceleration")
             .map_or(f64::INFINITY, |v| v.trim().parse().unwrap_or(f64::NAN));
