@@ -161,6 +161,33 @@ pub(super) fn issue_cases(corpus: &mut Vec<Case>) {
         "limits = [1, 2, 3]",
         &[&["robot.toml:10:"], &["limits", "exactly 2"]],
     ));
+    // A joint name given twice or empty (scenarios and locks refer to joints by name); a rate
+    // limit reported in the file's units.
+    corpus.push(dh(
+        "name = \"a2\"",
+        "name = \"a1\"",
+        &[&["robot.toml:14:"], &["joint name 'a1' is used twice"]],
+    ));
+    corpus.push(dh(
+        "name = \"a2\"",
+        "name = \"\"",
+        &[&["robot.toml:14:"], &["a joint needs a name"]],
+    ));
+    corpus.push(case(
+        "DH max_speed in deg/s".into(),
+        Kind::Dh,
+        BASE_DH
+            .replacen(
+                "convention = \"standard\"",
+                "convention = \"standard\"\nangle_unit = \"deg\"",
+                1,
+            )
+            .replacen("max_speed = 2.0", "max_speed = -140.0", 1),
+        &[
+            &["robot.toml:12:"],
+            &["max_speed = -140 deg/s", "(100 rad/s)"],
+        ],
+    ));
     // URDF: the axis that overflows, velocity NaN/-5/0, lower -inf, trailing garbage.
     let urdf = |from: &str, to: &str, needles: &[&[&str]]| {
         case(
@@ -221,6 +248,11 @@ pub(super) fn issue_cases(corpus: &mut Vec<Case>) {
         "<link name=\"l2\"/>",
         "<link name=\"l1\"/>",
         &[&["robot.urdf:5:"], &["link name 'l1' is used twice"]],
+    ));
+    corpus.push(urdf(
+        "<joint name=\"j2\"",
+        "<joint name=\"\"",
+        &[&["robot.urdf:14:"], &["a joint without a name"]],
     ));
     for v in ["-100", "nan"] {
         corpus.push(urdf(

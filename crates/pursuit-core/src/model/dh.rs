@@ -148,6 +148,13 @@ pub(super) fn build(text: &str, source: &str, spec: &ChainSpec) -> Result<Model,
             }
         };
         let bad = |message: String| bad_key("name", message);
+        // Scenarios and locks refer to joints by name: each given, and once.
+        if row.name.trim().is_empty() {
+            return Err(bad("a joint needs a name".into()));
+        }
+        if file.joints[..r].iter().any(|o| o.name == row.name) {
+            return Err(bad(format!("joint name '{}' is used twice", row.name)));
+        }
         let values = [row.theta, row.d, row.a, row.alpha, row.sign];
         if values.iter().any(|v| !v.is_finite()) {
             return Err(bad("a DH parameter is not finite".into()));
@@ -225,9 +232,28 @@ pub(super) fn build(text: &str, source: &str, spec: &ChainSpec) -> Result<Model,
                 super::MAX_JOINT_ACCEL
             };
             match v {
-                Some(s) => {
-                    let s = s * unit;
-                    super::check_rate_limit(key, s, max).map_err(|m| bad_key(key, m))?;
+                Some(given) => {
+                    let s = given * unit;
+                    if unit == 1.0 {
+                        super::check_rate_limit(key, s, max).map_err(|m| bad_key(key, m))?;
+                    } else if super::check_rate_limit(key, s, max).is_err() {
+                        // in the file's units, as the user wrote it
+                        let (u, si) = match kind {
+                            JointKind::Prismatic => ("mm", "m"),
+                            _ => ("deg", "rad"),
+                        };
+                        let per = if key == "max_speed" { "/s" } else { "/s²" };
+                        return Err(bad_key(
+                            key,
+                            format!(
+                                "{key} = {} {u}{per}: must be positive, finite and at most \
+                                 {:.1} {u}{per} ({} {si}{per})",
+                                crate::tomlx::num(given),
+                                max / unit,
+                                crate::tomlx::num(max)
+                            ),
+                        ));
+                    }
                     Ok(Some(s))
                 }
                 None => Ok(None),

@@ -14,13 +14,17 @@ pub(super) fn joint_range(xml: &str, name: &str) -> Option<std::ops::Range<usize
     named_range(xml, "joint", name)
 }
 
-/// 1-based line of the second `<TAG name="NAME">` (a name given twice), 0 if not found.
-pub(super) fn second_named_line(xml: &str, tag: &str, name: &str) -> usize {
-    let Some(first) = named_range(xml, tag, name) else {
-        return 0;
-    };
-    named_range(&xml[first.end..], tag, name)
-        .map_or(0, |r| crate::line_of(xml, first.end + r.start))
+/// 1-based line of the `nth` (from 0) `<TAG name="NAME">` (1: a name given twice), 0 if not
+/// found.
+pub(super) fn named_line(xml: &str, tag: &str, name: &str, nth: usize) -> usize {
+    let mut from = 0;
+    for _ in 0..nth {
+        match named_range(&xml[from..], tag, name) {
+            Some(r) => from += r.end,
+            None => return 0,
+        }
+    }
+    named_range(&xml[from..], tag, name).map_or(0, |r| crate::line_of(xml, from + r.start))
 }
 
 /// Byte range of the `<TAG ... name="NAME" ...>` element (to its `</TAG>`), if found.

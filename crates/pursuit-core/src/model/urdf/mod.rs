@@ -58,21 +58,25 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
         message,
     };
     // Names are how scenarios, `tip`/`base` and locks refer to joints and links: each once.
-    let twice = |tag: &str, name: &str| ModelError::Urdf {
+    let named = |tag: &str, name: &str, nth: usize, message: String| ModelError::Urdf {
         path: source.to_string(),
-        line: second_named_line(xml, tag, name),
-        message: format!("{tag} name '{name}' is used twice"),
+        line: named_line(xml, tag, name, nth),
+        message,
     };
-    let mut seen: HashSet<&str> = HashSet::new();
-    for j in &robot.joints {
-        if !seen.insert(j.name.as_str()) {
-            return Err(twice("joint", &j.name));
+    let joint_names = robot.joints.iter().map(|j| ("joint", j.name.as_str()));
+    let link_names = robot.links.iter().map(|l| ("link", l.name.as_str()));
+    let mut seen: HashSet<(&str, &str)> = HashSet::new();
+    for (tag, name) in joint_names.chain(link_names) {
+        if name.trim().is_empty() {
+            return Err(named(tag, name, 0, format!("a {tag} without a name")));
         }
-    }
-    seen.clear();
-    for l in &robot.links {
-        if !seen.insert(l.name.as_str()) {
-            return Err(twice("link", &l.name));
+        if !seen.insert((tag, name)) {
+            return Err(named(
+                tag,
+                name,
+                1,
+                format!("{tag} name '{name}' is used twice"),
+            ));
         }
     }
     for (i, j) in robot.joints.iter().enumerate() {
