@@ -19,7 +19,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
     let t0 = std::time::Instant::now();
     let results = run_study(&a.out, &|r| {
         eprintln!(
-            "case T = {} s, {:<8} λ {:>11}: settle {:>6} s, φ rise {:>6.1}°, {}",
+            "case T = {} s, {:<8} λ {:>11}: settle {:>8}, φ rise {:>6.1}°, {}",
             r.case.drive_t,
             r.case.lambda_mode,
             if r.case.lambda_min == r.case.lambda_max {
@@ -29,7 +29,7 @@ pub fn run(a: PaperArgs) -> Result<ExitCode> {
             },
             r.summary
                 .settle_time_s
-                .map_or("never".into(), |s| format!("{s:.3}")),
+                .map_or("never".into(), |s| format!("{s:.3} s")),
             r.summary.phi_rise_deg,
             r.summary.diverged_reason.as_deref().unwrap_or("stable"),
         )

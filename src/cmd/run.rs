@@ -57,11 +57,11 @@ pub fn run(a: RunArgs) -> Result<ExitCode> {
     let (summary, replay) = run_to_dir_with(&scenario, &a.out, &outputs)
         .with_context(|| format!("running {}", a.scenario.display()))?;
     eprintln!(
-        "{}: settle {} s, final |e| {:.3e} m, phi rise {:.1} deg{}; wrote {}{}",
+        "{}: {}, final |e| {:.3e} m, phi rise {:.1} deg{}; wrote {}{}",
         scenario.name,
         summary
             .settle_time_s
-            .map_or("never".into(), |s| format!("{s:.3}")),
+            .map_or("never settled".into(), |s| format!("settle {s:.3} s")),
         summary.final_error_m,
         summary.phi_rise_deg,
         summary
