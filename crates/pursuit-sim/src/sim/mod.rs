@@ -187,6 +187,56 @@ pub struct Summary {
     pub actual_jerk_peak_max_rad_s3: Option<f64>,
 }
 
+impl Summary {
+    /// The field names, as in summary.json (the sweep checks its `metric` against them; a
+    /// test keeps the list equal to the serialised fields).
+    pub const FIELDS: &'static [&'static str] = &[
+        "settle_time_s",
+        "final_error_m",
+        "max_error_after_settle_m",
+        "rms_error_after_settle_m",
+        "rejected_measurements",
+        "measurements_used",
+        "target_lost",
+        "target_lost_at_s",
+        "ended_at_rest",
+        "phi_rise_deg",
+        "max_joint_speed",
+        "max_joint_accel",
+        "diverged",
+        "diverged_reason",
+        "diverged_at_s",
+        "ticks",
+        "min_singular_value",
+        "saturated_ticks",
+        "limit_violations",
+        "actual_limit_violations",
+        "lambda_used_min",
+        "lambda_used_max",
+        "orientation_final_error_rad",
+        "duration_s",
+        "wall_time_s",
+        "lambda_bounds",
+        "time_at_limit_s",
+        "program_accel_rms_rad_s2",
+        "program_accel_rms_max_rad_s2",
+        "program_accel_peak_rad_s2",
+        "program_accel_peak_max_rad_s2",
+        "program_jerk_rms_rad_s3",
+        "program_jerk_rms_max_rad_s3",
+        "program_jerk_peak_rad_s3",
+        "program_jerk_peak_max_rad_s3",
+        "actual_accel_rms_rad_s2",
+        "actual_accel_rms_max_rad_s2",
+        "actual_accel_peak_rad_s2",
+        "actual_accel_peak_max_rad_s2",
+        "actual_jerk_rms_rad_s3",
+        "actual_jerk_rms_max_rad_s3",
+        "actual_jerk_peak_rad_s3",
+        "actual_jerk_peak_max_rad_s3",
+    ];
+}
+
 /// What went wrong before a run could start, or a trace write failed.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]

@@ -26,6 +26,15 @@ impl SweepSpec {
                 message
             })
         })?;
+        if let Some(m) = &f.metric {
+            let field = m.split('.').next().unwrap_or_default();
+            if !crate::sim::Summary::FIELDS.contains(&field) {
+                return Err(err(format!(
+                    "metric: '{m}' is not a field of summary.json (e.g. phi_rise_deg, \
+                     rms_error_after_settle_m, settle_time_s: docs/scenario.md, summary.json)"
+                )));
+            }
+        }
         let (base_path, base) = read_base(&f.base, dir, source)?;
         let design = design(&f.design, source)?;
         if f.axis.is_empty() {

@@ -52,6 +52,7 @@ fn bad_sweeps_name_the_key() {
         ("base = \"paper.toml\"\n[[axis]]\nkey = \"drive..T\"\nvalues = [1.0]\n", "dotted scenario key"),
         ("base = \"paper.toml\"\n[design]\nkind = \"lhs\"\n[[axis]]\nkey = \"drive.T\"\nvalues = [1.0]\n", "kind: 'lhs'"),
         ("base = \"paper.toml\"\nfoo = 1\n", "unknown field"),
+        ("base = \"paper.toml\"\nmetric = \"phi_rise\"\n[[axis]]\nkey = \"drive.T\"\nvalues = [0.02]\n", "metric: 'phi_rise' is not a field of summary.json"),
     ];
     for (text, needle) in cases {
         let e = spec(text)
@@ -72,4 +73,26 @@ fn bad_sweeps_name_the_key() {
         spec("base = \"paper.toml\"\n[[axis]]\nkey = \"drive.model.x\"\nvalues = [1.0]\n").unwrap();
     let e = s.plan().unwrap_err().to_string();
     assert!(e.contains("'drive.model' is a string"), "{e}");
+}
+
+/// `Summary::FIELDS` (what a sweep's `metric` is checked against) is the serialised summary's
+/// field names (as sets: the JSON map may reorder them).
+#[test]
+fn summary_fields_are_the_serialised_ones() {
+    let s =
+        spec("base = \"paper.toml\"\n[[axis]]\nkey = \"sim.duration\"\nvalues = [0.01]\n").unwrap();
+    let p = s.plan().unwrap();
+    let scenarios = p.load().unwrap();
+    let summaries = p.run_all(&scenarios, || {}).unwrap();
+    let keys: Vec<&str> = summaries[0]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
+    let mut fields = crate::sim::Summary::FIELDS.to_vec();
+    let mut keys_sorted = keys.clone();
+    fields.sort_unstable();
+    keys_sorted.sort_unstable();
+    assert_eq!(keys_sorted, fields);
 }
