@@ -51,6 +51,9 @@ pub fn run(a: IdentifyArgs) -> Result<ExitCode> {
             if v.fract() != 0.0 || v < 1.0 || v > n as f64 {
                 bail!("--joints: {v} is not a joint of {file} (1..={n})");
             }
+            if keep.contains(&(v as usize - 1)) {
+                bail!("--joints: {v} is given twice");
+            }
             keep.push(v as usize - 1);
         }
         let pick = |v: &Vec<Vec<f64>>| keep.iter().map(|&i| v[i].clone()).collect::<Vec<_>>();

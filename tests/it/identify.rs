@@ -110,6 +110,10 @@ fn steps_are_recovered_and_the_slowest_joint_is_the_drive() {
         &["identify", p.to_str().unwrap(), "--joints", "4"],
         "--joints: 4 is not a joint of",
     );
+    assert_bad_input(
+        &["identify", p.to_str().unwrap(), "--joints", "2,2"],
+        "--joints: 2 is given twice",
+    );
     // The --toml output is a [drive] section a scenario accepts.
     let out = pursuit(&["identify", p.to_str().unwrap(), "--toml"]);
     assert!(out.status.success());
