@@ -629,8 +629,8 @@ fn report(f: &Figures) -> String {
 
 /// The properties every run must have: no non-finite value, no divergence, actual and program
 /// joints inside the model's limits, every singular start moves. (Convergence of the reachable
-/// runs and rest of the unreachable ones are counted and reported, not yet asserted: see
-/// docs/control-robustness.md for the open figures.)
+/// runs — asserted on the 500 runs of `property_campaign` — and rest of the unreachable ones
+/// are counted and reported: see docs/control-robustness.md for the open figures.)
 fn assert_clean(f: &Figures) {
     eprintln!("{}", report(f));
     assert_eq!(
@@ -654,6 +654,8 @@ fn property_campaign() {
     assert_eq!(f.runs, 500);
     assert!(f.singular_starts >= 100 && f.reachable >= 100 && f.unreachable >= 200);
     assert_clean(&f);
+    // every reachable target reached here (the long campaign still has a few: docs)
+    assert_eq!(f.reachable_not_converged, 0, "{}", report(&f));
 }
 
 /// The long campaign (10⁵ runs by default, `CAMPAIGN_RUNS` to change, `CAMPAIGN_FROM` to start

@@ -122,6 +122,17 @@ proptest! {
         // twist = J q̇
         let twist = d.jacobian() * nalgebra::DVector::from_column_slice(qd);
         prop_assert!((twist - d.tool_twist()).amax() < 1e-12);
+        // the bias acceleration J̇(q, v)·v from the pass's frames: J̇q̇ at v = q̇, and at another
+        // v the J̇·v of a pass made with q̇ = v
+        let bias = pursuit_core::kinematics::bias_acceleration(model, &d, qd);
+        let jdqd = d.jacobian_dot() * nalgebra::DVector::from_column_slice(qd);
+        prop_assert!((bias - jdqd).amax() < 1e-12, "bias vs J̇q̇");
+        let v: Vec<f64> = qd.iter().rev().map(|x| 0.7 * x - 0.2).collect();
+        let mut dv = Data::new(model);
+        kinematics(model, &mut dv, &q, &v).unwrap();
+        let jdv = dv.jacobian_dot() * nalgebra::DVector::from_column_slice(&v);
+        let bias_v = pursuit_core::kinematics::bias_acceleration(model, &d, &v);
+        prop_assert!((bias_v - jdv).amax() < 1e-12, "bias(v) vs J̇(v)·v");
     }
 
     /// Standard and modified DH tables of the KR 30-3 give the URDF chain's tool0 pose and J.

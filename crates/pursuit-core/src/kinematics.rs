@@ -184,6 +184,63 @@ pub fn kinematics(
     Ok(())
 }
 
+/// The tool's acceleration at zero joint acceleration for joint velocities `v`, `J̇(q, v)·v`
+/// `[m/s², rad/s²]`, at the configuration of the last [`kinematics`] or [`jacobian`] pass on
+/// `data` (its joint axes and origins), for any `v` — without a new pass and without touching
+/// `data`. Along the joint-space line `q + δ·v` the tool moves as `J·v·δ + ½·J̇(q, v)·v·δ² + …`,
+/// so this is the second-order term (the law's curvature test of a weak direction).
+///
+/// Same equations as the pass (module docs), with `ωᵢ₋₁ = Σ_{k<i} z_k v_k` over the revolute
+/// joints before `i` and `ȯᵢ = Σ_{k<i} z_k × (oᵢ − o_k)·v_k` (prismatic: `z_k·v_k`); `O(n²)`.
+/// `v` must have `model.nq()` entries (missing ones count as 0).
+pub fn bias_acceleration(model: &Model, data: &Data, v: &[f64]) -> Vector6<f64> {
+    let hot = model.hot();
+    let hot = &hot[..hot.len().min(MAX_CHAIN)];
+    let rate = |k: usize| {
+        let j = &hot[k];
+        let vi = v.get(j.index).copied().unwrap_or(0.0);
+        if j.mimic {
+            j.mult * vi
+        } else {
+            vi
+        }
+    };
+    let pe = data.world_from_tool.translation.vector;
+    // the tool point's velocity J·v
+    let mut pe_dot = Vector3::zeros();
+    for (k, j) in hot.iter().enumerate() {
+        let (z, o, nu) = (data.axis_world[k], data.origin_world[k], rate(k));
+        if j.prismatic {
+            pe_dot += z * nu;
+        } else {
+            pe_dot += z.cross(&(pe - o)) * nu;
+        }
+    }
+    // then ω before each joint and ȯ of each origin, and the J̇ columns times v
+    let (mut lin, mut ang, mut w) = (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
+    for (k, j) in hot.iter().enumerate() {
+        let (z, o, nu) = (data.axis_world[k], data.origin_world[k], rate(k));
+        let mut o_dot = Vector3::zeros();
+        for (i, ji) in hot[..k].iter().enumerate() {
+            let (zi, oi, ni) = (data.axis_world[i], data.origin_world[i], rate(i));
+            if ji.prismatic {
+                o_dot += zi * ni;
+            } else {
+                o_dot += zi.cross(&(o - oi)) * ni;
+            }
+        }
+        let z_dot = w.cross(&z);
+        if j.prismatic {
+            lin += z_dot * nu;
+        } else {
+            lin += (z_dot.cross(&(pe - o)) + z.cross(&(pe_dot - o_dot))) * nu;
+            ang += z_dot * nu;
+            w += z * nu;
+        }
+    }
+    Vector6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
+}
+
 /// `m · R_axis(θ)` for a rotation about a local coordinate axis: two columns change.
 #[inline(always)]
 fn rotate_local(

@@ -543,6 +543,7 @@ fn finish_inner(
         reach_cap: 1.0,
         attenuate: true,
         cols: n,
+        geometry: Some((model, data)),
     };
     for r in m..6 {
         rhs.drift[r] = 0.0;

@@ -6,7 +6,8 @@ use nalgebra::{SMatrix, SVector, Vector6};
 
 use super::chol::{gram, Chol};
 use super::{LawError, LawParams};
-use crate::model::MAX_DOF;
+use crate::kinematics::{bias_acceleration, Data};
+use crate::model::{Model, MAX_DOF};
 
 /// Solve `(JJᵀ + μ²I) [y₀ y₁] = [b₀ b₁]` on the first `m` rows, the damping `μ` chosen per
 /// singular direction from its singular value (regular directions undamped). Returns
@@ -29,6 +30,7 @@ pub(crate) fn solve_damped(
         reach_cap: 1.0,
         attenuate: false,
         cols: MAX_DOF,
+        geometry: None,
     };
     let s = if m == 3 {
         solve_rows::<3>(j, &rhs, params, warm)
@@ -47,7 +49,7 @@ pub(crate) fn solve_damped(
 /// (`r̈_d + k1·ṙ_d + k2·e`) and the tool-velocity damping (`−k1·ṙ_f`) for the per-direction
 /// treatment of weak directions.
 #[derive(Debug, Clone, Copy)]
-pub(super) struct TaskRhs {
+pub(super) struct TaskRhs<'a> {
     pub drift: Vector6<f64>,
     pub commanded: Vector6<f64>,
     pub pull: Vector6<f64>,
@@ -63,6 +65,9 @@ pub(super) struct TaskRhs {
     pub attenuate: bool,
     /// The columns of `J` in use (the joints; the buffer's others are zero).
     pub cols: usize,
+    /// The model and the kinematic pass `J` came from, for the second-order reach of a weak
+    /// direction ([`curvatures`]); `None`: first order only.
+    pub geometry: Option<(&'a Model, &'a Data)>,
 }
 
 /// What [`solve_rows`] returns.
@@ -86,7 +91,7 @@ pub(super) struct Solved {
 pub(super) fn solve_task(
     j: &SMatrix<f64, 6, MAX_DOF>,
     m: usize,
-    rhs: &TaskRhs,
+    rhs: &TaskRhs<'_>,
     params: &LawParams,
     warm: &mut Option<Vector6<f64>>,
 ) -> Result<Solved, LawError> {
@@ -121,7 +126,7 @@ const FAST_PATH_MARGIN: f64 = 1.05;
 /// `(JJᵀ)⁻¹`, solved by Cholesky (the eigen-decomposition only runs on the weak path).
 fn solve_rows<const M: usize>(
     j: &SMatrix<f64, 6, MAX_DOF>,
-    rhs: &TaskRhs,
+    rhs: &TaskRhs<'_>,
     params: &LawParams,
     warm: &mut Option<Vector6<f64>>,
 ) -> Result<Solved, LawError> {
@@ -190,9 +195,22 @@ fn solve_rows<const M: usize>(
     // Spectral path.
     let (values, vectors) = symmetric_eigen::<M>(&a);
     let sigma_of = |i: usize| values[i].max(0.0).sqrt();
+    let curv = match rhs.geometry {
+        Some((model, data)) if rhs.attenuate => curvatures::<M>(
+            j, rhs.cols, &values, &vectors, &rhs.error, params, model, data,
+        ),
+        _ => SVector::zeros(),
+    };
     let reach_ratio = |i: usize, error: &Vector6<f64>| {
-        let ce = vectors.column(i).dot(&error.fixed_rows::<M>(0)).abs();
-        reach_ratio_of(sigma_of(i), ce, params)
+        let e = error.fixed_rows::<M>(0);
+        let c = vectors.column(i).dot(&e);
+        reach_ratio_curved(
+            sigma_of(i),
+            c,
+            c.abs() / e.norm().max(1e-300),
+            curv[i],
+            params,
+        )
     };
     // Out of reach: ρ = minᵢ (1 − pᵢ·(1 − βᵢ)) < 1 (each direction by its positional weight pᵢ).
     // The position rows of the pull are then scaled by g so that
@@ -207,7 +225,7 @@ fn solve_rows<const M: usize>(
     let g = if rhs.attenuate && ep_norm > 0.0 {
         // directions count by their positional weight: an orientation axis lost (a wrist
         // singularity) must not weaken the pull of a reachable position
-        let rho = reach_of::<M>(&values, &vectors, &rhs.error, params);
+        let rho = reach_of::<M>(&values, &vectors, &curv, &rhs.error, params);
         reach = rho.min(rhs.reach_cap);
         (rho.max(params.reach_error / ep_norm)).min(1.0)
     } else {
@@ -257,6 +275,7 @@ fn solve_rows<const M: usize>(
         let w = if den > 1e-300 { 1.0 / den } else { 0.0 };
         let mut cd = u.dot(&rhs.drift.fixed_rows::<M>(0));
         let mut damp_part = 0.0;
+        let mut curved = None;
         let task = if rhs.attenuate {
             let slow = if params.singularity_slowdown && weak {
                 (sigma / s0).powi(2)
@@ -271,6 +290,11 @@ fn solve_rows<const M: usize>(
             let cp = u.dot(&pull.fixed_rows::<M>(0));
             let cv = u.dot(&rhs.damp.fixed_rows::<M>(0));
             damp_part = cv;
+            if weak {
+                let c = vectors.column(i).dot(&error.fixed_rows::<M>(0));
+                let share = c.abs() / error.fixed_rows::<M>(0).norm().max(1e-300);
+                curved = curved_pull(sigma, c, share, curv[i], s0, rhs.stiffness, cv);
+            }
             slow * beta * cp + cv
         } else {
             u.dot(&rhs.commanded.fixed_rows::<M>(0))
@@ -280,10 +304,18 @@ fn solve_rows<const M: usize>(
         } else {
             0.0
         };
+        // along vᵢ the output is σᵢ times these coefficients (`Jᵀuᵢ = σᵢ·vᵢ`)
+        let (mut k_drift, mut k_task, mut k_damp) = (w * cd, w * task, w * damp_part);
+        if let Some(cp) = curved {
+            let keep = 1.0 - cp.mix;
+            k_drift *= keep;
+            k_task = keep * k_task + cp.mix * cp.task / sigma;
+            k_damp = keep * k_damp + cp.mix * cp.damp / sigma;
+        }
         for r in 0..M {
-            y[(r, 0)] += u[r] * w * cd;
-            y[(r, 1)] += u[r] * w * task;
-            y[(r, 2)] += u[r] * w * damp_part;
+            y[(r, 0)] += u[r] * k_drift;
+            y[(r, 1)] += u[r] * k_task;
+            y[(r, 2)] += u[r] * k_damp;
             y[(r, 3)] += u[r] * grad;
         }
         if sigma < sigma_min {
@@ -322,6 +354,7 @@ fn gram_is_finite<const M: usize>(a: &SMatrix<f64, M, M>) -> bool {
 fn reach_of<const M: usize>(
     values: &SVector<f64, M>,
     vectors: &SMatrix<f64, M, M>,
+    curv: &SVector<f64, M>,
     error: &Vector6<f64>,
     params: &LawParams,
 ) -> f64 {
@@ -346,14 +379,17 @@ fn reach_of<const M: usize>(
                 alone = false;
             }
         }
-        let (ce, p) = if alone {
-            (proj[i].abs(), u.fixed_rows::<3>(0).norm_squared())
+        // (the second-order reach only for a direction alone: a degenerate space's basis is
+        // arbitrary, and so would be its vectors' curvatures)
+        let (ce, p, h) = if alone {
+            (proj[i], u.fixed_rows::<3>(0).norm_squared(), curv[i])
         } else {
             v += u * proj[i];
             let ce = v.norm();
-            (ce, v.fixed_rows::<3>(0).norm_squared() / (ce * ce))
+            (ce, v.fixed_rows::<3>(0).norm_squared() / (ce * ce), 0.0)
         };
-        let beta = reach_ratio_of(sigma[i], ce, params);
+        let share = ce.abs() / e.norm().max(1e-300);
+        let beta = reach_ratio_curved(sigma[i], ce, share, h, params);
         if beta >= 1.0 {
             return r;
         }
@@ -366,15 +402,146 @@ fn reach_of<const M: usize>(
 /// (weight `(1 − x²)²`, `x = Δσ / (w·(σ_r + σ))`; 0 beyond).
 const CLUSTER_WIDTH: f64 = 0.02;
 
-/// `βᵢ = min(1, Rᵢ/cᵢ)` of a direction with singular value `σ` and error component `cᵢ ≥ 0`,
-/// `Rᵢ = σ·δ·min(1, σ/σ_r)²` (see [`solve_rows`]).
-fn reach_ratio_of(sigma: f64, ce: f64, params: &LawParams) -> f64 {
-    let reach = sigma * params.reach_angle * (sigma / params.reach_sigma).min(1.0).powi(2);
+/// `βᵢ = min(1, Rᵢ/|cᵢ|)` of a direction with singular value `σ`, signed error component `cᵢ`
+/// (`share` = `|cᵢ|/|e|`) and curvature `hᵢ` ([`curvatures`]): `Rᵢ = σ·δ·min(1, σ/σ_r)²` (see
+/// [`solve_rows`]), or the second-order reach [`curvature_reach`] where that is larger.
+/// `β` is continuous in `cᵢ` (1 on an interval around 0) and in `hᵢ`.
+fn reach_ratio_curved(sigma: f64, c: f64, share: f64, h: f64, params: &LawParams) -> f64 {
+    let first = sigma * params.reach_angle * (sigma / params.reach_sigma).min(1.0).powi(2);
+    let reach = first.max(curvature_reach(c, share, h).0);
+    let ce = c.abs();
     if ce > reach {
         reach / ce
     } else {
         1.0
     }
+}
+
+/// The reach a weak direction's curvature gives an error component `c` (`share` = `|c|/|e|`)
+/// and its weight: `(local·½|h|·δ₂², local)`, where `½|h|·δ₂²` is the displacement the
+/// second-order term alone gives over [`CURVATURE_ANGLE`] of joint motion, on the side the
+/// curvature bends the tool towards (`c·h > 0`; 0 on the other), and `local ∈ [0, 1]` counts
+/// it only near the target: 1 while `|c|` is within that displacement and the error lies
+/// along the direction (`share ≥ 0.9`), 0 from twice that displacement or `share ≤ 0.5`
+/// (smoothsteps between). Far from the target the side to bend towards is not this
+/// direction's to decide — at a stretched elbow both bends shorten the arm alike, and the
+/// other directions' motion chooses the branch — so there the first-order reach stands.
+fn curvature_reach(c: f64, share: f64, h: f64) -> (f64, f64) {
+    if c * h <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let reach = 0.5 * h.abs() * CURVATURE_ANGLE * CURVATURE_ANGLE;
+    let local = smoothstep(2.0 - c.abs() / reach) * smoothstep((share - 0.5) / 0.4);
+    (local * reach, local)
+}
+
+/// `3x² − 2x³` on `x` clamped to `[0, 1]`.
+fn smoothstep(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// `δ₂` `[rad]`: the joint motion along a weak direction over which its second-order term is
+/// trusted for the reach (half a radian: a stretched elbow's radius follows its quadratic to
+/// 0.5 % there).
+const CURVATURE_ANGLE: f64 = 0.5;
+
+/// The second-order pull of a weak direction towards the side its curvature reaches
+/// ([`curved_pull`]): the joint acceleration along `vᵢ` and its damping share `[rad/s²]`, and
+/// how much of the direction's output it takes.
+#[derive(Debug, Clone, Copy)]
+struct CurvedPull {
+    task: f64,
+    damp: f64,
+    mix: f64,
+}
+
+/// Where the curvature dominates a weak direction (`2hᵢcᵢ ≫ σᵢ²`: near a stretched elbow, the
+/// error on the side the elbow's bending reaches), the first-order law cannot move the arm:
+/// its pull along `vᵢ` is `~σᵢ·cᵢ/μ²`, with the singularity slowdown `~σᵢ³`, and the joint
+/// stalls a few millimetres from a reachable target. There the direction's output is a
+/// joint-space PD towards the quadratic model's solution: `q̈ᵥ = k2·δ* − k1·q̇ᵥ`, with
+/// `σᵢ·δ* + ½·hᵢ·δ*² = cᵢ`, `δ* = 2cᵢ/(σᵢ + √(σᵢ² + 2hᵢcᵢ))` (bounded by `√(2cᵢ/hᵢ)` however
+/// small `σᵢ`), and `−k1·q̇ᵥ = (uᵢᵀ·damp)/σᵢ`. It takes `mix = ω·κ·f·local` of the direction
+/// (`local` from [`curvature_reach`]: near the target, the error along this direction):
+/// `ω = 1 − (σᵢ/σ₀)²` (0 at σ₀: the regular law), `κ` a smoothstep of `2hᵢcᵢ/σᵢ²` from 1 to 4
+/// (0 where the first order dominates or `cᵢ·hᵢ ≤ 0`: the law as before), `f` a smoothstep of
+/// `σᵢ` from [`CURVATURE_MIN_SIGMA`] to ten times it. Continuous in `σᵢ`, `cᵢ` and `hᵢ`.
+fn curved_pull(
+    sigma: f64,
+    c: f64,
+    share: f64,
+    h: f64,
+    s0: f64,
+    k2: f64,
+    cv: f64,
+) -> Option<CurvedPull> {
+    let hc = h * c;
+    if hc <= 0.0 || sigma < CURVATURE_MIN_SIGMA || sigma >= s0 {
+        return None;
+    }
+    let ratio = 2.0 * hc / (sigma * sigma);
+    let kappa = smoothstep((ratio - 1.0) / 3.0);
+    let fade = smoothstep((sigma - CURVATURE_MIN_SIGMA) / (9.0 * CURVATURE_MIN_SIGMA));
+    let r = sigma / s0;
+    let local = curvature_reach(c, share, h).1;
+    let mix = (1.0 - r * r) * kappa * fade * local;
+    if mix <= 0.0 {
+        return None;
+    }
+    let delta = 2.0 * c / (sigma + (sigma * sigma + 2.0 * hc).sqrt());
+    let damp = cv / sigma;
+    Some(CurvedPull {
+        task: k2 * delta + damp,
+        damp,
+        mix,
+    })
+}
+
+/// The smallest singular value whose direction's curvature is computed: below it the right
+/// singular vector `Jᵀuᵢ/σᵢ` is not resolved and the first-order reach stands.
+const CURVATURE_MIN_SIGMA: f64 = 1e-6;
+
+/// The curvature of each direction below σ₀ or whose error component is beyond its first-order
+/// reach:
+/// `hᵢ = uᵢᵀ·J̇(q, vᵢ)·vᵢ`, `vᵢ = Jᵀuᵢ/σᵢ` (unit), the second-order term of the tool's motion
+/// along the joint-space line `q + δ·vᵢ`, `uᵢᵀΔx = σᵢ·δ + ½·hᵢ·δ² + …` (0 for the others).
+/// Near a workspace boundary (a stretched elbow) the boundary's inner side is reachable by the
+/// curvature although `σᵢ ≈ 0`; the outer one is not: the sign of `hᵢ` tells them apart.
+#[allow(clippy::too_many_arguments)]
+fn curvatures<const M: usize>(
+    j: &SMatrix<f64, 6, MAX_DOF>,
+    cols: usize,
+    values: &SVector<f64, M>,
+    vectors: &SMatrix<f64, M, M>,
+    error: &Vector6<f64>,
+    params: &LawParams,
+    model: &Model,
+    data: &Data,
+) -> SVector<f64, M> {
+    let n = cols.min(MAX_DOF).min(model.nq());
+    let mut h = SVector::<f64, M>::zeros();
+    for i in 0..M {
+        let sigma = values[i].max(0.0).sqrt();
+        let u = vectors.column(i);
+        let c = u.dot(&error.fixed_rows::<M>(0));
+        let weak = sigma < params.sigma_threshold;
+        if sigma < CURVATURE_MIN_SIGMA
+            || (!weak && reach_ratio_curved(sigma, c, 1.0, 0.0, params) >= 1.0)
+        {
+            continue;
+        }
+        let mut v = [0.0; MAX_DOF];
+        for (col, vc) in v.iter_mut().enumerate().take(n) {
+            *vc = (0..M).map(|r| j[(r, col)] * u[r]).sum::<f64>() / sigma;
+        }
+        let a = bias_acceleration(model, data, &v[..n]);
+        let hi = (0..M).map(|r| u[r] * a[r]).sum::<f64>();
+        if hi.is_finite() {
+            h[i] = hi;
+        }
+    }
+    h
 }
 
 /// Smallest eigenvalue of `A = LLᵀ` by `iterations` steps of inverse iteration from the unit
@@ -455,7 +622,7 @@ fn reach_of_rows<const M: usize>(
         }
     }
     let (values, vectors) = symmetric_eigen::<M>(&a);
-    reach_of::<M>(&values, &vectors, error, params)
+    reach_of::<M>(&values, &vectors, &SVector::zeros(), error, params)
 }
 
 /// How much a singular direction whose position rows carry `p = |u_pos|²` of its length counts

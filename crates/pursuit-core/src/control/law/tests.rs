@@ -38,6 +38,7 @@ fn only_the_singular_direction_is_attenuated() {
         reach_cap: 1.0,
         attenuate: true,
         cols: MAX_DOF,
+        geometry: None,
     };
     let s = solve_task(&j, 6, &rhs, &LawParams::default(), &mut None).unwrap();
     let (y, sigma_min, damping) = (s.y, s.sigma_min, s.damping);
@@ -320,4 +321,94 @@ fn the_reach_does_not_depend_on_the_basis_of_a_degenerate_space() {
     for r in &rho {
         assert!((r - rho[0]).abs() < 1e-6, "ρ depends on the basis: {rho:?}");
     }
+}
+
+/// Near a stretched elbow the radial direction has σ ≈ 0, and to first order an error along
+/// it is out of reach whichever its side. The second-order term tells the sides apart: 7 mm
+/// towards the shoulder is within reach (bending the elbow), and the law pulls the tool there
+/// at full stiffness (ρ = 1); 7 mm outwards, beyond the stretched arm, stays out of reach.
+#[test]
+fn a_target_inside_a_stretched_arm_is_within_reach_by_the_curvature() {
+    let model = rrr_arm();
+    let mut data = Data::new(&model);
+    let q = [0.3, 0.2, 0.01];
+    crate::forward_kinematics(&model, &mut data, &q).unwrap();
+    let tool = data.world_from_tool().translation.vector;
+    let radial = (tool - Vector3::new(0.0, 0.0, 0.5)).normalize();
+    let params = LawParams::default();
+    let reach = |offset: f64, geometry: bool| {
+        let target = TargetState::at_rest(tool + radial * offset);
+        let input = LawInput {
+            q: &q,
+            qd: &[0.0; 3],
+            target: &target,
+            lambda: 8.0,
+        };
+        let mut d = data.clone();
+        if geometry {
+            evaluate(&params, &model, &mut d, &mut LawState::default(), &input)
+                .unwrap()
+                .reach
+        } else {
+            // the same solve without the model: first order only
+            let p = super::prepare(&params, &model, &mut d, &input).unwrap();
+            let (j, _) = d.jacobian_buf();
+            let rhs = TaskRhs {
+                drift: -p.jdot_qd,
+                commanded: p.error * 64.0,
+                pull: p.error * 64.0,
+                damp: Vector6::zeros(),
+                error: p.error,
+                stiffness: 64.0,
+                reach_cap: 1.0,
+                attenuate: true,
+                cols: 3,
+                geometry: None,
+            };
+            solve_task(j, 3, &rhs, &params, &mut None).unwrap().reach
+        }
+    };
+    assert!(reach(-0.007, false) < 0.1, "first order: out of reach");
+    assert_eq!(reach(-0.007, true), 1.0, "inwards: within reach");
+    assert!(reach(0.007, true) < 0.1, "outwards: out of reach");
+    assert!(reach(0.007, false) < 0.1);
+    // far inside, beyond what the curvature gives over half a radian: out of reach (to this
+    // order) again
+    assert!(reach(-0.5, true) < 1.0);
+}
+
+/// The same stretched arm, the target 7 mm towards the shoulder, the law closed on a double
+/// integrator (1 ms, ideal joints, λ = 8): the second-order pull bends the elbow and the tool
+/// reaches the target. To first order the radial direction (σ ≈ 4·10⁻⁴, below σ₀) only creeps:
+/// its pull is `~σ·c/μ²` and the singularity slowdown `(σ/σ₀)²` on top.
+#[test]
+fn a_stretched_arm_bends_to_a_target_inside_its_reach() {
+    let model = rrr_arm();
+    let mut data = Data::new(&model);
+    let (mut q, mut qd) = ([0.3, 0.2, 0.001], [0.0; 3]);
+    crate::forward_kinematics(&model, &mut data, &q).unwrap();
+    let tool = data.world_from_tool().translation.vector;
+    let radial = (tool - Vector3::new(0.0, 0.0, 0.5)).normalize();
+    let target = TargetState::at_rest(tool - radial * 0.007);
+    let params = LawParams::default();
+    let mut state = LawState::default();
+    let dt = 1e-3;
+    let mut last = f64::INFINITY;
+    for _ in 0..3000 {
+        let input = LawInput {
+            q: &q,
+            qd: &qd,
+            target: &target,
+            lambda: 8.0,
+        };
+        let out = evaluate(&params, &model, &mut data, &mut state, &input).unwrap();
+        assert!(out.qdd.iter().all(|v| v.is_finite() && v.abs() < 50.0));
+        for c in 0..3 {
+            qd[c] += out.qdd[c] * dt;
+            q[c] += qd[c] * dt;
+        }
+        last = out.error.fixed_rows::<3>(0).norm();
+    }
+    assert!(last < 1e-4, "error after 3 s: {last} m");
+    assert!(q[2].abs() > 0.05, "the elbow bent: q3 = {}", q[2]);
 }
