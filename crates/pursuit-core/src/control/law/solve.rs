@@ -465,8 +465,8 @@ struct CurvedPull {
 /// small `σᵢ`), and `−k1·q̇ᵥ = (uᵢᵀ·damp)/σᵢ`. It takes `mix = ω·κ·f·local` of the direction
 /// (`local` from [`curvature_reach`]: near the target, the error along this direction):
 /// `ω = 1 − (σᵢ/σ₀)²` (0 at σ₀: the regular law), `κ` a smoothstep of `2hᵢcᵢ/σᵢ²` from 1 to 4
-/// (0 where the first order dominates or `cᵢ·hᵢ ≤ 0`: the law as before), `f` a smoothstep of
-/// `σᵢ` from [`CURVATURE_MIN_SIGMA`] to ten times it. Continuous in `σᵢ`, `cᵢ` and `hᵢ`.
+/// (0 where the first order dominates or `cᵢ·hᵢ ≤ 0`: the law as before), `f` the fade in `σᵢ`
+/// ([`CURVATURE_FADE`]). Continuous in `σᵢ`, `cᵢ` and `hᵢ`.
 fn curved_pull(
     sigma: f64,
     c: f64,
@@ -482,7 +482,7 @@ fn curved_pull(
     }
     let ratio = 2.0 * hc / (sigma * sigma);
     let kappa = smoothstep((ratio - 1.0) / 3.0);
-    let fade = smoothstep((sigma - CURVATURE_MIN_SIGMA) / (9.0 * CURVATURE_MIN_SIGMA));
+    let fade = smoothstep((sigma / CURVATURE_MIN_SIGMA).ln() / CURVATURE_FADE.ln());
     let r = sigma / s0;
     let local = curvature_reach(c, share, h).1;
     let mix = (1.0 - r * r) * kappa * fade * local;
@@ -497,6 +497,12 @@ fn curved_pull(
         mix,
     })
 }
+
+/// The second-order pull fades in with `σᵢ` from [`CURVATURE_MIN_SIGMA`] to this many times it
+/// (a smoothstep in `ln σᵢ`): its limit at `σ → 0` is not 0 (`λ²·√(2c/h)`), but its direction
+/// `vᵢ` is undefined there, so it must fade; over three decades, a tick's motion through a
+/// stretched elbow sees it rise over several ticks rather than one.
+const CURVATURE_FADE: f64 = 1e3;
 
 /// The smallest singular value whose direction's curvature is computed: below it the right
 /// singular vector `Jᵀuᵢ/σᵢ` is not resolved and the first-order reach stands.

@@ -412,3 +412,67 @@ fn a_stretched_arm_bends_to_a_target_inside_its_reach() {
     assert!(last < 1e-4, "error after 3 s: {last} m");
     assert!(q[2].abs() > 0.05, "the elbow bent: q3 = {}", q[2]);
 }
+
+/// The second-order pull comes and goes continuously. The law's `q̈` on the stretched arm is
+/// swept over the target (radially, from 15 cm inside to 1 cm outside, 10 µm steps) and over
+/// the elbow (0 to 0.05 rad, across σ₀, 5 µrad steps). At the steepest step of each sweep the
+/// change shrinks with the step (a thousandth of the step: under a hundredth of the change),
+/// where a switch would keep its jump (`λ²·δ*`, ≈ 10 rad/s² here). The steepest steps are where
+/// the pull fades in: near `c = 0`, over `2σ²/h` ≈ 1 µm of error, and near σ = 10⁻⁶.
+#[test]
+fn the_second_order_pull_is_continuous() {
+    let model = rrr_arm();
+    let params = LawParams::default();
+    let mut data = Data::new(&model);
+    crate::forward_kinematics(&model, &mut data, &[0.3, 0.2, 0.001]).unwrap();
+    let tool = data.world_from_tool().translation.vector;
+    let radial = (tool - Vector3::new(0.0, 0.0, 0.5)).normalize();
+    let qdd = |q3: f64, offset: f64| {
+        let mut data = Data::new(&model);
+        let target = TargetState::at_rest(tool + radial * offset);
+        let input = LawInput {
+            q: &[0.3, 0.2, q3],
+            qd: &[0.0, 0.01, -0.02],
+            target: &target,
+            lambda: 8.0,
+        };
+        evaluate(&params, &model, &mut data, &mut LawState::default(), &input)
+            .unwrap()
+            .qdd
+    };
+    let jump = |a: [f64; MAX_DOF], b: [f64; MAX_DOF]| {
+        a.iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    };
+    // (input of the steepest step, its jump) over a sweep of `f` on `start + step·k`
+    let steepest = |f: &dyn Fn(f64) -> [f64; MAX_DOF], start: f64, step: f64, n: u32| {
+        let mut prev = f(start);
+        let (mut at, mut worst) = (start, 0.0f64);
+        for k in 1..=n {
+            let x = start + step * f64::from(k);
+            let now = f(x);
+            if jump(prev, now) > worst {
+                (at, worst) = (x, jump(prev, now));
+            }
+            prev = now;
+        }
+        (at, worst)
+    };
+    let by_target = |x: f64| qdd(0.001, x);
+    let (at, worst) = steepest(&by_target, -0.15, 1e-5, 16_000);
+    let fine = jump(by_target(at - 1e-8), by_target(at));
+    assert!(
+        fine < 0.01 * worst,
+        "target {at}: {worst} over 10 µm, {fine} over 10 nm"
+    );
+    let by_elbow = |x: f64| qdd(x, -0.007);
+    let (at, worst) = steepest(&by_elbow, 0.0, 5e-6, 10_000);
+    let fine = jump(by_elbow(at - 5e-9), by_elbow(at));
+    assert!(
+        fine < 0.01 * worst,
+        "elbow {at}: {worst} over 5 µrad, {fine} over 5 nrad"
+    );
+    assert!(worst < 2.0, "elbow: {worst} rad/s² over 5 µrad");
+}
