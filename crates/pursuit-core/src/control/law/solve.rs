@@ -201,17 +201,6 @@ fn solve_rows<const M: usize>(
         ),
         _ => SVector::zeros(),
     };
-    let reach_ratio = |i: usize, error: &Vector6<f64>| {
-        let e = error.fixed_rows::<M>(0);
-        let c = vectors.column(i).dot(&e);
-        reach_ratio_curved(
-            sigma_of(i),
-            c,
-            c.abs() / e.norm().max(1e-300),
-            curv[i],
-            params,
-        )
-    };
     // Out of reach: ρ = minᵢ (1 − pᵢ·(1 − βᵢ)) < 1 (each direction by its positional weight pᵢ).
     // The position rows of the pull are then scaled by g so that
     // the position error they regulate has length max(ρ·|e_p|, E₀) (at most |e_p|): the
@@ -259,6 +248,7 @@ fn solve_rows<const M: usize>(
     let mut sigma_min = f64::INFINITY;
     let mut mu_at_min = 0.0;
     let mut min_col = 0;
+    let error_norm = error.fixed_rows::<M>(0).norm().max(1e-300);
     for i in 0..M {
         let u = vectors.column(i);
         let lam = values[i].max(0.0);
@@ -282,7 +272,11 @@ fn solve_rows<const M: usize>(
             } else {
                 1.0
             };
-            let beta = reach_ratio(i, &error);
+            // the error along uᵢ, its share of the whole, and the second-order reach there
+            let c = u.dot(&error.fixed_rows::<M>(0));
+            let share = c.abs() / error_norm;
+            let (reach2, local) = curvature_reach(c, share, curv[i]);
+            let beta = beta_of(c, first_order_reach(sigma, params).max(reach2));
             // A direction out of reach is given up: its curvature compensation (−J̇q̇, which
             // near the boundary asks 1/σ of joint acceleration to keep the tool on a line it
             // cannot hold) goes with its pull; the tool-velocity damping stays.
@@ -291,9 +285,7 @@ fn solve_rows<const M: usize>(
             let cv = u.dot(&rhs.damp.fixed_rows::<M>(0));
             damp_part = cv;
             if weak {
-                let c = vectors.column(i).dot(&error.fixed_rows::<M>(0));
-                let share = c.abs() / error.fixed_rows::<M>(0).norm().max(1e-300);
-                curved = curved_pull(sigma, c, share, curv[i], s0, rhs.stiffness, cv);
+                curved = curved_pull(sigma, c, local, curv[i], s0, rhs.stiffness, cv);
             }
             slow * beta * cp + cv
         } else {
@@ -407,8 +399,19 @@ const CLUSTER_WIDTH: f64 = 0.02;
 /// [`solve_rows`]), or the second-order reach [`curvature_reach`] where that is larger.
 /// `β` is continuous in `cᵢ` (1 on an interval around 0) and in `hᵢ`.
 fn reach_ratio_curved(sigma: f64, c: f64, share: f64, h: f64, params: &LawParams) -> f64 {
-    let first = sigma * params.reach_angle * (sigma / params.reach_sigma).min(1.0).powi(2);
-    let reach = first.max(curvature_reach(c, share, h).0);
+    beta_of(
+        c,
+        first_order_reach(sigma, params).max(curvature_reach(c, share, h).0),
+    )
+}
+
+/// `Rᵢ = σ·δ·min(1, σ/σ_r)²`, the first-order reach of a direction with singular value `σ`.
+fn first_order_reach(sigma: f64, params: &LawParams) -> f64 {
+    sigma * params.reach_angle * (sigma / params.reach_sigma).min(1.0).powi(2)
+}
+
+/// `β = min(1, reach/|c|)`.
+fn beta_of(c: f64, reach: f64) -> f64 {
     let ce = c.abs();
     if ce > reach {
         reach / ce
@@ -463,14 +466,14 @@ struct CurvedPull {
 /// joint-space PD towards the quadratic model's solution: `q̈ᵥ = k2·δ* − k1·q̇ᵥ`, with
 /// `σᵢ·δ* + ½·hᵢ·δ*² = cᵢ`, `δ* = 2cᵢ/(σᵢ + √(σᵢ² + 2hᵢcᵢ))` (bounded by `√(2cᵢ/hᵢ)` however
 /// small `σᵢ`), and `−k1·q̇ᵥ = (uᵢᵀ·damp)/σᵢ`. It takes `mix = ω·κ·f·local` of the direction
-/// (`local` from [`curvature_reach`]: near the target, the error along this direction):
+/// (`local` from [`curvature_reach`], given: near the target, the error along this direction):
 /// `ω = 1 − (σᵢ/σ₀)²` (0 at σ₀: the regular law), `κ` a smoothstep of `2hᵢcᵢ/σᵢ²` from 1 to 4
 /// (0 where the first order dominates or `cᵢ·hᵢ ≤ 0`: the law as before), `f` the fade in `σᵢ`
 /// ([`CURVATURE_FADE`]). Continuous in `σᵢ`, `cᵢ` and `hᵢ`.
 fn curved_pull(
     sigma: f64,
     c: f64,
-    share: f64,
+    local: f64,
     h: f64,
     s0: f64,
     k2: f64,
@@ -484,7 +487,6 @@ fn curved_pull(
     let kappa = smoothstep((ratio - 1.0) / 3.0);
     let fade = smoothstep((sigma / CURVATURE_MIN_SIGMA).ln() / CURVATURE_FADE.ln());
     let r = sigma / s0;
-    let local = curvature_reach(c, share, h).1;
     let mix = (1.0 - r * r) * kappa * fade * local;
     if mix <= 0.0 {
         return None;
