@@ -78,6 +78,18 @@ fn integer(text: &str, option: &str) -> Result<i64> {
 const MIN_PERIOD: f64 = 1e-5;
 const MAX_PERIOD: f64 = 10.0;
 
+/// Every one of `values` (of `option`) at most `max`: else "OPTION: value K = V UNIT IS MAX UNIT".
+fn at_most(values: &[f64], option: &str, max: f64, is: &str, unit: &str) -> Result<()> {
+    match values.iter().position(|v| *v > max) {
+        Some(i) => bail!(
+            "{option}: value {} = {}{unit} {is} {max}{unit}",
+            i + 1,
+            num(values[i])
+        ),
+        None => Ok(()),
+    }
+}
+
 /// The loop and requirements the arguments describe (the physical ranges here, the rest
 /// validated by the library).
 fn params(a: &TuneArgs) -> Result<(LoopParams, Requirements)> {
@@ -93,24 +105,8 @@ fn params(a: &TuneArgs) -> Result<(LoopParams, Requirements)> {
     // The scenario's physical ranges (docs/scenario.md; the library rejects values ≤ 0): the
     // analysis's numerics are not meant for a drive of a billion seconds or a controller of a
     // picosecond.
-    for (i, &t) in ts.iter().enumerate() {
-        if t > MAX_DRIVE_T {
-            bail!(
-                "--T: value {} = {} s is longer than {MAX_DRIVE_T} s",
-                i + 1,
-                num(t)
-            );
-        }
-    }
-    for (i, &z) in zetas.iter().enumerate() {
-        if z > MAX_DRIVE_ZETA {
-            bail!(
-                "--zeta: value {} = {} is above {MAX_DRIVE_ZETA}",
-                i + 1,
-                num(z)
-            );
-        }
-    }
+    at_most(&ts, "--T", MAX_DRIVE_T, "is longer than", " s")?;
+    at_most(&zetas, "--zeta", MAX_DRIVE_ZETA, "is above", "")?;
     let drives = ts
         .iter()
         .enumerate()

@@ -234,16 +234,17 @@ pub(super) fn build(text: &str, source: &str, spec: &ChainSpec) -> Result<Model,
             match v {
                 Some(given) => {
                     let s = given * unit;
-                    if unit == 1.0 {
-                        super::check_rate_limit(key, s, max).map_err(|m| bad_key(key, m))?;
-                    } else if super::check_rate_limit(key, s, max).is_err() {
+                    super::check_rate_limit(key, s, max).map_err(|m| {
+                        if unit == 1.0 {
+                            return bad_key(key, m);
+                        }
                         // in the file's units, as the user wrote it
                         let (u, si) = match kind {
                             JointKind::Prismatic => ("mm", "m"),
                             _ => ("deg", "rad"),
                         };
                         let per = if key == "max_speed" { "/s" } else { "/s²" };
-                        return Err(bad_key(
+                        bad_key(
                             key,
                             format!(
                                 "{key} = {} {u}{per}: must be positive, finite and at most \
@@ -252,8 +253,8 @@ pub(super) fn build(text: &str, source: &str, spec: &ChainSpec) -> Result<Model,
                                 max / unit,
                                 crate::tomlx::num(max)
                             ),
-                        ));
-                    }
+                        )
+                    })?;
                     Ok(Some(s))
                 }
                 None => Ok(None),
