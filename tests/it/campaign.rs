@@ -441,10 +441,10 @@ fn campaign_run(seed: u64, f: &mut Figures) {
             let dir = dir.normalize();
             let speed = rng.range(0.2, 0.8);
             let path = if kind == Kind::LeavesAndStops {
-                // out to 3 m further in about 4 s, then at rest
-                let dist = 3.0;
-                let tau = dist / speed;
-                format!("{dist}*tanh(t/{tau})")
+                // out 5 s worth of `speed` further (1–4 m), as `tanh(t/2.5 s)`: at rest from
+                // about 9 s (below 2 mm/s over the last 1.5 s of the 12)
+                let dist = 5.0 * speed;
+                format!("{dist:?}*tanh(t/2.5)")
             } else {
                 format!("{speed}*t")
             };
@@ -506,6 +506,24 @@ fn campaign_run(seed: u64, f: &mut Figures) {
         "seed {seed}: {} {kind:?} singular={singular} {drive_text} {:?} q0={q0:.3?}",
         model.name, mode
     );
+    if let Some(path) = std::env::var_os("CAMPAIGN_LOG") {
+        // one line a run, to compare campaigns run by run: seed, robot, kind, final distance
+        // [m] and orientation error [rad], largest joint speed over the last 1.5 s [rad/s]
+        use std::io::Write;
+        let line = format!(
+            "{seed} {} {kind:?} {:.6} {:.6} {:.4}\n",
+            model.name,
+            s.final_error_m,
+            s.orientation_final_error_rad.unwrap_or(0.0),
+            tail.max_speed
+        );
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .unwrap();
+        file.write_all(line.as_bytes()).unwrap();
+    }
     f.runs += 1;
     f.singular_starts += singular as usize;
     let fail = |f: &mut Figures, why: String| f.failures.push(format!("{what}: {why}"));
@@ -660,7 +678,7 @@ fn property_campaign() {
 
 /// The long campaign (10⁵ runs by default, `CAMPAIGN_RUNS` to change, `CAMPAIGN_FROM` to start
 /// at another run so that processes can share it; docs/control-robustness.md records its
-/// figures):
+/// figures; `CAMPAIGN_LOG=file` appends a line a run, to compare two builds run by run):
 /// `cargo test --release --test it campaign::long_property_campaign -- --ignored --nocapture`.
 #[test]
 #[ignore]
