@@ -415,8 +415,7 @@ impl<'m> PursuitController<'m> {
         if r.is_nan() || r <= 0.0 || elapsed >= r {
             return 1.0;
         }
-        let tau = (elapsed / r).max(0.0);
-        tau * tau * (3.0 - 2.0 * tau)
+        crate::math::smoothstep((elapsed / r).max(0.0))
     }
 
     /// The tuner's input from a prepared law evaluation, with φ measured as configured.

@@ -7,6 +7,7 @@ use nalgebra::{SMatrix, SVector, Vector6};
 use super::chol::{gram, Chol};
 use super::{LawError, LawParams};
 use crate::kinematics::{bias_acceleration, Data};
+use crate::math::smoothstep;
 use crate::model::{Model, MAX_DOF};
 
 /// Solve `(JJᵀ + μ²I) [y₀ y₁] = [b₀ b₁]` on the first `m` rows, the damping `μ` chosen per
@@ -353,6 +354,7 @@ fn reach_of<const M: usize>(
     let e = error.fixed_rows::<M>(0);
     let sigma = values.map(|v| v.max(0.0).sqrt());
     let proj = SVector::<f64, M>::from_fn(|i, _| vectors.column(i).dot(&e));
+    let e_norm = e.norm().max(1e-300);
     (0..M).fold(1.0f64, |r, i| {
         // The error's component along direction i, taken over the directions whose σ is
         // (nearly) the same: within a (nearly) degenerate eigenspace — two joints held out of
@@ -380,13 +382,11 @@ fn reach_of<const M: usize>(
             let ce = v.norm();
             (ce, v.fixed_rows::<3>(0).norm_squared() / (ce * ce), 0.0)
         };
-        let share = ce.abs() / e.norm().max(1e-300);
-        let beta = reach_ratio_curved(sigma[i], ce, share, h, params);
+        let beta = reach_ratio_curved(sigma[i], ce, ce.abs() / e_norm, h, params);
         if beta >= 1.0 {
             return r;
         }
-        let share = positional_weight(p);
-        r.min(1.0 - share * (1.0 - beta))
+        r.min(1.0 - positional_weight(p) * (1.0 - beta))
     })
 }
 
@@ -436,12 +436,6 @@ fn curvature_reach(c: f64, share: f64, h: f64) -> (f64, f64) {
     let reach = 0.5 * h.abs() * CURVATURE_ANGLE * CURVATURE_ANGLE;
     let local = smoothstep(2.0 - c.abs() / reach) * smoothstep((share - 0.5) / 0.4);
     (local * reach, local)
-}
-
-/// `3x² − 2x³` on `x` clamped to `[0, 1]`.
-fn smoothstep(x: f64) -> f64 {
-    let x = x.clamp(0.0, 1.0);
-    x * x * (3.0 - 2.0 * x)
 }
 
 /// `δ₂` `[rad]`: the joint motion along a weak direction over which its second-order term is
@@ -535,7 +529,7 @@ fn curvatures<const M: usize>(
         let c = u.dot(&error.fixed_rows::<M>(0));
         let weak = sigma < params.sigma_threshold;
         if sigma < CURVATURE_MIN_SIGMA
-            || (!weak && reach_ratio_curved(sigma, c, 1.0, 0.0, params) >= 1.0)
+            || (!weak && beta_of(c, first_order_reach(sigma, params)) >= 1.0)
         {
             continue;
         }
@@ -637,8 +631,7 @@ fn reach_of_rows<const M: usize>(
 /// as positional for the reach limit: 0 up to `p = 0.3`, 1 from `p = 0.7`, a smoothstep between
 /// (a hard threshold toggles the whole pull when a mixed direction's share crosses it).
 fn positional_weight(p: f64) -> f64 {
-    let x = ((p - 0.3) / 0.4).clamp(0.0, 1.0);
-    x * x * (3.0 - 2.0 * x)
+    smoothstep((p - 0.3) / 0.4)
 }
 
 /// Eigen-decomposition of a symmetric `M × M` matrix by cyclic Jacobi rotations (stack only,
