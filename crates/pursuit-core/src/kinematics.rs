@@ -191,7 +191,9 @@ pub fn kinematics(
 /// so this is the second-order term (the law's curvature test of a weak direction).
 ///
 /// Same equations as the pass (module docs), with `ωᵢ₋₁ = Σ_{k<i} z_k v_k` over the revolute
-/// joints before `i` and `ȯᵢ = Σ_{k<i} z_k × (oᵢ − o_k)·v_k` (prismatic: `z_k·v_k`); `O(n²)`.
+/// joints before `i` and the velocity of a point `x` carried by body `i − 1`,
+/// `Σ_{k<i} z_k × (x − o_k)·v_k` (prismatic: `z_k·v_k`), kept as the running sums
+/// `ωᵢ₋₁ × x − Σ (z_k × o_k)·v_k + Σ_prismatic z_k·v_k`: `O(n)`.
 /// `v` must have `model.nq()` entries (missing ones count as 0).
 pub fn bias_acceleration(model: &Model, data: &Data, v: &[f64]) -> Vector6<f64> {
     let hot = model.hot();
@@ -205,38 +207,54 @@ pub fn bias_acceleration(model: &Model, data: &Data, v: &[f64]) -> Vector6<f64> 
             vi
         }
     };
-    let pe = data.world_from_tool.translation.vector;
-    // the tool point's velocity J·v
-    let mut pe_dot = Vector3::zeros();
-    for (k, j) in hot.iter().enumerate() {
-        let (z, o, nu) = (data.axis_world[k], data.origin_world[k], rate(k));
-        if j.prismatic {
-            pe_dot += z * nu;
-        } else {
-            pe_dot += z.cross(&(pe - o)) * nu;
-        }
+    // The joints before joint k (or all of them) as running sums: ω, Σ (z × o)·ν over the
+    // revolute joints, Σ z·ν over the prismatic ones.
+    #[derive(Default)]
+    struct Sums {
+        w: Vector3<f64>,
+        moment: Vector3<f64>,
+        slide: Vector3<f64>,
     }
-    // then ω before each joint and ȯ of each origin, and the J̇ columns times v
-    let (mut lin, mut ang, mut w) = (Vector3::zeros(), Vector3::zeros(), Vector3::zeros());
-    for (k, j) in hot.iter().enumerate() {
-        let (z, o, nu) = (data.axis_world[k], data.origin_world[k], rate(k));
-        let mut o_dot = Vector3::zeros();
-        for (i, ji) in hot[..k].iter().enumerate() {
-            let (zi, oi, ni) = (data.axis_world[i], data.origin_world[i], rate(i));
-            if ji.prismatic {
-                o_dot += zi * ni;
+    impl Sums {
+        fn add(&mut self, prismatic: bool, z: Vector3<f64>, o: Vector3<f64>, nu: f64) {
+            if prismatic {
+                self.slide += z * nu;
             } else {
-                o_dot += zi.cross(&(o - oi)) * ni;
+                self.w += z * nu;
+                self.moment += z.cross(&o) * nu;
             }
         }
-        let z_dot = w.cross(&z);
+        /// The velocity of the point `x` fixed on the body after these joints.
+        fn velocity_of(&self, x: &Vector3<f64>) -> Vector3<f64> {
+            self.w.cross(x) - self.moment + self.slide
+        }
+    }
+    let pe = data.world_from_tool.translation.vector;
+    let mut all = Sums::default();
+    for (k, j) in hot.iter().enumerate() {
+        all.add(
+            j.prismatic,
+            data.axis_world[k],
+            data.origin_world[k],
+            rate(k),
+        );
+    }
+    // the tool point's velocity J·v
+    let pe_dot = all.velocity_of(&pe);
+    // then, joint by joint, ω and ȯ before it and the J̇ columns times v
+    let (mut lin, mut ang) = (Vector3::zeros(), Vector3::zeros());
+    let mut before = Sums::default();
+    for (k, j) in hot.iter().enumerate() {
+        let (z, o, nu) = (data.axis_world[k], data.origin_world[k], rate(k));
+        let z_dot = before.w.cross(&z);
         if j.prismatic {
             lin += z_dot * nu;
         } else {
+            let o_dot = before.velocity_of(&o);
             lin += (z_dot.cross(&(pe - o)) + z.cross(&(pe_dot - o_dot))) * nu;
             ang += z_dot * nu;
-            w += z * nu;
         }
+        before.add(j.prismatic, z, o, nu);
     }
     Vector6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
 }
