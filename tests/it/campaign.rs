@@ -491,7 +491,7 @@ fn campaign_run(seed: u64, f: &mut Figures) {
         drive,
         drive_compensation: None,
         mode,
-        duration,
+        duration: duration + extend_for_diagnosis(),
         step: 0.002,
         trace_every: 0.01,
         settle_threshold: 0.01,
@@ -597,6 +597,17 @@ fn campaign_run(seed: u64, f: &mut Figures) {
             }
         }
     }
+}
+
+/// `CAMPAIGN_EXTEND=s` runs every campaign run `s` seconds longer (the rest window stays the
+/// last 1.5 s), to tell slow settling from motion that does not end. Diagnosis only: the
+/// figures in docs/control-robustness.md are without it.
+fn extend_for_diagnosis() -> f64 {
+    std::env::var("CAMPAIGN_EXTEND")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|v: &f64| v.is_finite() && *v >= 0.0)
+        .unwrap_or(0.0)
 }
 
 fn campaign(runs: u64, seed: u64) -> Figures {
