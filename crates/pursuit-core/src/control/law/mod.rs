@@ -20,12 +20,14 @@
 //! gradient of a fixed potential,
 //!
 //! ```text
-//! q̈_out = Jᵀ(JJᵀ + μ_g²)⁻¹ · k2·ẽ − k1·q̇,   ẽ = [e_p·min(1, E₀/|e_p|); sin θ·n],  μ_g = σ_r/2
+//! q̈_out = Jᵀ(JJᵀ + μ_g²)⁻¹ · k2·ẽ − k1·q̇,   ẽ = [e_p·min(1, E₀/|e_p|); min(sin θ, E₀)·n],  μ_g = σ_r/2
 //! ```
 //!
-//! (the position error Huber-shortened to [`LawParams::reach_error`], the orientation error
+//! (the position error Huber-shortened to [`LawParams::reach_error`]; the orientation error
 //! `e_θ = θ·n` as the gradient of `1 − cos θ`, smooth through θ = π where the rotation vector
-//! flips; damped in joint space), which
+//! flips, and capped at the same `E₀` — an orientation the arm cannot hold at the boundary
+//! pulls no harder than the position does, instead of swinging the whole arm at up to 20
+//! times the position's pull; damped in joint space), which
 //! comes to rest at the nearest boundary point whatever the joint limits take away: a clipped
 //! descent still descends, where the per-direction solve with configuration-dependent scaling
 //! can feed a limit cycle.
@@ -106,7 +108,9 @@ pub struct LawParams {
     pub reach_angle: f64,
     /// `E₀` `[m, rad]`: once the target is out of reach in some direction (see `reach_angle`),
     /// the error the law regulates is shortened towards this length (its direction kept), so
-    /// that a far target does not stiffen the loop. Default 0.05.
+    /// that a far target does not stiffen the loop; the out-of-reach descent's pull is that of a
+    /// position error of this length, and of an orientation error of at most this many
+    /// radians (see the module docs). Default 0.05.
     pub reach_error: f64,
     /// `σ_r` `[m]`: below this singular value the joint motion the law may plan along a direction
     /// shrinks as `δ·(σ/σ_r)²`: near a singularity only a higher-order piece of an error along

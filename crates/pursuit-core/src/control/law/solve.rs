@@ -77,8 +77,9 @@ pub(super) struct Solved {
     /// `(JJᵀ + μ²)⁻¹` applied per direction to the drift, the demand and its damping share
     /// (columns 0..3), and column 3: the out-of-reach pull `(JJᵀ + μ_g²)⁻¹·k2·ẽ`,
     /// `μ_g = σ_r/2` (zero while every direction is within reach), `ẽ` the error with its
-    /// position part shortened to `E₀` and its orientation part `θ·n` taken as `sin θ·n` (a
-    /// fixed potential: its gradient brings the arm to rest at the nearest boundary point).
+    /// position part shortened to `E₀` and its orientation part `θ·n` taken as
+    /// `min(sin θ, E₀)·n` (a fixed potential: its gradient brings the arm to rest at the
+    /// nearest boundary point).
     pub y: SMatrix<f64, 6, 4>,
     /// Smallest singular value (estimate on the regular path).
     pub sigma_min: f64,
@@ -236,11 +237,14 @@ fn solve_rows<const M: usize>(
     }
     if M == 6 {
         // the orientation potential 1 − cos θ (gradient sin θ along the axis: smooth through
-        // θ = π, where the rotation vector's direction flips)
+        // θ = π, where the rotation vector's direction flips), its gradient capped at E₀ as the
+        // position's is: a far-off orientation (a wrist joint held at its limit, an axis lost)
+        // must not pull the arm joints around at up to 1/E₀ times the position's pull
         let theta = rhs.error.fixed_rows::<3>(3).norm();
         if theta > 1e-9 {
+            let grad = theta.sin().min(params.reach_error);
             for r in 3..6 {
-                shortened[r] *= theta.sin() / theta;
+                shortened[r] *= grad / theta;
             }
         }
     }
