@@ -248,6 +248,77 @@ fn out_of_reach_the_law_is_the_gradient_of_the_shortened_error() {
     assert!(out.sigma_min < 1e-6, "σ_min {}", out.sigma_min);
 }
 
+/// The rrr arm with a spherical wrist and a 0.1 m flange: six joints, the elbow stretched at
+/// q3 = 0 (a singularity of the whole 6-D Jacobian whose lost direction is the radial
+/// translation).
+fn rrr_wrist_arm() -> Model {
+    let text = "name = \"rrr-wrist\"\nconvention = \"standard\"\nangle_unit = \"deg\"\n\
+        [[joint]]\nname = \"j1\"\ntheta = 0\nd = 0.5\na = 0\nalpha = 90\n\
+        [[joint]]\nname = \"j2\"\ntheta = 0\nd = 0\na = 1.0\nalpha = 0\n\
+        [[joint]]\nname = \"j3\"\ntheta = 90\nd = 0\na = 0\nalpha = 90\n\
+        [[joint]]\nname = \"j4\"\ntheta = 0\nd = 0.8\na = 0\nalpha = -90\n\
+        [[joint]]\nname = \"j5\"\ntheta = 0\nd = 0\na = 0\nalpha = 90\n\
+        [[joint]]\nname = \"j6\"\ntheta = 0\nd = 0.1\na = 0\nalpha = 0\n";
+    Model::from_dh_toml_str(text, "rrr-wrist.toml", &crate::ChainSpec::default()).unwrap()
+}
+
+/// Far out of reach with a far-off orientation (the six-joint arm stretched exactly, the target
+/// 2 m further along it and turned 1 rad): the output is the gradient pull of the error with
+/// both parts capped at `E₀` — the position shortened to `E₀`, the orientation's gradient
+/// `min(sin θ, E₀)·n` — so an orientation the arm must give up pulls no harder than the
+/// position (uncapped, `sin 1 = 0.84` would pull 17 times harder).
+#[test]
+fn out_of_reach_the_orientation_pulls_no_harder_than_the_position() {
+    let model = rrr_wrist_arm();
+    let mut data = Data::new(&model);
+    let q = [0.3, 0.2, 0.0, 0.4, 0.7, -0.2];
+    let qd = [0.1, -0.2, 0.3, 0.0, 0.2, -0.1];
+    crate::forward_kinematics(&model, &mut data, &q).unwrap();
+    let tool = *data.world_from_tool();
+    let shoulder = Vector3::new(0.0, 0.0, 0.5);
+    // the wrist centre is 0.1 m back from the tool along its approach axis
+    let wrist = tool.translation.vector - tool.rotation * Vector3::z() * 0.1;
+    let along = (wrist - shoulder).normalize();
+    let axis = nalgebra::Unit::new_normalize(Vector3::new(0.3, -0.5, 0.8));
+    let mut target = TargetState::at_rest(tool.translation.vector + along * 2.0);
+    target.orientation = nalgebra::Rotation3::from_axis_angle(&axis, 1.0) * tool.rotation;
+    let params = LawParams {
+        task: Task::Pose,
+        ..LawParams::default()
+    };
+    let lambda = 8.0;
+    let input = LawInput {
+        q: &q,
+        qd: &qd,
+        target: &target,
+        lambda,
+    };
+    let out = evaluate(&params, &model, &mut data, &mut LawState::default(), &input).unwrap();
+    assert!(out.sigma_min < 1e-6, "σ_min {}", out.sigma_min);
+    assert_eq!(out.reach, 0.0);
+    let (k1, k2) = (2.0 * params.xi * lambda, lambda * lambda);
+    let j = data.jacobian().fixed_rows::<6>(0).into_owned();
+    let e_p = target.position - tool.translation.vector;
+    let mut shortened = Vector6::zeros();
+    shortened
+        .fixed_rows_mut::<3>(0)
+        .copy_from(&(e_p * (params.reach_error / e_p.norm())));
+    shortened
+        .fixed_rows_mut::<3>(3)
+        .copy_from(&(axis.into_inner() * params.reach_error));
+    let mu = 0.5 * params.reach_sigma;
+    let a = &j * j.transpose() + nalgebra::Matrix6::identity() * (mu * mu);
+    let grad = j.transpose() * a.cholesky().unwrap().solve(&(shortened * k2));
+    for c in 0..6 {
+        let want = grad[c] - k1 * qd[c];
+        assert!(
+            (out.qdd[c] - want).abs() < 1e-9,
+            "joint {c}: {} against {want}",
+            out.qdd[c]
+        );
+    }
+}
+
 /// A joint that a position limit holds counts as gone for the reach: an error the other joints
 /// cannot remove along some direction is out of reach (`ρ < 1`), and the law blends towards its
 /// gradient; with no joint held, the same error is within reach.
