@@ -603,11 +603,14 @@ fn campaign_run(seed: u64, f: &mut Figures) {
 /// last 1.5 s), to tell slow settling from motion that does not end. Diagnosis only: the
 /// figures in docs/control-robustness.md are without it.
 fn extend_for_diagnosis() -> f64 {
-    std::env::var("CAMPAIGN_EXTEND")
-        .ok()
-        .and_then(|v| v.parse().ok())
+    env_value("CAMPAIGN_EXTEND")
         .filter(|v: &f64| v.is_finite() && *v >= 0.0)
         .unwrap_or(0.0)
+}
+
+/// The environment variable `name` parsed as a `T`; `None` when unset or not a `T`.
+fn env_value<T: std::str::FromStr>(name: &str) -> Option<T> {
+    std::env::var(name).ok().and_then(|v| v.parse().ok())
 }
 
 fn campaign(runs: u64, seed: u64) -> Figures {
@@ -694,14 +697,8 @@ fn property_campaign() {
 #[test]
 #[ignore]
 fn long_property_campaign() {
-    let runs = std::env::var("CAMPAIGN_RUNS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(100_000);
-    let from = std::env::var("CAMPAIGN_FROM")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0);
+    let runs = env_value("CAMPAIGN_RUNS").unwrap_or(100_000);
+    let from = env_value("CAMPAIGN_FROM").unwrap_or(0);
     let f = campaign_from(from, runs, 1012);
     assert_clean(&f);
 }
@@ -712,10 +709,7 @@ fn long_property_campaign() {
 #[test]
 #[ignore]
 fn one() {
-    let seed: u64 = std::env::var("SEED")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(12);
+    let seed: u64 = env_value("SEED").unwrap_or(12);
     let mut f = Figures::default();
     campaign_run(seed, &mut f);
     eprintln!("{}", report(&f));

@@ -196,14 +196,54 @@ fn wrist_first_gives_the_wrist_its_posture_and_leaves_the_task() {
     }
 }
 
+/// A standard-DH arm named `name`, one `(θ, d, a, α)` row a joint (degrees, metres; joints
+/// `j1`, `j2`, …, no limits).
+fn dh_arm(name: &str, rows: &[(f64, f64, f64, f64)]) -> Model {
+    let mut text = format!("name = \"{name}\"\nconvention = \"standard\"\nangle_unit = \"deg\"\n");
+    for (k, (theta, d, a, alpha)) in rows.iter().enumerate() {
+        text.push_str(&format!(
+            "[[joint]]\nname = \"j{}\"\ntheta = {theta}\nd = {d}\na = {a}\nalpha = {alpha}\n",
+            k + 1
+        ));
+    }
+    Model::from_dh_toml_str(&text, &format!("{name}.toml"), &crate::ChainSpec::default()).unwrap()
+}
+
 /// A three-joint arm: a vertical base joint, then two parallel joints (links 1.0 and 0.8 m),
 /// stretched at q3 = 0.
 fn rrr_arm() -> Model {
-    let text = "name = \"rrr\"\nconvention = \"standard\"\nangle_unit = \"deg\"\n\
-        [[joint]]\nname = \"j1\"\ntheta = 0\nd = 0.5\na = 0\nalpha = 90\n\
-        [[joint]]\nname = \"j2\"\ntheta = 0\nd = 0\na = 1.0\nalpha = 0\n\
-        [[joint]]\nname = \"j3\"\ntheta = 0\nd = 0\na = 0.8\nalpha = 0\n";
-    Model::from_dh_toml_str(text, "rrr.toml", &crate::ChainSpec::default()).unwrap()
+    dh_arm(
+        "rrr",
+        &[
+            (0.0, 0.5, 0.0, 90.0),
+            (0.0, 0.0, 1.0, 0.0),
+            (0.0, 0.0, 0.8, 0.0),
+        ],
+    )
+}
+
+/// Asserts that `out` is exactly the out-of-reach gradient pull of the shortened error
+/// `shortened` (`q̈ = Jᵀ(JJᵀ + (σ_r/2)²)⁻¹·k2·ẽ − k1·q̇`, `j` the task Jacobian at `q`).
+fn assert_gradient_pull(
+    out: &LawOutput,
+    j: nalgebra::DMatrix<f64>,
+    shortened: nalgebra::DVector<f64>,
+    params: &LawParams,
+    lambda: f64,
+    qd: &[f64],
+) {
+    let (k1, k2) = (2.0 * params.xi * lambda, lambda * lambda);
+    let mu = 0.5 * params.reach_sigma;
+    let a = &j * j.transpose() + nalgebra::DMatrix::identity(j.nrows(), j.nrows()) * (mu * mu);
+    let grad = j.transpose() * a.cholesky().unwrap().solve(&(shortened * k2));
+    for (c, v) in qd.iter().enumerate() {
+        let want = grad[c] - k1 * v;
+        assert!(
+            (out.qdd[c] - want).abs() < 1e-9,
+            "joint {c}: {} against {want}",
+            out.qdd[c]
+        );
+    }
 }
 
 /// Far out of reach (a three-joint arm stretched exactly, the target 2 m further along it and
@@ -230,21 +270,11 @@ fn out_of_reach_the_law_is_the_gradient_of_the_shortened_error() {
         lambda,
     };
     let out = evaluate(&params, &model, &mut data, &mut LawState::default(), &input).unwrap();
-    let (k1, k2) = (2.0 * params.xi * lambda, lambda * lambda);
-    let j = data.jacobian().fixed_rows::<3>(0).into_owned();
     let e = target.position - tool;
     let shortened = e * (params.reach_error / e.norm());
-    let mu = 0.5 * params.reach_sigma;
-    let a = &j * j.transpose() + nalgebra::Matrix3::identity() * (mu * mu);
-    let grad = j.transpose() * a.cholesky().unwrap().solve(&(shortened * k2));
-    for c in 0..3 {
-        let want = grad[c] - k1 * qd[c];
-        assert!(
-            (out.qdd[c] - want).abs() < 1e-9,
-            "joint {c}: {} against {want}",
-            out.qdd[c]
-        );
-    }
+    let j = data.jacobian().rows(0, 3).into_owned();
+    let shortened = nalgebra::DVector::from_column_slice(shortened.as_slice());
+    assert_gradient_pull(&out, j, shortened, &params, lambda, &qd);
     assert!(out.sigma_min < 1e-6, "σ_min {}", out.sigma_min);
 }
 
@@ -252,14 +282,17 @@ fn out_of_reach_the_law_is_the_gradient_of_the_shortened_error() {
 /// q3 = 0 (a singularity of the whole 6-D Jacobian whose lost direction is the radial
 /// translation).
 fn rrr_wrist_arm() -> Model {
-    let text = "name = \"rrr-wrist\"\nconvention = \"standard\"\nangle_unit = \"deg\"\n\
-        [[joint]]\nname = \"j1\"\ntheta = 0\nd = 0.5\na = 0\nalpha = 90\n\
-        [[joint]]\nname = \"j2\"\ntheta = 0\nd = 0\na = 1.0\nalpha = 0\n\
-        [[joint]]\nname = \"j3\"\ntheta = 90\nd = 0\na = 0\nalpha = 90\n\
-        [[joint]]\nname = \"j4\"\ntheta = 0\nd = 0.8\na = 0\nalpha = -90\n\
-        [[joint]]\nname = \"j5\"\ntheta = 0\nd = 0\na = 0\nalpha = 90\n\
-        [[joint]]\nname = \"j6\"\ntheta = 0\nd = 0.1\na = 0\nalpha = 0\n";
-    Model::from_dh_toml_str(text, "rrr-wrist.toml", &crate::ChainSpec::default()).unwrap()
+    dh_arm(
+        "rrr-wrist",
+        &[
+            (0.0, 0.5, 0.0, 90.0),
+            (0.0, 0.0, 1.0, 0.0),
+            (90.0, 0.0, 0.0, 90.0),
+            (0.0, 0.8, 0.0, -90.0),
+            (0.0, 0.0, 0.0, 90.0),
+            (0.0, 0.1, 0.0, 0.0),
+        ],
+    )
 }
 
 /// Far out of reach with a far-off orientation (the six-joint arm stretched exactly, the target
@@ -296,8 +329,6 @@ fn out_of_reach_the_orientation_pulls_no_harder_than_the_position() {
     let out = evaluate(&params, &model, &mut data, &mut LawState::default(), &input).unwrap();
     assert!(out.sigma_min < 1e-6, "σ_min {}", out.sigma_min);
     assert_eq!(out.reach, 0.0);
-    let (k1, k2) = (2.0 * params.xi * lambda, lambda * lambda);
-    let j = data.jacobian().fixed_rows::<6>(0).into_owned();
     let e_p = target.position - tool.translation.vector;
     let mut shortened = Vector6::zeros();
     shortened
@@ -306,17 +337,9 @@ fn out_of_reach_the_orientation_pulls_no_harder_than_the_position() {
     shortened
         .fixed_rows_mut::<3>(3)
         .copy_from(&(axis.into_inner() * params.reach_error));
-    let mu = 0.5 * params.reach_sigma;
-    let a = &j * j.transpose() + nalgebra::Matrix6::identity() * (mu * mu);
-    let grad = j.transpose() * a.cholesky().unwrap().solve(&(shortened * k2));
-    for c in 0..6 {
-        let want = grad[c] - k1 * qd[c];
-        assert!(
-            (out.qdd[c] - want).abs() < 1e-9,
-            "joint {c}: {} against {want}",
-            out.qdd[c]
-        );
-    }
+    let j = data.jacobian().rows(0, 6).into_owned();
+    let shortened = nalgebra::DVector::from_column_slice(shortened.as_slice());
+    assert_gradient_pull(&out, j, shortened, &params, lambda, &qd);
 }
 
 /// A joint that a position limit holds counts as gone for the reach: an error the other joints
