@@ -234,8 +234,16 @@ pub(super) fn issue_cases(corpus: &mut Vec<Case>) {
     ));
     corpus.push(urdf(
         "<child link=\"tip\"/>",
-        "<child link=\"l2\"/>",
+        "<child link=\"l1\"/>",
         &[&["robot.urdf:23:"], &["joint 'j3'", "child of two joints"]],
+    ));
+    corpus.push(urdf(
+        "<parent link=\"l2\"/>",
+        "<parent link=\"tip\"/>",
+        &[
+            &["robot.urdf:22:"],
+            &["joint 'j3'", "both its parent and its child"],
+        ],
     ));
     // A name given twice (scenarios, tip/base and locks refer to joints and links by name),
     // and an effort that is no limit (not used, but a broken file).

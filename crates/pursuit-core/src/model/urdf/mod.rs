@@ -80,6 +80,16 @@ pub(super) fn build(xml: &str, source: &str, spec: &ChainSpec) -> Result<Model, 
         }
     }
     for (i, j) in robot.joints.iter().enumerate() {
+        if j.parent.link == j.child.link {
+            return Err(joint_err(
+                j,
+                "parent",
+                format!(
+                    "link '{}' is both its parent and its child (a joint must connect two links)",
+                    j.child.link
+                ),
+            ));
+        }
         if parent_joint.insert(j.child.link.as_str(), i).is_some() {
             return Err(joint_err(
                 j,
