@@ -30,7 +30,10 @@
 //! times the position's pull; damped in joint space), which
 //! comes to rest at the nearest boundary point whatever the joint limits take away: a clipped
 //! descent still descends, where the per-direction solve with configuration-dependent scaling
-//! can feed a limit cycle.
+//! can feed a limit cycle. Near the target (`|e_p| ≤ E₀`, fading out by `2E₀`: a goal within
+//! reach but beyond the linear reach of a weak direction) the descent's damping along each
+//! singular direction is cut to critical, `min(k1, max(k1/4, 2√Kᵢ))`, `Kᵢ` its stiffness: the
+//! whole `k1` there overdamps a weak direction into a creep.
 
 use nalgebra::{SVector, Vector3, Vector6};
 

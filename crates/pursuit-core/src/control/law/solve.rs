@@ -250,6 +250,12 @@ fn solve_rows<const M: usize>(
     }
     let mu_g = 0.5 * params.reach_sigma;
     let mu_g2 = mu_g * mu_g;
+    // near the target (|e_p| ≤ E₀, none from 2E₀): the descent's damping matched per direction
+    let near = if params.reach_error > 0.0 {
+        smoothstep(2.0 - ep_norm / params.reach_error)
+    } else {
+        0.0
+    };
     let mut sigma_min = f64::INFINITY;
     let mut mu_at_min = 0.0;
     let mut min_col = 0;
@@ -297,7 +303,11 @@ fn solve_rows<const M: usize>(
             u.dot(&rhs.commanded.fixed_rows::<M>(0))
         };
         let grad = if reach < 1.0 {
-            rhs.stiffness * u.dot(&shortened.fixed_rows::<M>(0)) / (lam + mu_g2)
+            let pull = rhs.stiffness * u.dot(&shortened.fixed_rows::<M>(0)) / (lam + mu_g2);
+            pull + near
+                * descent_damping_relief(sigma, curv[i], mu_g2, params)
+                * u.dot(&rhs.damp.fixed_rows::<M>(0))
+                / lam.max(f64::MIN_POSITIVE)
         } else {
             0.0
         };
@@ -345,6 +355,34 @@ fn solve_rows<const M: usize>(
 fn gram_is_finite<const M: usize>(a: &SMatrix<f64, M, M>) -> bool {
     (0..M).all(|i| a[(i, i)] < 1e300) || a.as_slice().iter().all(|v| v.is_finite())
 }
+
+/// How much of the out-of-reach descent's joint damping `−k1·q̇` along `vᵢ` is given back near
+/// the target, as `−relief·(uᵢᵀ·damp)/σᵢ²` (the damping share `damp = −k1·ṙ_f`, and
+/// `Jᵀuᵢ·(uᵢᵀ·damp)/σᵢ² = −k1·vᵢ(vᵢᵀq̇)`): `1 − keep`, with `keep` the damping that makes the
+/// direction critically damped, `2·√Kᵢ/k1 = √sᵢ/ξ`, `sᵢ = (σᵢ² + |hᵢ|·E₀)/(σᵢ² + μ_g²)` (the
+/// descent's stiffness along `vᵢ` over `k2`: its pull `k2·σᵢ·cᵢ/(σᵢ² + μ_g²)` with
+/// `dcᵢ/dδ = σᵢ`, plus the curvature `hᵢ` at the error's length E₀), kept within
+/// [[`DESCENT_DAMPING_FLOOR`], 1]. A weak direction of a target within reach but beyond the
+/// linear reach there (a goal near a stretched elbow) is then no longer overdamped by the
+/// full `k1` into a creep of time constant `k1/Kᵢ`. Faded out over the three decades below
+/// [`CURVATURE_MIN_SIGMA`] (at `σᵢ = 0` the direction is undefined; there the whole damping
+/// stays).
+fn descent_damping_relief(sigma: f64, h: f64, mu_g2: f64, params: &LawParams) -> f64 {
+    let lam = sigma * sigma;
+    let resolved =
+        smoothstep((sigma * CURVATURE_FADE / CURVATURE_MIN_SIGMA).ln() / CURVATURE_FADE.ln());
+    if resolved <= 0.0 {
+        return 0.0;
+    }
+    let stiffness = (lam + h.abs() * params.reach_error) / (lam + mu_g2);
+    let keep = (stiffness.sqrt() / params.xi).clamp(DESCENT_DAMPING_FLOOR, 1.0);
+    -(1.0 - keep) * resolved
+}
+
+/// The least share of `k1` the descent's damping keeps along any direction near the target
+/// ([`descent_damping_relief`]): a quarter (less lets the drives' lag ring in directions whose
+/// stiffness the curvature estimate misses).
+pub(super) const DESCENT_DAMPING_FLOOR: f64 = 0.25;
 
 /// `ρ = minᵢ (1 − pᵢ·(1 − βᵢ))` over the eigen-decomposition `(values, vectors)` of `JJᵀ`
 /// (see [`solve_rows`]).

@@ -1,6 +1,6 @@
 //! Tests of the law: closed forms, the per-direction solve, the posture and the wrist.
 
-use super::solve::symmetric_eigen;
+use super::solve::{symmetric_eigen, DESCENT_DAMPING_FLOOR};
 use super::*;
 use nalgebra::SMatrix;
 
@@ -569,4 +569,61 @@ fn the_second_order_pull_is_continuous() {
         "elbow {at}: {worst} over 5 µrad, {fine} over 5 nrad"
     );
     assert!(worst < 2.0, "elbow: {worst} rad/s² over 5 µrad");
+}
+
+/// Near the target and out of reach in a weak direction (a goal just beyond the linear reach of
+/// σ = 0.1), the descent's damping along that direction is the critical one, `2·√K` with
+/// `K = k2·σ²/(σ² + μ_g²)` (closed form), not the whole `k1`; the regular directions keep
+/// `k1`; from twice `E₀` off the target the whole `k1` stands again.
+#[test]
+fn near_the_target_the_descent_damps_a_weak_direction_critically() {
+    let params = LawParams::default();
+    let sigma = 0.1;
+    let mut j = SMatrix::<f64, 6, MAX_DOF>::zeros();
+    (j[(0, 0)], j[(1, 1)], j[(2, 2)]) = (1.0, 1.0, sigma);
+    let (lambda, qd) = (12.0, [0.2, -0.1, 0.3]);
+    let (k1, k2) = (2.0 * params.xi * lambda, lambda * lambda);
+    let descent_damping = |error_z: f64| {
+        let error = Vector6::new(0.0, 0.0, error_z, 0.0, 0.0, 0.0);
+        let tool_velocity = Vector6::new(qd[0], qd[1], sigma * qd[2], 0.0, 0.0, 0.0);
+        let solve = |damp: Vector6<f64>| {
+            let rhs = TaskRhs {
+                drift: Vector6::zeros(),
+                commanded: error * k2 + damp,
+                pull: error * k2,
+                damp,
+                error,
+                stiffness: k2,
+                reach_cap: 1.0,
+                attenuate: true,
+                cols: 3,
+                geometry: None,
+            };
+            let s = solve_task(&j, 3, &rhs, &params, &mut None).unwrap();
+            assert!(
+                s.reach < 1.0,
+                "out of reach in the weak direction: {}",
+                s.reach
+            );
+            s.y
+        };
+        // the damping's part of the descent's joint acceleration: Jᵀ·(y₃(damp) − y₃(0))
+        let dy = solve(-tool_velocity * k1) - solve(Vector6::zeros());
+        [0, 1, 2].map(|c| j[(c, c)] * dy[(c, 3)])
+    };
+    let mu_g2 = (0.5 * params.reach_sigma).powi(2);
+    let keep = (sigma * sigma / (sigma * sigma + mu_g2)).sqrt() / params.xi;
+    assert!(keep > DESCENT_DAMPING_FLOOR && keep < 1.0, "{keep}");
+    // 45 mm: beyond the linear reach σ·π·(σ/σ_r)² = 35 mm, within E₀ = 50 mm
+    let near = descent_damping(0.045);
+    // given back: (1 − keep)·k1·q̇ along the weak joint, none along the regular ones
+    let given_back = (1.0 - keep) * k1 * qd[2];
+    assert!(
+        (near[2] - given_back).abs() < 1e-9 * given_back.abs(),
+        "{near:?} vs {given_back}"
+    );
+    assert!(near[0].abs() < 1e-12 && near[1].abs() < 1e-12, "{near:?}");
+    // twice E₀ off: the whole k1 (nothing given back)
+    let far = descent_damping(0.1);
+    assert!(far.iter().all(|v| v.abs() < 1e-12), "{far:?}");
 }
