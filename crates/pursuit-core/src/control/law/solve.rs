@@ -304,7 +304,7 @@ fn solve_rows<const M: usize>(
         };
         let grad = if reach < 1.0 {
             let pull = rhs.stiffness * u.dot(&shortened.fixed_rows::<M>(0)) / (lam + mu_g2);
-            pull + near
+            pull - near
                 * descent_damping_relief(sigma, curv[i], mu_g2, params)
                 * u.dot(&rhs.damp.fixed_rows::<M>(0))
                 / lam.max(f64::MIN_POSITIVE)
@@ -357,11 +357,13 @@ fn gram_is_finite<const M: usize>(a: &SMatrix<f64, M, M>) -> bool {
 }
 
 /// How much of the out-of-reach descent's joint damping `−k1·q̇` along `vᵢ` is given back near
-/// the target, as `−relief·(uᵢᵀ·damp)/σᵢ²` (the damping share `damp = −k1·ṙ_f`, and
+/// the target, subtracted as `relief·(uᵢᵀ·damp)/σᵢ²` from the descent's coefficient along `uᵢ`
+/// (the damping share `damp = −k1·ṙ_f`, and
 /// `Jᵀuᵢ·(uᵢᵀ·damp)/σᵢ² = −k1·vᵢ(vᵢᵀq̇)`): `1 − keep`, with `keep` the damping that makes the
 /// direction critically damped, `2·√Kᵢ/k1 = √sᵢ/ξ`, `sᵢ = (σᵢ² + |hᵢ|·E₀)/(σᵢ² + μ_g²)` (the
 /// descent's stiffness along `vᵢ` over `k2`: its pull `k2·σᵢ·cᵢ/(σᵢ² + μ_g²)` with
-/// `dcᵢ/dδ = σᵢ`, plus the curvature `hᵢ` at the error's length E₀), kept within
+/// `dcᵢ/dδ = σᵢ`, plus the curvature `hᵢ` at the error's length E₀; `hᵢ` as [`curvatures`]
+/// gives it, 0 for a regular direction within its first-order reach), kept within
 /// [[`DESCENT_DAMPING_FLOOR`], 1]. A weak direction of a target within reach but beyond the
 /// linear reach there (a goal near a stretched elbow) is then no longer overdamped by the
 /// full `k1` into a creep of time constant `k1/Kᵢ`. Faded out over the three decades below
@@ -376,12 +378,12 @@ fn descent_damping_relief(sigma: f64, h: f64, mu_g2: f64, params: &LawParams) ->
     }
     let stiffness = (lam + h.abs() * params.reach_error) / (lam + mu_g2);
     let keep = (stiffness.sqrt() / params.xi).clamp(DESCENT_DAMPING_FLOOR, 1.0);
-    -(1.0 - keep) * resolved
+    (1.0 - keep) * resolved
 }
 
 /// The least share of `k1` the descent's damping keeps along any direction near the target
-/// ([`descent_damping_relief`]): a quarter (less lets the drives' lag ring in directions whose
-/// stiffness the curvature estimate misses).
+/// ([`descent_damping_relief`]): a quarter, some damping where the stiffness estimate misses a
+/// direction's (on the 10 000 campaign runs a tenth gives the same counts).
 pub(super) const DESCENT_DAMPING_FLOOR: f64 = 0.25;
 
 /// `ρ = minᵢ (1 − pᵢ·(1 − βᵢ))` over the eigen-decomposition `(values, vectors)` of `JJᵀ`
