@@ -304,10 +304,14 @@ fn solve_rows<const M: usize>(
         };
         let grad = if reach < 1.0 {
             let pull = rhs.stiffness * u.dot(&shortened.fixed_rows::<M>(0)) / (lam + mu_g2);
-            pull - near
-                * descent_damping_relief(sigma, curv[i], mu_g2, params)
-                * u.dot(&rhs.damp.fixed_rows::<M>(0))
-                / lam.max(f64::MIN_POSITIVE)
+            if near > 0.0 {
+                pull - near
+                    * descent_damping_relief(sigma, curv[i], mu_g2, params)
+                    * u.dot(&rhs.damp.fixed_rows::<M>(0))
+                    / lam.max(f64::MIN_POSITIVE)
+            } else {
+                pull
+            }
         } else {
             0.0
         };
@@ -371,8 +375,7 @@ fn gram_is_finite<const M: usize>(a: &SMatrix<f64, M, M>) -> bool {
 /// stays).
 fn descent_damping_relief(sigma: f64, h: f64, mu_g2: f64, params: &LawParams) -> f64 {
     let lam = sigma * sigma;
-    let resolved =
-        smoothstep((sigma * CURVATURE_FADE / CURVATURE_MIN_SIGMA).ln() / CURVATURE_FADE.ln());
+    let resolved = fade_in(sigma * CURVATURE_FADE / CURVATURE_MIN_SIGMA);
     if resolved <= 0.0 {
         return 0.0;
     }
@@ -523,7 +526,7 @@ fn curved_pull(
     }
     let ratio = 2.0 * hc / (sigma * sigma);
     let kappa = smoothstep((ratio - 1.0) / 3.0);
-    let fade = smoothstep((sigma / CURVATURE_MIN_SIGMA).ln() / CURVATURE_FADE.ln());
+    let fade = fade_in(sigma / CURVATURE_MIN_SIGMA);
     let r = sigma / s0;
     let mix = (1.0 - r * r) * kappa * fade * local;
     if mix <= 0.0 {
@@ -543,6 +546,13 @@ fn curved_pull(
 /// `vᵢ` is undefined there, so it must fade; over three decades, a tick's motion through a
 /// stretched elbow sees it rise over several ticks rather than one.
 const CURVATURE_FADE: f64 = 1e3;
+
+/// A smoothstep in `ln x` from 0 at `x = 1` to 1 at `x = CURVATURE_FADE` (three decades): how
+/// a term that needs a resolved direction `vᵢ` fades in with `σᵢ`, `x` being `σᵢ` over where it
+/// starts.
+fn fade_in(x: f64) -> f64 {
+    smoothstep(x.ln() / CURVATURE_FADE.ln())
+}
 
 /// The smallest singular value whose direction's curvature is computed: below it the right
 /// singular vector `Jᵀuᵢ/σᵢ` is not resolved and the first-order reach stands.
